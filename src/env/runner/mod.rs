@@ -1,0 +1,756 @@
+//! The 2017 osim-rl `RunEnv`, re-created on rapier2d with Thelen-2003 muscles.
+//!
+//! * **Skeleton**: 7 rapier rigid bodies joined by impulse revolute joints; the knee's
+//!   `CustomJoint` translation (SimmSplines of the knee angle) is followed by moving the knee
+//!   anchor on the femur every substep.
+//! * **Muscles**: 18 musculotendon paths (fixed, conditional and moving points, 3-D with constant
+//!   z) with exact moment arms; their tension enters as generalized joint torques (OpenSim's
+//!   `T * r`), rigid tendon (see `muscles`).
+//! * **Contact**: the model's Hunt-Crossley force law evaluated analytically for the heel and toe
+//!   spheres against the floor plane and the obstacle spheres. Rapier's own contacts are rigid
+//!   (impulse-based) and would change the ground reaction the original agents learned on; the
+//!   analytic query (sphere-plane, sphere-sphere) also costs nothing next to a broad phase.
+//! * **Limits**: CoordinateLimitForces as torques; their magnitude feeds the reward penalty.
+//! * Forces are recomputed at every substep (`substeps` per 0.01 s control step).
+//!
+//! **Status: experimental.** Geometry (lengths, moment arms) matches OpenSim within tolerance;
+//! the coupled dynamics are not yet stable (see the README's "Runner status").
+
+pub mod model;
+pub mod muscles;
+pub mod spline;
+
+use super::{ActionSpace, Env, Info, MirrorMap, Step, check_action};
+use crate::util::{Rng, rng};
+use anyhow::Result;
+use model::{LimitDef, Model};
+use muscles::{LegFrames, activation_step, equilibrium_fibre_length, fibre_step, path_length};
+use rand::Rng as _;
+use rand_distr::{Distribution, StandardNormal};
+use rapier2d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Number of muscles.
+pub const N_MUSCLES: usize = 18;
+/// Observation length.
+pub const OBS_SIZE: usize = 41;
+/// Gravity (m/s^2), as in the model file.
+pub const GRAVITY: f64 = 9.80665;
+/// Control step (s).
+pub const CONTROL_DT: f64 = 0.01;
+/// Episode length in control steps.
+pub const MAX_STEPS: usize = 1000;
+/// Pelvis height below which the runner has fallen (m).
+pub const FALL_HEIGHT: f64 = 0.65;
+
+/// Runner settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunnerConfig {
+    /// 0: flat; 1: obstacles; 2: obstacles and psoas strength randomisation.
+    pub difficulty: u32,
+    /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2).
+    pub max_obstacles: usize,
+    /// Physics substeps per 0.01 s control step.
+    pub substeps: usize,
+    /// Rapier solver iterations per substep.
+    pub solver_iterations: usize,
+}
+
+impl Default for RunnerConfig {
+    fn default() -> Self {
+        Self { difficulty: 0, max_obstacles: 3, substeps: 4, solver_iterations: 1 }
+    }
+}
+
+/// An obstacle: centre (x, y) and radius, all in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Radius (physical and observed: the 2017 mismatch is fixed).
+    pub r: f64,
+}
+
+// Body indices.
+const PELVIS: usize = 0;
+const FEMUR: [usize; 2] = [1, 4];
+const TIBIA: [usize; 2] = [2, 5];
+const FOOT: [usize; 2] = [3, 6];
+
+#[derive(Debug, Clone, Copy, Default)]
+struct BodyState {
+    pos: [f64; 2], // frame origin
+    angle: f64,
+    com: [f64; 2], // world COM
+    vel: [f64; 2], // COM velocity
+    angvel: f64,
+}
+
+/// Joint angles and rates read off the bodies: `[side][hip, knee, ankle]`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Joints {
+    q: [[f64; 3]; 2],
+    qd: [[f64; 3]; 2],
+}
+
+/// The Learning-to-Run environment.
+pub struct RunEnv {
+    cfg: RunnerConfig,
+    model: &'static Model,
+    world: PhysicsWorld,
+    bodies: [RigidBodyHandle; 7],
+    joints: [[MultibodyJointHandle; 3]; 2],
+    activation: [f64; N_MUSCLES],
+    fibre: [f64; N_MUSCLES],
+    work: [f64; 2],
+    excitation: [f64; N_MUSCLES],
+    strength: [f64; N_MUSCLES],
+    obstacles: Vec<Obstacle>,
+    rng: Rng,
+    steps: usize,
+    start_x: f64,
+    last_x: f64,
+    blowups: u64,
+    dead: bool,
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = a;
+    while a > std::f64::consts::PI {
+        a -= 2.0 * std::f64::consts::PI;
+    }
+    while a < -std::f64::consts::PI {
+        a += 2.0 * std::f64::consts::PI;
+    }
+    a
+}
+
+fn quintic_step(x: f64, x0: f64, x1: f64) -> f64 {
+    let t = ((x - x0) / (x1 - x0)).clamp(0.0, 1.0);
+    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+}
+
+/// OpenSim CoordinateLimitForce: stiffness ramps in over `transition` past each limit, damping
+/// acts only there.
+pub fn limit_torque(l: &LimitDef, q: f64, qd: f64) -> f64 {
+    let up = quintic_step(q, l.q_up, l.q_up + l.transition);
+    let low = 1.0 - quintic_step(q, l.q_low - l.transition, l.q_low);
+    -l.k_up * (q - l.q_up) * up - l.k_low * (q - l.q_low) * low - l.damping * qd * (up + low)
+}
+
+fn v2(p: [f64; 2]) -> Vector {
+    Vector::new(p[0] as f32, p[1] as f32)
+}
+
+impl RunEnv {
+    /// A runner with these settings (call `reset` before stepping).
+    pub fn new(cfg: RunnerConfig) -> Self {
+        let model = Model::get();
+        let mut env = Self {
+            cfg,
+            model,
+            world: PhysicsWorld::new(),
+            bodies: [RigidBodyHandle::invalid(); 7],
+            joints: [[MultibodyJointHandle::invalid(); 3]; 2],
+            activation: [0.05; N_MUSCLES],
+            fibre: [0.1; N_MUSCLES],
+            work: [0.0; 2],
+            excitation: [0.0; N_MUSCLES],
+            strength: [1.0; N_MUSCLES],
+            obstacles: Vec::new(),
+            rng: rng(0, 2),
+            steps: 0,
+            start_x: 0.0,
+            last_x: 0.0,
+            blowups: 0,
+            dead: false,
+        };
+        env.build_world(model.default_pelvis, [[0.0; 3]; 2]);
+        env
+    }
+
+    /// Settings.
+    pub fn config(&self) -> &RunnerConfig {
+        &self.cfg
+    }
+    /// The obstacles of this episode, sorted by x.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    /// Muscle strength factors (psoas randomisation at difficulty >= 2).
+    pub fn strengths(&self) -> &[f64; N_MUSCLES] {
+        &self.strength
+    }
+    /// Current activations.
+    pub fn activations(&self) -> &[f64; N_MUSCLES] {
+        &self.activation
+    }
+    /// Episodes ended by a numerical blow-up since this env was made.
+    pub fn blowups(&self) -> u64 {
+        self.blowups
+    }
+    /// Control steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Rebuild the rapier world in the pose given by pelvis `[tilt, x, y]` and leg angles.
+    fn build_world(&mut self, pelvis: [f64; 3], legs: [[f64; 3]; 2]) {
+        let m = self.model;
+        let mut w = PhysicsWorld::new();
+        w.gravity = Vector::new(0.0, -GRAVITY as f32);
+        w.integration_parameters.dt = (CONTROL_DT / self.cfg.substeps.max(1) as f64) as f32;
+        w.integration_parameters.num_solver_iterations = self.cfg.solver_iterations.max(1);
+        let [tilt, px, py] = pelvis;
+        let pelvis_pose = Pose::new(Vector::new(px as f32, py as f32), tilt as f32);
+        let mk = |w: &mut PhysicsWorld, pose: Pose, b: &model::BodyDef| {
+            let rb = RigidBodyBuilder::dynamic()
+                .pose(pose)
+                .additional_mass_properties(MassProperties::new(v2(b.com), b.mass as f32, b.izz as f32))
+                .can_sleep(false)
+                .build();
+            w.bodies.insert(rb)
+        };
+        let mut handles = [RigidBodyHandle::invalid(); 7];
+        handles[PELVIS] = mk(&mut w, pelvis_pose, &m.pelvis);
+        let mut joints = [[MultibodyJointHandle::invalid(); 3]; 2];
+        for side in 0..2 {
+            let fr = LegFrames::new(m, legs[side]);
+            let q = legs[side];
+            let pose_of = |o: [f64; 2], ang: f64| {
+                let p = pelvis_pose.transform_point(v2(o));
+                Pose::new(p, (tilt + ang) as f32)
+            };
+            handles[FEMUR[side]] = mk(&mut w, pose_of(fr.o_femur, q[0]), &m.femur);
+            handles[TIBIA[side]] = mk(&mut w, pose_of(fr.o_tibia, q[0] + q[1]), &m.tibia);
+            handles[FOOT[side]] = mk(&mut w, pose_of(fr.o_foot, q[0] + q[1] + q[2]), &m.foot);
+            let joint = |a1: [f64; 2]| {
+                RevoluteJointBuilder::new()
+                    .local_anchor1(v2(a1))
+                    .local_anchor2(Vector::ZERO)
+                    .contacts_enabled(false)
+                    .motor_model(MotorModel::ForceBased)
+            };
+            // Reduced-coordinate (multibody) joints: impulse joints drift ~1 cm under the 50 kg
+            // pelvis and their position correction pumped energy into the chain.
+            let mut ins = |a: usize, b: usize, anchor: [f64; 2]| {
+                w.multibody_joints.insert(handles[a], handles[b], joint(anchor), true).expect("tree joint")
+            };
+            joints[side][0] = ins(PELVIS, FEMUR[side], m.hip_loc);
+            joints[side][1] = ins(FEMUR[side], TIBIA[side], fr.knee_offset);
+            joints[side][2] = ins(TIBIA[side], FOOT[side], m.ankle_loc);
+        }
+        self.world = w;
+        self.bodies = handles;
+        self.joints = joints;
+        // Fibres start in static equilibrium with the current activations (the 2017 env left
+        // them at 0.1 m, not equilibrated, which only adds a start-up transient).
+        for s in 0..2 {
+            let fr = LegFrames::new(m, legs[s]);
+            for k in 0..9 {
+                let i = s * 9 + k;
+                let (l, _) = path_length(&m.muscles[i], &fr);
+                self.fibre[i] = equilibrium_fibre_length(&m.muscles[i], self.activation[i], l);
+            }
+        }
+    }
+
+    /// Put the model in a pose given by coordinates (tilt, x, y, then hip/knee/ankle right and
+    /// left), at rest. Used by tests and to inspect geometry.
+    pub fn set_pose(&mut self, pelvis: [f64; 3], legs: [[f64; 3]; 2]) {
+        self.build_world(pelvis, legs);
+        self.last_x = pelvis[1];
+        self.start_x = pelvis[1];
+    }
+
+    fn body_def(&self, i: usize) -> &'static model::BodyDef {
+        let m = self.model;
+        match i {
+            PELVIS => &m.pelvis,
+            1 | 4 => &m.femur,
+            2 | 5 => &m.tibia,
+            _ => &m.foot,
+        }
+    }
+
+    fn body(&self, i: usize) -> BodyState {
+        let rb = &self.world.bodies[self.bodies[i]];
+        let p = rb.position();
+        let v = rb.linvel();
+        let pos = [p.translation.x as f64, p.translation.y as f64];
+        let angle = p.rotation.angle() as f64;
+        // World COM from the pose: rapier refreshes its own copy only inside a step, so right
+        // after a (re)build it is stale.
+        let (s, c) = angle.sin_cos();
+        let lc = self.body_def(i).com;
+        let com = [pos[0] + c * lc[0] - s * lc[1], pos[1] + s * lc[0] + c * lc[1]];
+        BodyState { pos, angle, com, vel: [v.x as f64, v.y as f64], angvel: rb.angvel() as f64 }
+    }
+
+    fn read(&self) -> ([BodyState; 7], Joints) {
+        let b: [BodyState; 7] = std::array::from_fn(|i| self.body(i));
+        let mut j = Joints::default();
+        for s in 0..2 {
+            let chain = [PELVIS, FEMUR[s], TIBIA[s], FOOT[s]];
+            for c in 0..3 {
+                j.q[s][c] = wrap(b[chain[c + 1]].angle - b[chain[c]].angle);
+                j.qd[s][c] = b[chain[c + 1]].angvel - b[chain[c]].angvel;
+            }
+        }
+        (b, j)
+    }
+
+    /// Joint coordinates as OpenSim orders them: hip, knee, ankle (right), then left.
+    pub fn joint_angles(&self) -> [[f64; 3]; 2] {
+        self.read().1.q
+    }
+
+    /// Velocity of a world point attached to body state `b`.
+    fn point_vel(b: &BodyState, p: [f64; 2]) -> [f64; 2] {
+        [b.vel[0] - b.angvel * (p[1] - b.com[1]), b.vel[1] + b.angvel * (p[0] - b.com[0])]
+    }
+
+    fn body_point(b: &BodyState, local: [f64; 2]) -> [f64; 2] {
+        let (s, c) = b.angle.sin_cos();
+        [b.pos[0] + c * local[0] - s * local[1], b.pos[1] + s * local[0] + c * local[1]]
+    }
+
+    /// Hunt-Crossley force (Simbody's law) on a sphere; returns (force xy, contact point).
+    #[allow(clippy::too_many_arguments)]
+    fn hunt_crossley(depth: f64, normal: [f64; 2], vel: [f64; 2], radius_eff: f64, k: f64, c: f64, mu: f64, vt: f64) -> [f64; 2] {
+        // Both geometries carry the same parameters: Simbody's stiffness is k^(2/3), halved.
+        let stiff = 0.5 * k.powf(2.0 / 3.0);
+        let fh = (4.0 / 3.0) * stiff * depth * (radius_eff * stiff * depth).sqrt();
+        let vn = -(vel[0] * normal[0] + vel[1] * normal[1]); // approach speed
+        let fnorm = fh * (1.0 + 1.5 * c * vn);
+        if fnorm <= 0.0 {
+            return [0.0, 0.0];
+        }
+        let mut f = [fnorm * normal[0], fnorm * normal[1]];
+        if mu > 0.0 {
+            let vdotn = -vn;
+            let tan = [vel[0] - vdotn * normal[0], vel[1] - vdotn * normal[1]];
+            let slip = (tan[0] * tan[0] + tan[1] * tan[1]).sqrt();
+            if slip > 0.0 {
+                let ff = fnorm * (slip / vt).min(1.0) * mu;
+                f[0] -= ff * tan[0] / slip;
+                f[1] -= ff * tan[1] / slip;
+            }
+        }
+        f
+    }
+
+    fn substep(&mut self) {
+        let m = self.model;
+        let (b, j) = self.read();
+        let dt = CONTROL_DT / self.cfg.substeps.max(1) as f64;
+        let mut tau = [[0.0f64; 3]; 2];
+        for s in 0..2 {
+            let fr = LegFrames::new(m, j.q[s]);
+            if let Some(joint) = self.joint_mut(s, 1) {
+                joint.set_local_anchor1(v2(fr.knee_offset));
+            }
+            for k in 0..9 {
+                let i = s * 9 + k;
+                let mus = &m.muscles[i];
+                let (l, dl) = path_length(mus, &fr);
+                self.activation[i] = activation_step(mus, self.activation[i], self.excitation[i], dt);
+                let (lm, ft) = fibre_step(mus, self.activation[i], self.fibre[i], l, dt);
+                self.fibre[i] = lm;
+                let t = ft * self.strength[i];
+                for c in 0..3 {
+                    tau[s][c] -= t * dl[c]; // generalized force T * r, r = -dL/dq
+                }
+            }
+            // Limits as implicit spring-dampers in rapier's solver (joint motors): explicit
+            // limit torques on the light foot need ~0.3 ms steps to stay stable.
+            for c in 0..3 {
+                let l = &m.limits[c];
+                let q = j.q[s][c];
+                let up = quintic_step(q, l.q_up, l.q_up + l.transition);
+                let low = 1.0 - quintic_step(q, l.q_low - l.transition, l.q_low);
+                let (target, w) = if up > 0.0 { (l.q_up, up) } else { (l.q_low, low) };
+                let (kk, dd) = if up > 0.0 { (l.k_up, l.damping) } else { (l.k_low, l.damping) };
+                if let Some(jt) = self.joint_mut(s, c) {
+                    jt.set_motor(JointAxis::AngX, target as f32, 0.0, (kk * w) as f32, (dd * w) as f32);
+                    // A motor with zero gains is not inert in rapier (it holds the velocity):
+                    // inside the limits it gets no force budget at all.
+                    jt.set_motor_max_force(JointAxis::AngX, if w > 0.0 { f32::MAX } else { 0.0 });
+                }
+            }
+        }
+        // Contact forces on the feet.
+        let mut contact = [[(0.0f64, 0.0f64, [0.0f64; 2]); 2]; 2];
+        let r = m.sphere_radius;
+        for s in 0..2 {
+            let zs = if s == 0 { 1.0 } else { -1.0 };
+            let foot = &b[FOOT[s]];
+            for (si, sph) in [m.heel, m.toe].iter().enumerate() {
+                let c = Self::body_point(foot, [sph[0], sph[1]]);
+                let z = zs * sph[2];
+                let mut f = [0.0, 0.0];
+                let depth = r - c[1];
+                if depth > 0.0 {
+                    let p = [c[0], c[1] - r + 0.5 * depth];
+                    let v = Self::point_vel(foot, p);
+                    let fc = Self::hunt_crossley(depth, [0.0, 1.0], v, r, m.floor_stiffness, m.floor_dissipation, m.friction, m.transition_velocity);
+                    f[0] += fc[0];
+                    f[1] += fc[1];
+                }
+                for o in &self.obstacles {
+                    let d = [c[0] - o.x, c[1] - o.y, z];
+                    let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                    let depth = r + o.r - dist;
+                    if depth > 0.0 && dist > 1e-9 {
+                        let n3 = [d[0] / dist, d[1] / dist];
+                        let p = [c[0] - n3[0] * (r - 0.5 * depth), c[1] - n3[1] * (r - 0.5 * depth)];
+                        let v = Self::point_vel(foot, p);
+                        // The obstacle's in-plane normal; the out-of-plane part is carried by
+                        // the planar constraint, as in the original's 3-D contact.
+                        let reff = r * o.r / (r + o.r);
+                        let fc = Self::hunt_crossley(depth, n3, v, reff, 1e6 / o.r, 1e-5, 0.0, 1.0);
+                        f[0] += fc[0];
+                        f[1] += fc[1];
+                    }
+                }
+                contact[s][si] = (f[0], f[1], c);
+            }
+        }
+        for s in 0..2 {
+            for c in 0..3 {
+                self.work[0] += tau[s][c] * j.qd[s][c] * dt;
+            }
+            for (fx, fy, p) in contact[s] {
+                let v = Self::point_vel(&b[FOOT[s]], p);
+                self.work[1] += (fx * v[0] + fy * v[1]) * dt;
+            }
+        }
+        let bodies = &mut self.world.bodies;
+        for h in self.bodies {
+            bodies[h].reset_forces(false);
+        }
+        for s in 0..2 {
+            let chain = [PELVIS, FEMUR[s], TIBIA[s], FOOT[s]];
+            for c in 0..3 {
+                let t = tau[s][c] as f32;
+                bodies[self.bodies[chain[c + 1]]].add_torque(t, false);
+                bodies[self.bodies[chain[c]]].add_torque(-t, false);
+            }
+            let foot = &b[FOOT[s]];
+            for (fx, fy, p) in contact[s] {
+                if fx != 0.0 || fy != 0.0 {
+                    let arm = [p[0] - foot.com[0], p[1] - foot.com[1]];
+                    let rb = &mut bodies[self.bodies[FOOT[s]]];
+                    rb.add_force(Vector::new(fx as f32, fy as f32), false);
+                    rb.add_torque((arm[0] * fy - arm[1] * fx) as f32, false);
+                }
+            }
+        }
+        self.world.step();
+    }
+
+    fn joint_mut(&mut self, side: usize, c: usize) -> Option<&mut GenericJoint> {
+        let (mb, link) = self.world.multibody_joints.get_mut(self.joints[side][c])?;
+        Some(&mut mb.link_mut(link)?.joint.data)
+    }
+
+    /// Work done since reset by the muscles (joint torques) and by contact forces (J).
+    pub fn work_audit(&self) -> [f64; 2] {
+        self.work
+    }
+
+    /// Total mechanical energy (kinetic + gravitational potential), J.
+    pub fn mechanical_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for i in 0..7 {
+            let d = self.body_def(i);
+            let s = self.body(i);
+            e += 0.5 * d.mass * (s.vel[0].powi(2) + s.vel[1].powi(2)) + 0.5 * d.izz * s.angvel * s.angvel;
+            e += d.mass * GRAVITY * s.com[1];
+        }
+        e
+    }
+
+    fn state_ok(&self, b: &[BodyState; 7]) -> bool {
+        let m = self.model;
+        for s in b {
+            let vals = [s.pos[0], s.pos[1], s.angle, s.vel[0], s.vel[1], s.angvel];
+            if vals.iter().any(|v| !v.is_finite()) {
+                return false;
+            }
+            if s.vel[0].hypot(s.vel[1]) > 50.0 || s.angvel.abs() > 300.0 {
+                return false;
+            }
+        }
+        // A joint pulled apart by more than 10 cm is a blow-up, not a pose.
+        for s in 0..2 {
+            let hip = Self::body_point(&b[PELVIS], m.hip_loc);
+            let f = b[FEMUR[s]].pos;
+            if (hip[0] - f[0]).hypot(hip[1] - f[1]) > 0.1 {
+                return false;
+            }
+        }
+        true
+    }
+
+    fn limit_penalty(&self, j: &Joints) -> f64 {
+        let mut s2 = 0.0;
+        for s in 0..2 {
+            for c in 0..3 {
+                s2 += limit_torque(&self.model.limits[c], j.q[s][c], j.qd[s][c]).powi(2);
+            }
+        }
+        s2.sqrt()
+    }
+
+    fn observe(&self, b: &[BodyState; 7], j: &Joints) -> Vec<f32> {
+        let m = self.model;
+        let p = &b[PELVIS];
+        let pv = Self::point_vel(p, p.pos);
+        let mut o = Vec::with_capacity(OBS_SIZE);
+        o.extend([p.angle, p.pos[0], p.pos[1], p.angvel, pv[0], pv[1]]);
+        for s in 0..2 {
+            o.extend(j.q[s]);
+        }
+        for s in 0..2 {
+            o.extend(j.qd[s]);
+        }
+        let (mut cx, mut cy, mut vx, mut vy, mut mt) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (i, s) in b.iter().enumerate() {
+            let mass = self.body_def(i).mass;
+            cx += mass * s.com[0];
+            cy += mass * s.com[1];
+            vx += mass * s.vel[0];
+            vy += mass * s.vel[1];
+            mt += mass;
+        }
+        o.extend([cx / mt, cy / mt, vx / mt, vy / mt]);
+        let head = Self::body_point(p, m.head_origin);
+        let torso = Self::body_point(p, m.torso_origin);
+        o.extend(head);
+        o.extend(p.pos);
+        o.extend(torso);
+        o.extend(Self::body_point(&b[FOOT[1]], m.toes_origin));
+        o.extend(Self::body_point(&b[FOOT[0]], m.toes_origin));
+        o.extend(b[FOOT[1]].pos);
+        o.extend(b[FOOT[0]].pos);
+        o.push(self.strength[12]); // iliopsoas_l (the 2017 code read glut_max_l here)
+        o.push(self.strength[3]); // iliopsoas_r
+        let px = p.pos[0];
+        match self.obstacles.iter().find(|ob| ob.x + ob.r >= px) {
+            Some(ob) => o.extend([ob.x - px, ob.y, ob.r]),
+            None => o.extend([100.0, 0.0, 0.0]),
+        }
+        o.into_iter().map(|v| v as f32).collect()
+    }
+
+    fn draw_obstacles(&mut self) {
+        self.obstacles.clear();
+        self.strength = [1.0; N_MUSCLES];
+        if self.cfg.difficulty == 0 {
+            return;
+        }
+        let n_first = self.cfg.max_obstacles.min(3);
+        let exp = |rng: &mut Rng| -0.05 * (1.0 - rng.random::<f64>()).ln();
+        let xs: Vec<f64> = (0..n_first).map(|_| self.rng.random_range(1.0..5.0)).collect();
+        let ys: Vec<f64> = (0..n_first).map(|_| self.rng.random_range(-0.25..0.25)).collect();
+        let rs: Vec<f64> = (0..n_first).map(|_| 0.05 + exp(&mut self.rng)).collect();
+        for i in 0..n_first {
+            self.obstacles.push(Obstacle { x: xs[i], y: ys[i] * rs[i], r: rs[i] });
+        }
+        if self.cfg.max_obstacles > 3 {
+            let extra = self.cfg.max_obstacles.min(20) - 3;
+            let mut x = 5.0;
+            let xs: Vec<f64> = (0..extra)
+                .map(|_| {
+                    x += self.rng.random_range(2.0..4.0);
+                    x
+                })
+                .collect();
+            let ys: Vec<f64> = (0..extra).map(|_| self.rng.random_range(-0.05..0.25)).collect();
+            let rs: Vec<f64> = (0..extra).map(|_| 0.05 + exp(&mut self.rng)).collect();
+            for i in 0..extra {
+                self.obstacles.push(Obstacle { x: xs[i], y: ys[i] * rs[i], r: rs[i] });
+            }
+        }
+        self.obstacles.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)).then(a.r.total_cmp(&b.r)));
+        if self.cfg.difficulty >= 2 {
+            for idx in [3, 12] {
+                let n: f64 = StandardNormal.sample(&mut self.rng);
+                self.strength[idx] = (1.0 - 0.1 * n).max(0.5);
+            }
+        }
+    }
+
+    /// Largest joint gap (m): distance between a joint's two anchors (impulse-joint drift).
+    pub fn joint_gap(&self) -> f64 {
+        let (b, j) = self.read();
+        let mut g: f64 = 0.0;
+        for s in 0..2 {
+            let fr = LegFrames::new(self.model, j.q[s]);
+            let k = Self::body_point(&b[FEMUR[s]], fr.knee_offset);
+            let t = b[TIBIA[s]].pos;
+            g = g.max((k[0] - t[0]).hypot(k[1] - t[1]));
+            let a = Self::body_point(&b[TIBIA[s]], self.model.ankle_loc);
+            let f = b[FOOT[s]].pos;
+            g = g.max((a[0] - f[0]).hypot(a[1] - f[1]));
+        }
+        g
+    }
+
+    /// Positions for drawing: per side, the world points hip, knee, ankle, heel, toe; and the
+    /// pelvis, torso and head origins.
+    pub fn skeleton(&self) -> Skeleton {
+        let m = self.model;
+        let (b, _) = self.read();
+        let leg = |s: usize| {
+            [
+                b[FEMUR[s]].pos,
+                b[TIBIA[s]].pos,
+                b[FOOT[s]].pos,
+                Self::body_point(&b[FOOT[s]], [m.heel[0], m.heel[1]]),
+                Self::body_point(&b[FOOT[s]], [m.toe[0], m.toe[1]]),
+            ]
+        };
+        Skeleton {
+            pelvis: b[PELVIS].pos,
+            torso: Self::body_point(&b[PELVIS], m.torso_origin),
+            head: Self::body_point(&b[PELVIS], m.head_origin),
+            legs: [leg(0), leg(1)],
+            activations: self.activation,
+        }
+    }
+}
+
+/// Stick-figure geometry of the current state (world metres).
+#[derive(Debug, Clone, Copy)]
+pub struct Skeleton {
+    /// Pelvis origin.
+    pub pelvis: [f64; 2],
+    /// Torso origin.
+    pub torso: [f64; 2],
+    /// Head origin.
+    pub head: [f64; 2],
+    /// Per side (right, left): hip, knee, ankle, heel sphere, toe sphere.
+    pub legs: [[[f64; 2]; 5]; 2],
+    /// Muscle activations.
+    pub activations: [f64; N_MUSCLES],
+}
+
+/// The 41 observation names, in order (the 2017 spec's names; entry 36 is the left psoas).
+pub fn observation_names() -> Vec<String> {
+    let v: serde_json::Value = serde_json::from_str(model::MODEL_JSON).expect("model JSON");
+    v["env_spec_2017"]["observation"]
+        .as_array()
+        .expect("observation spec")
+        .iter()
+        .map(|o| {
+            let n = o["name"].as_str().expect("name");
+            if n.starts_with("strength_muscle11") { "strength_iliopsoas_l".to_string() } else { n.to_string() }
+        })
+        .collect()
+}
+
+/// The 18 muscle names in action order.
+pub fn muscle_names() -> Vec<String> {
+    Model::get().muscles.iter().map(|m| m.name.clone()).collect()
+}
+
+impl Env for RunEnv {
+    fn name(&self) -> &str {
+        "runner"
+    }
+    fn observation_size(&self) -> usize {
+        OBS_SIZE
+    }
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace::Box { low: vec![0.0; N_MUSCLES], high: vec![1.0; N_MUSCLES] }
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
+        if let Some(s) = seed {
+            self.rng = rng(s, 2);
+        }
+        self.draw_obstacles();
+        let m = self.model;
+        self.build_world(m.default_pelvis, [[0.0; 3]; 2]);
+        for (a, mus) in self.activation.iter_mut().zip(&m.muscles) {
+            *a = mus.default_activation;
+        }
+        self.excitation = [0.0; N_MUSCLES];
+        self.work = [0.0; 2];
+        self.steps = 0;
+        self.dead = false;
+        let (b, j) = self.read();
+        self.start_x = b[PELVIS].pos[0];
+        self.last_x = self.start_x;
+        self.observe(&b, &j)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        check_action(action, N_MUSCLES, "runner")?;
+        if self.dead {
+            anyhow::bail!("runner: step() after the episode ended; call reset()");
+        }
+        for (e, a) in self.excitation.iter_mut().zip(action) {
+            *e = f64::from(a.clamp(0.0, 1.0));
+        }
+        for _ in 0..self.cfg.substeps.max(1) {
+            self.substep();
+        }
+        self.steps += 1;
+        let (b, j) = self.read();
+        let mut info = Info::default();
+        if !self.state_ok(&b) {
+            self.blowups += 1;
+            self.dead = true;
+            info.blew_up = true;
+            info.distance = Some(self.last_x - self.start_x);
+            let obs = vec![0.0; OBS_SIZE];
+            return Ok(Step { observation: obs, reward: 0.0, terminated: false, truncated: true, info });
+        }
+        let obs = self.observe(&b, &j);
+        let x = b[PELVIS].pos[0];
+        let reward = (x - self.last_x) - 1e-7 * self.limit_penalty(&j);
+        self.last_x = x;
+        let fell = b[PELVIS].pos[1] < FALL_HEIGHT;
+        let truncated = !fell && self.steps >= MAX_STEPS;
+        self.dead = fell || truncated;
+        info.fell = fell;
+        info.distance = Some(x - self.start_x);
+        Ok(Step { observation: obs, reward, terminated: fell, truncated, info })
+    }
+    fn observation_names(&self) -> Vec<String> {
+        observation_names()
+    }
+    fn action_names(&self) -> Vec<String> {
+        muscle_names()
+    }
+    fn max_episode_steps(&self) -> usize {
+        MAX_STEPS
+    }
+    fn mirror(&self) -> Option<MirrorMap> {
+        Some(runner_mirror())
+    }
+}
+
+/// Left/right mirror maps of the runner's observation and action.
+pub fn runner_mirror() -> MirrorMap {
+    let mut obs_perm: Vec<usize> = (0..OBS_SIZE).collect();
+    let mut swap = |a: usize, b: usize| {
+        obs_perm[a] = b;
+        obs_perm[b] = a;
+    };
+    for k in 0..3 {
+        swap(6 + k, 9 + k); // joint angles
+        swap(12 + k, 15 + k); // joint speeds
+    }
+    swap(28, 30); // toes x
+    swap(29, 31); // toes y
+    swap(32, 34); // talus x
+    swap(33, 35); // talus y
+    swap(36, 37); // psoas strengths
+    let act_perm = (0..N_MUSCLES).map(|i| (i + 9) % N_MUSCLES).collect();
+    MirrorMap { obs_perm, obs_sign: vec![1.0; OBS_SIZE], act_perm }
+}

@@ -1,0 +1,26 @@
+//! musclepat — discrete-action deep RL on emergent muscle-activation patterns.
+//!
+//! The pipeline (Melnik, Schilling and Ritter, NIPS 2017 *Learning to Run*):
+//! env -> DDPG agents -> run directories -> harvester -> pattern library -> DQN -> figures.
+#![warn(missing_docs)]
+
+pub mod ddpg;
+pub mod dqn;
+pub mod env;
+pub mod figures;
+pub mod harvest;
+pub mod nn;
+pub mod util;
+
+/// Pin candle's matmul and elementwise pools to one thread per agent.
+///
+/// Small networks run fastest single-threaded (see `shared/notes/measured-here.md`); the
+/// parallelism we use is one agent (or one env worker) per core. Respects values already set.
+pub fn init_threads() {
+    for key in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+        if std::env::var_os(key).is_none() {
+            // SAFETY: called at start-up before any other thread reads the environment.
+            unsafe { std::env::set_var(key, "1") };
+        }
+    }
+}

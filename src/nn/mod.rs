@@ -1,0 +1,291 @@
+//! Multi-layer perceptrons on candle, initialised from the project's own seeded RNG.
+//!
+//! candle's CPU RNG cannot be seeded, so every weight is drawn here and copied in: the same
+//! seed gives bit-identical networks (and, single-threaded, bit-identical training).
+
+use crate::util::Rng;
+use anyhow::{Context, Result, bail};
+use candle_core::{DType, Device, Tensor, Var};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+mod adam;
+pub use adam::{Adam, AdamConfig};
+
+/// Hidden-layer nonlinearity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// max(0, x)
+    Relu,
+    /// exponential linear unit (alpha 1)
+    Elu,
+    /// scaled ELU (Klambauer et al. 2017)
+    Selu,
+    /// hyperbolic tangent
+    Tanh,
+}
+
+/// Output head.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", tag = "kind")]
+pub enum Head {
+    /// No output nonlinearity (critics, Q-networks).
+    Linear,
+    /// Logistic sigmoid: outputs in [0, 1] (muscle excitations).
+    Sigmoid,
+    /// tanh scaled to `[low, high]` per entry.
+    Tanh {
+        /// Lower bounds.
+        low: Vec<f32>,
+        /// Upper bounds.
+        high: Vec<f32>,
+    },
+}
+
+/// Shape and kind of an MLP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MlpConfig {
+    /// Hidden widths, e.g. `[64, 64]`.
+    pub hidden: Vec<usize>,
+    /// Hidden nonlinearity.
+    pub activation: Activation,
+    /// Layer norm before each hidden nonlinearity (the reason8 / Plappert stabiliser).
+    pub layer_norm: bool,
+    /// Output head.
+    pub head: Head,
+    /// Final-layer weights drawn from U(-final_init, final_init) (DDPG: 3e-3).
+    pub final_init: f32,
+}
+
+struct Linear {
+    w: Var, // [in, out]: x.matmul(w) needs no transpose
+    b: Var, // [1, out]
+}
+
+struct LayerNorm {
+    gamma: Var, // [1, d]
+    beta: Var,  // [1, d]
+}
+
+/// A multi-layer perceptron with named, ordered parameters.
+pub struct Mlp {
+    cfg: MlpConfig,
+    layers: Vec<Linear>,
+    norms: Vec<LayerNorm>,
+    head_scale: Option<(Tensor, Tensor)>,
+    in_dim: usize,
+    out_dim: usize,
+}
+
+fn var_from(data: Vec<f32>, shape: &[usize]) -> Result<Var> {
+    Ok(Var::from_tensor(&Tensor::from_vec(data, shape, &Device::Cpu)?)?)
+}
+
+fn uniform(rng: &mut Rng, n: usize, bound: f32) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-bound..=bound)).collect()
+}
+
+impl Mlp {
+    /// A fresh network: PyTorch's default init (U(+-1/sqrt(fan_in))) for hidden layers,
+    /// U(+-final_init) for the output layer, layer-norm gains 1 and biases 0.
+    pub fn new(in_dim: usize, out_dim: usize, cfg: &MlpConfig, rng: &mut Rng) -> Result<Self> {
+        if let Head::Tanh { low, high } = &cfg.head
+            && (low.len() != out_dim || high.len() != out_dim)
+        {
+            bail!("tanh head bounds have {} / {} entries, network outputs {out_dim}", low.len(), high.len());
+        }
+        let mut dims = vec![in_dim];
+        dims.extend(&cfg.hidden);
+        dims.push(out_dim);
+        let mut layers = Vec::new();
+        let mut norms = Vec::new();
+        for (i, win) in dims.windows(2).enumerate() {
+            let (fi, fo) = (win[0], win[1]);
+            let last = i == dims.len() - 2;
+            let bound = if last { cfg.final_init } else { 1.0 / (fi as f32).sqrt() };
+            let w = var_from(uniform(rng, fi * fo, bound), &[fi, fo])?;
+            let b = var_from(uniform(rng, fo, if last { cfg.final_init } else { bound }), &[1, fo])?;
+            layers.push(Linear { w, b });
+            if !last && cfg.layer_norm {
+                norms.push(LayerNorm { gamma: var_from(vec![1.0; fo], &[1, fo])?, beta: var_from(vec![0.0; fo], &[1, fo])? });
+            }
+        }
+        let head_scale = match &cfg.head {
+            Head::Tanh { low, high } => {
+                let mid: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (l + h)).collect();
+                let half: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect();
+                Some((Tensor::from_vec(mid, (1, out_dim), &Device::Cpu)?, Tensor::from_vec(half, (1, out_dim), &Device::Cpu)?))
+            }
+            _ => None,
+        };
+        Ok(Self { cfg: cfg.clone(), layers, norms, head_scale, in_dim, out_dim })
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.in_dim
+    }
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.out_dim
+    }
+    /// The configuration it was built with.
+    pub fn config(&self) -> &MlpConfig {
+        &self.cfg
+    }
+
+    /// Forward pass on a `[batch, in]` tensor.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_impl(x, false, 0)
+    }
+
+    /// Forward with parameters detached from the graph: gradients flow to the input only.
+    /// The actor loss uses this on the critic, which saves the critic's weight gradients.
+    pub fn forward_detached(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_impl(x, true, 0)
+    }
+
+    /// The hidden pre-activation of the first layer excluded: `x` is already `x W_0`
+    /// (used by the split-first-layer Q over a pattern library, see `dqn::LibraryQ`).
+    pub fn forward_from_first_preactivation(&self, h0: &Tensor) -> Result<Tensor> {
+        self.forward_impl(h0, false, 1)
+    }
+
+    fn forward_impl(&self, x: &Tensor, detach: bool, start: usize) -> Result<Tensor> {
+        let t = |v: &Var| if detach { v.as_tensor().detach() } else { v.as_tensor().clone() };
+        let n = self.layers.len();
+        let mut h = x.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            if i >= start {
+                h = h.matmul(&t(&l.w))?.broadcast_add(&t(&l.b))?;
+            } else {
+                h = h.broadcast_add(&t(&l.b))?;
+            }
+            if i + 1 < n {
+                if self.cfg.layer_norm {
+                    let ln = &self.norms[i];
+                    h = layer_norm(&h, &t(&ln.gamma), &t(&ln.beta))?;
+                }
+                h = activate(&h, self.cfg.activation)?;
+            }
+        }
+        Ok(match &self.cfg.head {
+            Head::Linear => h,
+            Head::Sigmoid => candle_nn::ops::sigmoid(&h)?,
+            Head::Tanh { .. } => {
+                let (mid, half) = self.head_scale.as_ref().expect("tanh head has its scale");
+                h.tanh()?.broadcast_mul(half)?.broadcast_add(mid)?
+            }
+        })
+    }
+
+    /// First-layer weight `[in, hidden0]` and bias `[1, hidden0]`.
+    pub fn first_layer(&self) -> (&Tensor, &Tensor) {
+        (self.layers[0].w.as_tensor(), self.layers[0].b.as_tensor())
+    }
+
+    /// Convenience: forward one input row, return the output row.
+    pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>> {
+        let t = Tensor::from_slice(x, (1, x.len()), &Device::Cpu)?;
+        Ok(self.forward(&t)?.flatten_all()?.to_vec1()?)
+    }
+
+    /// Parameters in a fixed order with stable names (`l0.w`, `l0.b`, `ln0.gamma`, ...).
+    pub fn named_vars(&self) -> Vec<(String, &Var)> {
+        let mut out = Vec::new();
+        for (i, l) in self.layers.iter().enumerate() {
+            out.push((format!("l{i}.w"), &l.w));
+            out.push((format!("l{i}.b"), &l.b));
+        }
+        for (i, n) in self.norms.iter().enumerate() {
+            out.push((format!("ln{i}.gamma"), &n.gamma));
+            out.push((format!("ln{i}.beta"), &n.beta));
+        }
+        out
+    }
+
+    /// Parameters in order.
+    pub fn vars(&self) -> Vec<&Var> {
+        self.named_vars().into_iter().map(|(_, v)| v).collect()
+    }
+
+    /// Names of the weights that parameter noise perturbs (all but layer-norm parameters).
+    pub fn is_perturbable(name: &str) -> bool {
+        name.starts_with('l') && !name.starts_with("ln")
+    }
+
+    /// Copy every parameter from `other` (same architecture).
+    pub fn copy_from(&self, other: &Mlp) -> Result<()> {
+        for ((_, a), (_, b)) in self.named_vars().into_iter().zip(other.named_vars()) {
+            a.set(b.as_tensor())?;
+        }
+        Ok(())
+    }
+
+    /// Polyak averaging: `self = (1 - tau) self + tau other`, in place on the f32 buffers.
+    pub fn soft_update_from(&self, other: &Mlp, tau: f32) -> Result<()> {
+        for ((_, a), (_, b)) in self.named_vars().into_iter().zip(other.named_vars()) {
+            let mut av = flat(a.as_tensor())?;
+            let bv = flat(b.as_tensor())?;
+            for (x, y) in av.iter_mut().zip(&bv) {
+                *x += tau * (y - *x);
+            }
+            a.set(&Tensor::from_vec(av, a.shape(), &Device::Cpu)?)?;
+        }
+        Ok(())
+    }
+
+    /// Tensors for a checkpoint, each name prefixed.
+    pub fn tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        self.named_vars().into_iter().map(|(n, v)| (format!("{prefix}.{n}"), v.as_tensor().clone())).collect()
+    }
+
+    /// Load parameters from a checkpoint map; a missing name or a shape mismatch is an error
+    /// naming the tensor and both shapes.
+    pub fn load(&self, prefix: &str, map: &HashMap<String, Tensor>, source: &str) -> Result<()> {
+        for (n, v) in self.named_vars() {
+            let key = format!("{prefix}.{n}");
+            let t = map.get(&key).with_context(|| format!("{source}: tensor {key:?} is missing"))?;
+            if t.dims() != v.dims() {
+                bail!("{source}: tensor {key:?} has shape {:?}, the network expects {:?}", t.dims(), v.dims());
+            }
+            v.set(&t.to_dtype(DType::F32)?)?;
+        }
+        Ok(())
+    }
+}
+
+/// A tensor's values as a flat `Vec<f32>`.
+pub fn flat(t: &Tensor) -> Result<Vec<f32>> {
+    Ok(t.flatten_all()?.to_vec1::<f32>()?)
+}
+
+fn layer_norm(x: &Tensor, gamma: &Tensor, beta: &Tensor) -> Result<Tensor> {
+    let mean = x.mean_keepdim(1)?;
+    let xc = x.broadcast_sub(&mean)?;
+    let var = xc.sqr()?.mean_keepdim(1)?;
+    let xn = xc.broadcast_div(&(var + 1e-5)?.sqrt()?)?;
+    Ok(xn.broadcast_mul(gamma)?.broadcast_add(beta)?)
+}
+
+fn activate(x: &Tensor, a: Activation) -> Result<Tensor> {
+    Ok(match a {
+        Activation::Relu => x.relu()?,
+        Activation::Tanh => x.tanh()?,
+        Activation::Elu => elu(x)?,
+        Activation::Selu => (elu_alpha(x, 1.673_263_2)? * 1.050_701)?,
+    })
+}
+
+// elu(x) = x for x > 0, alpha (e^x - 1) otherwise, written with differentiable primitives.
+fn elu_alpha(x: &Tensor, alpha: f64) -> Result<Tensor> {
+    let pos = x.relu()?;
+    let neg = ((x.minimum(0.0)?.exp()? - 1.0)? * alpha)?;
+    Ok((pos + neg)?)
+}
+
+fn elu(x: &Tensor) -> Result<Tensor> {
+    elu_alpha(x, 1.0)
+}

@@ -1,0 +1,56 @@
+//! Small shared helpers: atomic writes, seeded RNG, CSV helpers.
+
+use anyhow::{Context, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::Path;
+
+/// The project's RNG: seedable, serialisable (checkpoints store its state), fast.
+pub type Rng = ChaCha8Rng;
+
+/// A seeded RNG; `stream` separates independent uses of one seed (init, noise, env, ...).
+pub fn rng(seed: u64, stream: u64) -> Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// Write `bytes` to `path` atomically: a temp file in the same folder, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let name = path.file_name().context("path has no file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} -> {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+/// Read a whole file, naming it on error.
+pub fn read_to_string(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// Read a CSV of numbers (with or without a header row) into rows.
+pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
+    let text = read_to_string(path)?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let parsed: std::result::Result<Vec<f32>, _> = line.split(',').map(|s| s.trim().parse::<f32>()).collect();
+        match parsed {
+            Ok(r) => rows.push(r),
+            Err(_) if i == 0 => continue, // header
+            Err(e) => anyhow::bail!("{}: line {}: not a number row ({e}): {line:?}", path.display(), i + 1),
+        }
+    }
+    Ok(rows)
+}
