@@ -1,1 +1,166 @@
-//! ddpg
+//! DDPG (Lillicrap et al. 2015) with the 2017 seed teams' stabilisers, each a config switch.
+//!
+//! The algorithm reads top to bottom in [`train`]; every hyper-parameter is one documented field
+//! of [`DdpgConfig`] or [`TrainConfig`].
+
+pub mod agent;
+pub mod noise;
+pub mod replay;
+pub mod train;
+
+pub use agent::Agent;
+pub use noise::{NoiseConfig, NoiseKind};
+pub use replay::ReplayBuffer;
+pub use train::{EvalStats, evaluate, train, train_many};
+
+use crate::env::RunnerConfig;
+use crate::nn::Activation;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Which output head the actor uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActorHead {
+    /// Sigmoid for [0, 1] action boxes (muscles), tanh scaled to the bounds otherwise.
+    Auto,
+    /// Logistic sigmoid scaled to the bounds.
+    Sigmoid,
+    /// tanh scaled to the bounds.
+    Tanh,
+}
+
+/// DDPG hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DdpgConfig {
+    /// Actor hidden widths.
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden widths (the action joins the critic's input).
+    pub critic_hidden: Vec<usize>,
+    /// Hidden nonlinearity of both networks.
+    pub activation: Activation,
+    /// Layer norm before each hidden nonlinearity.
+    pub layer_norm: bool,
+    /// Actor output head.
+    pub actor_head: ActorHead,
+    /// Actor learning rate (Adam).
+    pub actor_lr: f64,
+    /// Critic learning rate (Adam).
+    pub critic_lr: f64,
+    /// Critic L2 weight decay.
+    pub critic_weight_decay: f64,
+    /// Discount per agent step.
+    pub gamma: f64,
+    /// Soft target update rate.
+    pub tau: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Replay capacity (transitions).
+    pub buffer_size: usize,
+    /// Uniform-random actions before learning starts (agent steps).
+    pub learning_starts: u64,
+    /// Gradient updates per agent step.
+    pub updates_per_step: usize,
+    /// Actor and target updates every this many critic updates (TD3-style delay; 1 = DDPG).
+    pub policy_delay: usize,
+    /// Exploration.
+    pub noise: NoiseConfig,
+    /// Repeat each action this many env steps (frame skip).
+    pub action_repeat: usize,
+    /// Multiply rewards by this before storing them.
+    pub reward_scale: f64,
+    /// Also train each batch on its left/right mirror image (envs with mirror maps).
+    pub reflection: bool,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        Self {
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            activation: Activation::Relu,
+            layer_norm: false,
+            actor_head: ActorHead::Auto,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            critic_weight_decay: 0.0,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 64,
+            buffer_size: 1_000_000,
+            learning_starts: 1000,
+            updates_per_step: 1,
+            policy_delay: 1,
+            noise: NoiseConfig::default(),
+            action_repeat: 1,
+            reward_scale: 1.0,
+            reflection: false,
+        }
+    }
+}
+
+/// One training run (one agent, one seed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Env name (`pendulum`, `cartpole`, `runner`).
+    pub env: String,
+    /// Runner settings (used when `env = "runner"`).
+    pub runner: RunnerConfig,
+    /// Seed of this agent: network init, noise, sampling and env episodes.
+    pub seed: u64,
+    /// Agent steps to train.
+    pub total_steps: u64,
+    /// Checkpoint at the first episode end after every this many agent steps.
+    pub checkpoint_every: u64,
+    /// DDPG settings.
+    pub ddpg: DdpgConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            env: "pendulum".into(),
+            runner: RunnerConfig::default(),
+            seed: 0,
+            total_steps: 20_000,
+            checkpoint_every: 5_000,
+            ddpg: DdpgConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Read a TOML config, naming the file on error.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::util::read_to_string(path)?;
+        toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))
+    }
+
+    /// Apply `key.path=value` overrides (TOML values; bare words are strings).
+    pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
+        let mut v = toml::Value::try_from(self)?;
+        for s in sets {
+            let (key, val) = s.split_once('=').with_context(|| format!("override {s:?} is not key=value"))?;
+            let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("x = {val}"))
+                .map(|mut t| t.remove("x").expect("x"))
+                .unwrap_or_else(|_| toml::Value::String(val.to_string()));
+            let mut cur = &mut v;
+            let parts: Vec<&str> = key.split('.').collect();
+            for (i, p) in parts.iter().enumerate() {
+                let table = cur.as_table_mut().with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
+                if i + 1 == parts.len() {
+                    if !table.contains_key(*p) {
+                        anyhow::bail!("override {key:?}: unknown setting {p:?}");
+                    }
+                    table.insert(p.to_string(), parsed.clone());
+                    break;
+                }
+                cur = table.get_mut(*p).with_context(|| format!("override {key:?}: unknown section {p:?}"))?;
+            }
+        }
+        v.try_into().with_context(|| "overrides give an invalid config")
+    }
+}

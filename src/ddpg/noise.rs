@@ -1,0 +1,126 @@
+//! Exploration noise: Ornstein-Uhlenbeck, Gaussian, and adaptive parameter noise
+//! (Plappert et al. 2017), chosen per episode.
+
+use crate::util::Rng;
+use rand::Rng as _;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// Action-space noise process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseKind {
+    /// No action noise.
+    None,
+    /// Independent Gaussian per step.
+    Gaussian,
+    /// Ornstein-Uhlenbeck (temporally correlated).
+    Ou,
+}
+
+/// Exploration settings. Action noise is scaled by half the action range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// Action noise process.
+    pub kind: NoiseKind,
+    /// Initial noise scale.
+    pub sigma: f64,
+    /// Floor the scale anneals to.
+    pub sigma_final: f64,
+    /// Agent steps over which sigma anneals linearly to its floor (0 = constant).
+    pub anneal_steps: u64,
+    /// OU mean reversion.
+    pub theta: f64,
+    /// OU time step.
+    pub dt: f64,
+    /// Probability that an episode explores with parameter noise instead of action noise.
+    pub param_noise_prob: f64,
+    /// Initial parameter-noise standard deviation.
+    pub param_noise_std: f64,
+    /// Target action-space distance the parameter noise adapts to.
+    pub param_noise_target: f64,
+    /// Adapt the parameter-noise scale every this many agent steps.
+    pub param_noise_adapt_every: u64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self {
+            kind: NoiseKind::Gaussian,
+            sigma: 0.1,
+            sigma_final: 0.1,
+            anneal_steps: 0,
+            theta: 0.15,
+            dt: 1e-2,
+            param_noise_prob: 0.0,
+            param_noise_std: 0.1,
+            param_noise_target: 0.2,
+            param_noise_adapt_every: 50,
+        }
+    }
+}
+
+impl NoiseConfig {
+    /// The annealed scale at agent step `t`.
+    pub fn sigma_at(&self, t: u64) -> f64 {
+        if self.anneal_steps == 0 {
+            return self.sigma;
+        }
+        let f = (t as f64 / self.anneal_steps as f64).min(1.0);
+        self.sigma + (self.sigma_final - self.sigma) * f
+    }
+}
+
+/// State of the action-noise process (the OU value).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionNoise {
+    x: Vec<f64>,
+}
+
+impl ActionNoise {
+    /// Zero state for `n` action entries.
+    pub fn new(n: usize) -> Self {
+        Self { x: vec![0.0; n] }
+    }
+    /// Back to the mean (episode start).
+    pub fn reset(&mut self) {
+        self.x.iter_mut().for_each(|v| *v = 0.0);
+    }
+    /// One noise sample (unit-free: the caller scales by the action range).
+    pub fn sample(&mut self, cfg: &NoiseConfig, sigma: f64, rng: &mut Rng) -> Vec<f64> {
+        match cfg.kind {
+            NoiseKind::None => vec![0.0; self.x.len()],
+            NoiseKind::Gaussian => (0..self.x.len()).map(|_| sigma * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)).collect(),
+            NoiseKind::Ou => {
+                for v in &mut self.x {
+                    let n: f64 = StandardNormal.sample(rng);
+                    *v += cfg.theta * (0.0 - *v) * cfg.dt + sigma * cfg.dt.sqrt() * n;
+                }
+                self.x.clone()
+            }
+        }
+    }
+}
+
+/// Adaptive parameter-noise scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamNoise {
+    /// Current standard deviation of the weight perturbation.
+    pub std: f64,
+}
+
+impl ParamNoise {
+    /// Grow the scale when the perturbed policy stays closer than the target, shrink otherwise.
+    pub fn adapt(&mut self, distance: f64, target: f64) {
+        if distance > target {
+            self.std /= 1.01;
+        } else {
+            self.std *= 1.01;
+        }
+    }
+    /// Whether this episode explores in parameter space.
+    pub fn choose(cfg: &NoiseConfig, rng: &mut Rng) -> bool {
+        cfg.param_noise_prob > 0.0 && rng.random::<f64>() < cfg.param_noise_prob
+    }
+}

@@ -1,0 +1,327 @@
+//! The DDPG training loop, CleanRL-style: one function, top to bottom.
+
+use super::agent::{Agent, Losses};
+use super::noise::{ActionNoise, ParamNoise};
+use super::replay::ReplayBuffer;
+use super::TrainConfig;
+use crate::env::wrappers::ActionRepeat;
+use crate::env::{ActionSpace, Env, make};
+use crate::util::{Rng, read_to_string, rng, write_atomic};
+use anyhow::{Context, Result, bail};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Column names of `train.csv` (stable: scripts and `plot curves` read them).
+pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,actor_loss";
+
+/// Everything besides weights and replay that a bit-for-bit resume needs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrainState {
+    step: u64,
+    episode: u64,
+    rng: Rng,
+    param_noise: ParamNoise,
+    csv_rows: u64,
+}
+
+/// Summary of a finished training run.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    /// Agent steps done.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Mean return of the last 10 training episodes.
+    pub recent_return: f64,
+    /// Agent steps per second over this invocation.
+    pub sps: f64,
+}
+
+/// Seed of the env for a given training episode (so a resumed run meets the same episodes).
+fn episode_seed(seed: u64, episode: u64) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(episode)
+}
+
+fn build_env(cfg: &TrainConfig) -> Result<ActionRepeat> {
+    Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.ddpg.action_repeat))
+}
+
+fn ckpt_dir(dir: &Path) -> PathBuf {
+    dir.join("checkpoint")
+}
+
+/// Build an agent shaped for a config (weights are random until loaded).
+pub fn agent_for(cfg: &TrainConfig) -> Result<(Agent, ActionRepeat)> {
+    let env = build_env(cfg)?;
+    let mut init = rng(cfg.seed, 0);
+    let agent = Agent::new(env.observation_size(), &env.action_space(), &cfg.ddpg, &mut init)?;
+    Ok((agent, env))
+}
+
+/// Load a trained agent from its run folder (`config.toml` + `checkpoint/model.safetensors`).
+pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
+    let cfg = TrainConfig::load(&dir.join("config.toml"))?;
+    let (mut agent, _) = agent_for(&cfg)?;
+    agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
+    Ok((agent, cfg))
+}
+
+/// Train one agent into `dir`. With `resume`, continue bit-for-bit from its last checkpoint.
+pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
+    let d = &cfg.ddpg;
+    let mut env = build_env(cfg)?;
+    let ActionSpace::Box { low, high } = env.action_space() else { bail!("{}: DDPG needs a continuous action space", cfg.env) };
+    let mirror = if d.reflection { env.mirror() } else { None };
+    if d.reflection && mirror.is_none() {
+        bail!("reflection = true, but env {} has no mirror maps", cfg.env);
+    }
+    let (obs_dim, act_dim) = (env.observation_size(), low.len());
+    let mut init = rng(cfg.seed, 0);
+    let mut agent = Agent::new(obs_dim, &env.action_space(), d, &mut init)?;
+    let mut replay = ReplayBuffer::new(obs_dim, act_dim, d.buffer_size);
+    let mut st = TrainState { step: 0, episode: 0, rng: rng(cfg.seed, 3), param_noise: ParamNoise { std: d.noise.param_noise_std }, csv_rows: 0 };
+    let csv_path = dir.join("train.csv");
+    let ck = ckpt_dir(dir);
+
+    if resume && ck.join("state.json").exists() {
+        let saved = TrainConfig::load(&dir.join("config.toml"))?;
+        if saved != *cfg {
+            bail!("{}: config differs from the run being resumed (use the saved config, or a new --out)", dir.join("config.toml").display());
+        }
+        agent.load(&ck.join("model.safetensors"), true)?;
+        replay = ReplayBuffer::load(&ck.join("replay.safetensors"), obs_dim, act_dim)?;
+        let text = read_to_string(&ck.join("state.json"))?;
+        st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
+        // Drop log rows written after the checkpoint: they will be written again.
+        let log = read_to_string(&csv_path)?;
+        let kept: Vec<&str> = log.lines().take(1 + st.csv_rows as usize).collect();
+        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
+    } else {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
+        write_atomic(&csv_path, format!("{CSV_HEADER}\n").as_bytes())?;
+    }
+    let mut csv = std::fs::OpenOptions::new().append(true).open(&csv_path).with_context(|| format!("opening {}", csv_path.display()))?;
+
+    let half: Vec<f64> = low.iter().zip(&high).map(|(l, h)| 0.5 * f64::from(h - l)).collect();
+    let mut noise = ActionNoise::new(act_dim);
+    let bar = progress_bar(cfg.total_steps, st.step, progress);
+    let t0 = Instant::now();
+    let step0 = st.step;
+    let mut last_ckpt = st.step;
+    let mut recent: Vec<f64> = Vec::new();
+    let mut losses = Losses { qf_loss: f32::NAN, actor_loss: f32::NAN };
+
+    while st.step < cfg.total_steps {
+        let mut obs = env.reset(Some(episode_seed(cfg.seed, st.episode)));
+        noise.reset();
+        let perturbed = if ParamNoise::choose(&d.noise, &mut st.rng) { Some(agent.perturbed_actor(st.param_noise.std, &mut st.rng)?) } else { None };
+        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
+        let s = loop {
+            // 1. act: uniform before learning starts, then the policy plus exploration.
+            let action: Vec<f32> = if st.step < d.learning_starts {
+                low.iter().zip(&high).map(|(l, h)| st.rng.random_range(*l..=*h)).collect()
+            } else if let Some(p) = &perturbed {
+                p.forward_row(&obs)?
+            } else {
+                let a = agent.act(&obs)?;
+                let sigma = d.noise.sigma_at(st.step);
+                let n = noise.sample(&d.noise, sigma, &mut st.rng);
+                a.iter().zip(&n).zip(&half).map(|((a, n), h)| (f64::from(*a) + n * h) as f32).collect()
+            };
+            let action: Vec<f32> = action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
+            // 2. step and store; only true terminations stop the bootstrap.
+            let s = env.step(&action)?;
+            replay.push(&obs, &action, (s.reward * d.reward_scale) as f32, &s.observation, s.terminated);
+            obs = s.observation.clone();
+            ep_ret += s.reward;
+            ep_len += 1;
+            st.step += 1;
+            // 3. learn.
+            if st.step > d.learning_starts && replay.len() >= d.batch_size {
+                for _ in 0..d.updates_per_step {
+                    let batch = replay.sample(d.batch_size, &mut st.rng);
+                    losses = agent.update(&batch, mirror.as_ref())?;
+                }
+            }
+            // 4. adapt the parameter-noise scale to a target distance in action space.
+            if let Some(p) = &perturbed
+                && st.step % d.noise.param_noise_adapt_every.max(1) == 0
+                && replay.len() >= d.batch_size
+            {
+                let b = replay.sample(d.batch_size, &mut st.rng);
+                let x = candle_core::Tensor::from_slice(&b.obs, (b.n, obs_dim), &candle_core::Device::Cpu)?;
+                let diff = (agent.actor.forward(&x)? - p.forward(&x)?)?.sqr()?.mean_all()?.to_scalar::<f32>()?;
+                let scale = half.iter().sum::<f64>() / half.len() as f64;
+                st.param_noise.adapt(f64::from(diff).sqrt() / scale, d.noise.param_noise_target);
+            }
+            if s.terminated || s.truncated || st.step >= cfg.total_steps {
+                break s;
+            }
+        };
+        st.episode += 1;
+        let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        writeln!(
+            csv,
+            "{},{},{:.6},{},{},{},{},{:.1},{},{}",
+            st.step,
+            st.episode,
+            ep_ret,
+            ep_len,
+            u8::from(s.terminated),
+            u8::from(s.truncated || !s.terminated),
+            s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
+            sps,
+            losses.qf_loss,
+            losses.actor_loss
+        )?;
+        st.csv_rows += 1;
+        recent.push(ep_ret);
+        if recent.len() > 10 {
+            recent.remove(0);
+        }
+        let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
+        bar.set_position(st.step);
+        bar.set_message(format!("return {mean_recent:.1} qf_loss {:.3}", losses.qf_loss));
+        if !progress_visible(progress) && progress && st.episode % 20 == 0 {
+            eprintln!("[{}] step {} episode {} charts/episodic_return {:.2} SPS {:.0}", dir.display(), st.step, st.episode, mean_recent, sps);
+        }
+        if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
+            csv.flush()?;
+            checkpoint(&ck, &agent, &replay, &st)?;
+            last_ckpt = st.step;
+        }
+    }
+    bar.finish_and_clear();
+    let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+    let recent_return = if recent.is_empty() { f64::NAN } else { recent.iter().sum::<f64>() / recent.len() as f64 };
+    Ok(TrainSummary { steps: st.step, episodes: st.episode, recent_return, sps })
+}
+
+fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
+    std::fs::create_dir_all(ck)?;
+    agent.save(&ck.join("model.safetensors"))?;
+    replay.save(&ck.join("replay.safetensors"))?;
+    // state.json last: a checkpoint counts only once all its parts are on disk.
+    write_atomic(&ck.join("state.json"), serde_json::to_string(st)?.as_bytes())
+}
+
+fn progress_visible(progress: bool) -> bool {
+    progress && std::io::stderr().is_terminal()
+}
+
+fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::ProgressBar {
+    if !progress_visible(progress) {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps {per_sec} {msg}").expect("template"));
+    bar.set_position(pos);
+    bar
+}
+
+/// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
+pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut results = Vec::new();
+    for chunk in seeds.chunks(cores.max(1)) {
+        let outs: Vec<Result<(u64, TrainSummary)>> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunk
+                .iter()
+                .map(|&seed| {
+                    let c = TrainConfig { seed, ..cfg.clone() };
+                    let dir = out.join(format!("seed_{seed}"));
+                    s.spawn(move || train(&c, &dir, resume, progress).map(|r| (seed, r)))
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked")))).collect()
+        });
+        for r in outs {
+            results.push(r?);
+        }
+    }
+    Ok(results)
+}
+
+/// Evaluation of a deterministic policy on fresh seeds.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EvalStats {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Mean return.
+    pub mean_return: f64,
+    /// Standard deviation of the return.
+    pub std_return: f64,
+    /// Best return.
+    pub max_return: f64,
+    /// Mean distance (locomotion envs).
+    pub mean_distance: Option<f64>,
+    /// Best distance.
+    pub max_distance: Option<f64>,
+    /// Episodes ended by a fall before the time limit.
+    pub falls: usize,
+    /// Env steps per second during evaluation.
+    pub steps_per_s: f64,
+}
+
+/// Fresh evaluation seeds, disjoint from training episode seeds.
+pub const EVAL_SEED_BASE: u64 = 1 << 40;
+
+/// Run `episodes` deterministic episodes of `policy` on `env`.
+pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, mut policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {
+    if episodes == 0 {
+        bail!("evaluation needs at least one episode");
+    }
+    let (mut rets, mut dists, mut falls, mut steps) = (Vec::new(), Vec::new(), 0, 0u64);
+    let t0 = Instant::now();
+    for e in 0..episodes {
+        let mut obs = env.reset(Some(EVAL_SEED_BASE + e as u64));
+        let mut ret = 0.0;
+        loop {
+            let a = policy(&obs)?;
+            let s = env.step(&a)?;
+            ret += s.reward;
+            steps += 1;
+            obs = s.observation;
+            if s.terminated || s.truncated {
+                falls += usize::from(s.info.fell);
+                if let Some(d) = s.info.distance {
+                    dists.push(d);
+                }
+                break;
+            }
+        }
+        rets.push(ret);
+    }
+    let n = rets.len() as f64;
+    let mean = rets.iter().sum::<f64>() / n;
+    let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let (md, xd) = if dists.is_empty() { (None, None) } else { (Some(dists.iter().sum::<f64>() / dists.len() as f64), Some(dists.iter().cloned().fold(f64::MIN, f64::max))) };
+    Ok(EvalStats { episodes, mean_return: mean, std_return: std, max_return: rets.iter().cloned().fold(f64::MIN, f64::max), mean_distance: md, max_distance: xd, falls, steps_per_s: steps as f64 / t0.elapsed().as_secs_f64().max(1e-9) })
+}
+
+/// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
+pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    let (agent, cfg) = load_agent(dir)?;
+    let mut env = build_env(&cfg)?;
+    evaluate_policy(&mut env, episodes, |o| agent.act(o))
+}
+
+/// Agent folders under a run: the folder itself if it holds `config.toml`, else its children.
+pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
+    if run.join("config.toml").exists() {
+        return Ok(vec![run.to_path_buf()]);
+    }
+    if !run.is_dir() {
+        bail!("{}: no such run folder", run.display());
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(run)?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("config.toml").exists()).collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{}: holds no agent (no config.toml in it or its subfolders)", run.display());
+    }
+    Ok(v)
+}
