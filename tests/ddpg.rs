@@ -1,0 +1,78 @@
+//! DDPG: real learning at small scale, bit-for-bit determinism and resume, clear errors.
+use musclepat::ddpg::{self, TrainConfig};
+use musclepat::env::RunnerConfig;
+
+fn small(seed: u64, steps: u64) -> TrainConfig {
+    let mut c = TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/pendulum.toml")).unwrap();
+    c.seed = seed;
+    c.total_steps = steps;
+    c.checkpoint_every = 1000;
+    c
+}
+
+fn file(p: &std::path::Path) -> Vec<u8> {
+    std::fs::read(p).unwrap()
+}
+
+#[test]
+fn learns_pendulum_at_small_scale() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small(1, 8000);
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let s = ddpg::evaluate(dir.path(), 5).unwrap();
+    // A random policy scores about -1200; a swing-up policy better than -400.
+    assert!(s.mean_return > -400.0, "eval mean return {} after 8k steps", s.mean_return);
+    let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+    assert!(log.starts_with(ddpg::train::CSV_HEADER));
+    assert_eq!(log.lines().count(), 1 + 40);
+}
+
+#[test]
+fn same_seed_same_weights_and_resume_is_bit_for_bit() {
+    musclepat::init_threads();
+    let cfg = small(3, 2400);
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    ddpg::train(&cfg, a.path(), false, false).unwrap();
+    // b: stop at 1200 steps (a checkpoint), then resume to 2400 with the full config.
+    let half = TrainConfig { total_steps: 1200, ..cfg.clone() };
+    ddpg::train(&half, b.path(), false, false).unwrap();
+    std::fs::write(b.path().join("config.toml"), toml::to_string_pretty(&cfg).unwrap()).unwrap();
+    ddpg::train(&cfg, b.path(), true, false).unwrap();
+    let m = |d: &std::path::Path| d.join("checkpoint/model.safetensors");
+    assert_eq!(file(&m(a.path())), file(&m(b.path())), "resumed weights differ from an uninterrupted run");
+    let r = |d: &std::path::Path| d.join("checkpoint/replay.safetensors");
+    assert_eq!(file(&r(a.path())), file(&r(b.path())));
+    let rows = |d: &std::path::Path| std::fs::read_to_string(d.join("train.csv")).unwrap().lines().map(|l| l.split(',').take(7).collect::<Vec<_>>().join(",")).collect::<Vec<_>>();
+    assert_eq!(rows(a.path()), rows(b.path()));
+}
+
+#[test]
+fn checkpoint_shape_mismatch_names_the_tensor() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small(0, 300);
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let mut other = cfg.clone();
+    other.ddpg.actor_hidden = vec![32, 32];
+    let (mut agent, _) = ddpg::train::agent_for(&other).unwrap();
+    let err = agent.load(&dir.path().join("checkpoint/model.safetensors"), true).unwrap_err().to_string();
+    assert!(err.contains("actor.l0.w") && err.contains("shape"), "{err}");
+    let err = ddpg::evaluate(&dir.path().join("missing"), 1).unwrap_err().to_string();
+    assert!(err.contains("config.toml"), "{err}");
+}
+
+#[test]
+fn malformed_config_and_overrides_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.toml");
+    std::fs::write(&p, "env = \"pendulum\"\n[ddpg]\nactor_lr = \"fast\"\n").unwrap();
+    let err = format!("{:#}", TrainConfig::load(&p).unwrap_err());
+    assert!(err.contains("bad.toml") && err.contains("actor_lr"), "{err}");
+    let c = TrainConfig::default();
+    assert!(c.with_overrides(&["ddpg.nope=1".into()]).is_err());
+    let c2 = c.with_overrides(&["ddpg.actor_lr=3e-4".into(), "runner.difficulty=2".into()]).unwrap();
+    assert_eq!(c2.ddpg.actor_lr, 3e-4);
+    assert_eq!(c2.runner, RunnerConfig { difficulty: 2, ..Default::default() });
+}
