@@ -12,7 +12,11 @@ use std::path::PathBuf;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc; // keeps freed pages: no page-fault storms on large forwards
 
 #[derive(Parser)]
-#[command(name = "musclepat", version, about = "Discrete-action deep RL on emergent muscle-activation patterns")]
+#[command(
+    name = "musclepat",
+    version,
+    about = "Discrete-action deep RL on emergent muscle-activation patterns"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -105,7 +109,9 @@ enum EnvCmd {
 }
 
 fn preset_path(name: &str) -> Result<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets").join(format!("{name}.toml"));
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("presets")
+        .join(format!("{name}.toml"));
     if !p.exists() {
         bail!("unknown preset {name:?} (looked for {})", p.display());
     }
@@ -131,7 +137,10 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
     let cfg = cfg.with_overrides(&a.sets)?;
     let res = ddpg::train_many(&cfg, &a.seeds, &a.out, a.resume, true)?;
     for (seed, r) in res {
-        println!("seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s", r.steps, r.episodes, r.recent_return, r.sps);
+        println!(
+            "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",
+            r.steps, r.episodes, r.recent_return, r.sps
+        );
     }
     Ok(())
 }
@@ -146,8 +155,21 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             v["name"] = serde_json::Value::String(d.display().to_string());
             println!("{v}");
         } else {
-            println!("{}: mean {:.2} std {:.2} max {:.2} over {} episodes{}", d.display(), s.mean_return, s.std_return, s.max_return, s.episodes,
-                s.mean_distance.map(|m| format!(", distance mean {m:.2} m max {:.2} m, falls {}", s.max_distance.unwrap_or(0.0), s.falls)).unwrap_or_default());
+            println!(
+                "{}: mean {:.2} std {:.2} max {:.2} over {} episodes{}",
+                d.display(),
+                s.mean_return,
+                s.std_return,
+                s.max_return,
+                s.episodes,
+                s.mean_distance
+                    .map(|m| format!(
+                        ", distance mean {m:.2} m max {:.2} m, falls {}",
+                        s.max_distance.unwrap_or(0.0),
+                        s.falls
+                    ))
+                    .unwrap_or_default()
+            );
         }
         all.push(s);
     }
@@ -157,9 +179,15 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         let max = all.iter().map(|s| s.max_return).fold(f64::MIN, f64::max);
         let std = (all.iter().map(|s| (s.mean_return - mean).powi(2)).sum::<f64>() / n).sqrt();
         if a.json {
-            println!("{}", serde_json::json!({"name": "aggregate", "agents": all.len(), "mean_return": mean, "std_return": std, "max_return": max, "episodes": all.iter().map(|s| s.episodes).sum::<usize>()}));
+            println!(
+                "{}",
+                serde_json::json!({"name": "aggregate", "agents": all.len(), "mean_return": mean, "std_return": std, "max_return": max, "episodes": all.iter().map(|s| s.episodes).sum::<usize>()})
+            );
         } else {
-            println!("aggregate of {} agents: mean {mean:.2} (std across agents {std:.2}), max {max:.2}", all.len());
+            println!(
+                "aggregate of {} agents: mean {mean:.2} (std across agents {std:.2}), max {max:.2}",
+                all.len()
+            );
         }
     }
     Ok(())
@@ -178,8 +206,21 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
                 println!("  act[{i}] {n}");
             }
         }
-        EnvCmd::Rollout { env: name, difficulty, seed, actions, steps, out } => {
-            let mut e = env::make(&name, &RunnerConfig { difficulty, ..Default::default() })?;
+        EnvCmd::Rollout {
+            env: name,
+            difficulty,
+            seed,
+            actions,
+            steps,
+            out,
+        } => {
+            let mut e = env::make(
+                &name,
+                &RunnerConfig {
+                    difficulty,
+                    ..Default::default()
+                },
+            )?;
             let space = e.action_space();
             let rows = match &actions {
                 Some(p) => read_number_rows(p)?,
@@ -198,9 +239,22 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             let fmt = |o: &[f32]| o.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
             text += &format!("0,{},,,\n", fmt(&obs));
             for (i, a) in rows.iter().enumerate() {
-                let s = e.step(a).with_context(|| format!("{}: row {}", actions.as_ref().map(|p| p.display().to_string()).unwrap_or("random policy".into()), i + 1))?;
+                let s = e.step(a).with_context(|| {
+                    format!(
+                        "{}: row {}",
+                        actions.as_ref().map(|p| p.display().to_string()).unwrap_or("random policy".into()),
+                        i + 1
+                    )
+                })?;
                 obs = s.observation;
-                text += &format!("{},{},{},{},{}\n", i + 1, fmt(&obs), s.reward, u8::from(s.terminated), u8::from(s.truncated));
+                text += &format!(
+                    "{},{},{},{},{}\n",
+                    i + 1,
+                    fmt(&obs),
+                    s.reward,
+                    u8::from(s.terminated),
+                    u8::from(s.truncated)
+                );
                 if s.terminated || s.truncated {
                     break;
                 }

@@ -36,15 +36,28 @@ fn same_seed_same_weights_and_resume_is_bit_for_bit() {
     let b = tempfile::tempdir().unwrap();
     ddpg::train(&cfg, a.path(), false, false).unwrap();
     // b: stop at 1200 steps (a checkpoint), then resume to 2400 with the full config.
-    let half = TrainConfig { total_steps: 1200, ..cfg.clone() };
+    let half = TrainConfig {
+        total_steps: 1200,
+        ..cfg.clone()
+    };
     ddpg::train(&half, b.path(), false, false).unwrap();
     std::fs::write(b.path().join("config.toml"), toml::to_string_pretty(&cfg).unwrap()).unwrap();
     ddpg::train(&cfg, b.path(), true, false).unwrap();
     let m = |d: &std::path::Path| d.join("checkpoint/model.safetensors");
-    assert_eq!(file(&m(a.path())), file(&m(b.path())), "resumed weights differ from an uninterrupted run");
+    assert_eq!(
+        file(&m(a.path())),
+        file(&m(b.path())),
+        "resumed weights differ from an uninterrupted run"
+    );
     let r = |d: &std::path::Path| d.join("checkpoint/replay.safetensors");
     assert_eq!(file(&r(a.path())), file(&r(b.path())));
-    let rows = |d: &std::path::Path| std::fs::read_to_string(d.join("train.csv")).unwrap().lines().map(|l| l.split(',').take(7).collect::<Vec<_>>().join(",")).collect::<Vec<_>>();
+    let rows = |d: &std::path::Path| {
+        std::fs::read_to_string(d.join("train.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(7).collect::<Vec<_>>().join(","))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(rows(a.path()), rows(b.path()));
 }
 
@@ -57,7 +70,10 @@ fn checkpoint_shape_mismatch_names_the_tensor() {
     let mut other = cfg.clone();
     other.ddpg.actor_hidden = vec![32, 32];
     let (mut agent, _) = ddpg::train::agent_for(&other).unwrap();
-    let err = agent.load(&dir.path().join("checkpoint/model.safetensors"), true).unwrap_err().to_string();
+    let err = agent
+        .load(&dir.path().join("checkpoint/model.safetensors"), true)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("actor.l0.w") && err.contains("shape"), "{err}");
     let err = ddpg::evaluate(&dir.path().join("missing"), 1).unwrap_err().to_string();
     assert!(err.contains("config.toml"), "{err}");
@@ -72,7 +88,15 @@ fn malformed_config_and_overrides_are_clear_errors() {
     assert!(err.contains("bad.toml") && err.contains("actor_lr"), "{err}");
     let c = TrainConfig::default();
     assert!(c.with_overrides(&["ddpg.nope=1".into()]).is_err());
-    let c2 = c.with_overrides(&["ddpg.actor_lr=3e-4".into(), "runner.difficulty=2".into()]).unwrap();
+    let c2 = c
+        .with_overrides(&["ddpg.actor_lr=3e-4".into(), "runner.difficulty=2".into()])
+        .unwrap();
     assert_eq!(c2.ddpg.actor_lr, 3e-4);
-    assert_eq!(c2.runner, RunnerConfig { difficulty: 2, ..Default::default() });
+    assert_eq!(
+        c2.runner,
+        RunnerConfig {
+            difficulty: 2,
+            ..Default::default()
+        }
+    );
 }

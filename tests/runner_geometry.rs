@@ -50,7 +50,11 @@ fn lengths_within_2mm_and_moment_arms_within_3mm_of_opensim() {
         assert_eq!(mi, m.muscles.iter().position(|x| x.name == mus.name).unwrap());
     }
     assert!(n >= 18 * 7 * 5, "checked {n} samples");
-    eprintln!("{n} samples: worst length error {:.3} mm, worst moment-arm error {:.3} mm", worst_l * 1e3, worst_r * 1e3);
+    eprintln!(
+        "{n} samples: worst length error {:.3} mm, worst moment-arm error {:.3} mm",
+        worst_l * 1e3,
+        worst_r * 1e3
+    );
 }
 
 #[test]

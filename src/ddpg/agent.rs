@@ -45,13 +45,28 @@ fn actor_mlp(cfg: &DdpgConfig, low: &[f32], high: &[f32]) -> MlpConfig {
     let head = match cfg.actor_head {
         ActorHead::Sigmoid => Head::Sigmoid,
         ActorHead::Auto if unit_box => Head::Sigmoid,
-        _ => Head::Tanh { low: low.to_vec(), high: high.to_vec() },
+        _ => Head::Tanh {
+            low: low.to_vec(),
+            high: high.to_vec(),
+        },
     };
-    MlpConfig { hidden: cfg.actor_hidden.clone(), activation: cfg.activation, layer_norm: cfg.layer_norm, head, final_init: 3e-3 }
+    MlpConfig {
+        hidden: cfg.actor_hidden.clone(),
+        activation: cfg.activation,
+        layer_norm: cfg.layer_norm,
+        head,
+        final_init: 3e-3,
+    }
 }
 
 fn critic_mlp(cfg: &DdpgConfig) -> MlpConfig {
-    MlpConfig { hidden: cfg.critic_hidden.clone(), activation: cfg.activation, layer_norm: cfg.layer_norm, head: Head::Linear, final_init: 3e-3 }
+    MlpConfig {
+        hidden: cfg.critic_hidden.clone(),
+        activation: cfg.activation,
+        layer_norm: cfg.layer_norm,
+        head: Head::Linear,
+        final_init: 3e-3,
+    }
 }
 
 fn t2(v: &[f32], rows: usize, cols: usize) -> Result<Tensor> {
@@ -61,7 +76,9 @@ fn t2(v: &[f32], rows: usize, cols: usize) -> Result<Tensor> {
 impl Agent {
     /// A fresh agent for an observation size and a continuous action box.
     pub fn new(obs_dim: usize, space: &ActionSpace, cfg: &DdpgConfig, rng: &mut Rng) -> Result<Self> {
-        let ActionSpace::Box { low, high } = space else { bail!("DDPG needs a continuous action space") };
+        let ActionSpace::Box { low, high } = space else {
+            bail!("DDPG needs a continuous action space")
+        };
         let act_dim = low.len();
         let acfg = actor_mlp(cfg, low, high);
         let ccfg = critic_mlp(cfg);
@@ -72,8 +89,27 @@ impl Agent {
         actor_target.copy_from(&actor)?;
         critic_target.copy_from(&critic)?;
         let actor_opt = Adam::new(&actor.vars(), AdamConfig::with_lr(cfg.actor_lr));
-        let critic_opt = Adam::new(&critic.vars(), AdamConfig { weight_decay: cfg.critic_weight_decay, ..AdamConfig::with_lr(cfg.critic_lr) });
-        Ok(Self { actor, critic, actor_target, critic_target, actor_opt, critic_opt, cfg: cfg.clone(), obs_dim, act_dim, low: low.clone(), high: high.clone(), updates: 0 })
+        let critic_opt = Adam::new(
+            &critic.vars(),
+            AdamConfig {
+                weight_decay: cfg.critic_weight_decay,
+                ..AdamConfig::with_lr(cfg.critic_lr)
+            },
+        );
+        Ok(Self {
+            actor,
+            critic,
+            actor_target,
+            critic_target,
+            actor_opt,
+            critic_opt,
+            cfg: cfg.clone(),
+            obs_dim,
+            act_dim,
+            low: low.clone(),
+            high: high.clone(),
+            updates: 0,
+        })
     }
 
     /// Gradient updates done.
@@ -139,9 +175,12 @@ impl Agent {
         let grads = qf_loss.backward()?;
         self.critic_opt.step(&self.critic.vars(), &grads)?;
         self.updates += 1;
-        let mut losses = Losses { qf_loss: qf_loss.to_scalar()?, actor_loss: f32::NAN };
+        let mut losses = Losses {
+            qf_loss: qf_loss.to_scalar()?,
+            actor_loss: f32::NAN,
+        };
 
-        if self.updates % self.cfg.policy_delay.max(1) as u64 == 0 {
+        if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
             // The critic's weights are detached: only the actor's gradients are computed.
             let a = self.actor.forward(&obs)?;
             let q_pi = self.critic.forward_detached(&Tensor::cat(&[&obs, &a], 1)?)?;
@@ -159,10 +198,22 @@ impl Agent {
     /// Save networks and optimizer state to one safetensors file (atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
         let mut m: HashMap<String, Tensor> = HashMap::new();
-        for (k, v) in self.actor.tensors("actor").into_iter().chain(self.critic.tensors("critic")).chain(self.actor_target.tensors("actor_target")).chain(self.critic_target.tensors("critic_target")) {
+        for (k, v) in self
+            .actor
+            .tensors("actor")
+            .into_iter()
+            .chain(self.critic.tensors("critic"))
+            .chain(self.actor_target.tensors("actor_target"))
+            .chain(self.critic_target.tensors("critic_target"))
+        {
             m.insert(k, v);
         }
-        for (k, v) in self.actor_opt.tensors("actor_opt")?.into_iter().chain(self.critic_opt.tensors("critic_opt")?) {
+        for (k, v) in self
+            .actor_opt
+            .tensors("actor_opt")?
+            .into_iter()
+            .chain(self.critic_opt.tensors("critic_opt")?)
+        {
             m.insert(k, v);
         }
         m.insert("updates".into(), Tensor::from_slice(&[self.updates as f64], 1, &Device::Cpu)?);

@@ -150,7 +150,9 @@ impl TrainConfig {
             let mut cur = &mut v;
             let parts: Vec<&str> = key.split('.').collect();
             for (i, p) in parts.iter().enumerate() {
-                let table = cur.as_table_mut().with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
+                let table = cur
+                    .as_table_mut()
+                    .with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
                 if i + 1 == parts.len() {
                     if !table.contains_key(*p) {
                         anyhow::bail!("override {key:?}: unknown setting {p:?}");
@@ -158,7 +160,9 @@ impl TrainConfig {
                     table.insert(p.to_string(), parsed.clone());
                     break;
                 }
-                cur = table.get_mut(*p).with_context(|| format!("override {key:?}: unknown section {p:?}"))?;
+                cur = table
+                    .get_mut(*p)
+                    .with_context(|| format!("override {key:?}: unknown section {p:?}"))?;
             }
         }
         v.try_into().with_context(|| "overrides give an invalid config")

@@ -91,7 +91,9 @@ impl ActionNoise {
     pub fn sample(&mut self, cfg: &NoiseConfig, sigma: f64, rng: &mut Rng) -> Vec<f64> {
         match cfg.kind {
             NoiseKind::None => vec![0.0; self.x.len()],
-            NoiseKind::Gaussian => (0..self.x.len()).map(|_| sigma * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)).collect(),
+            NoiseKind::Gaussian => (0..self.x.len())
+                .map(|_| sigma * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng))
+                .collect(),
             NoiseKind::Ou => {
                 for v in &mut self.x {
                     let n: f64 = StandardNormal.sample(rng);

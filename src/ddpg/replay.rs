@@ -42,7 +42,18 @@ pub struct ReplayBuffer {
 impl ReplayBuffer {
     /// An empty buffer of `cap` transitions. Storage grows as it fills.
     pub fn new(obs_dim: usize, act_dim: usize, cap: usize) -> Self {
-        Self { obs_dim, act_dim, cap: cap.max(1), len: 0, pos: 0, obs: vec![], act: vec![], rew: vec![], next_obs: vec![], done: vec![] }
+        Self {
+            obs_dim,
+            act_dim,
+            cap: cap.max(1),
+            len: 0,
+            pos: 0,
+            obs: vec![],
+            act: vec![],
+            rew: vec![],
+            next_obs: vec![],
+            done: vec![],
+        }
     }
     /// Stored transitions.
     pub fn len(&self) -> usize {
@@ -99,7 +110,10 @@ impl ReplayBuffer {
         m.insert("obs".into(), Tensor::from_slice(&self.obs, (self.len, self.obs_dim), &dev)?);
         m.insert("act".into(), Tensor::from_slice(&self.act, (self.len, self.act_dim), &dev)?);
         m.insert("rew".into(), Tensor::from_slice(&self.rew, self.len, &dev)?);
-        m.insert("next_obs".into(), Tensor::from_slice(&self.next_obs, (self.len, self.obs_dim), &dev)?);
+        m.insert(
+            "next_obs".into(),
+            Tensor::from_slice(&self.next_obs, (self.len, self.obs_dim), &dev)?,
+        );
         m.insert("done".into(), Tensor::from_slice(&self.done, self.len, &dev)?);
         let meta = [self.cap as f64, self.pos as f64];
         m.insert("meta".into(), Tensor::from_slice(&meta, 2, &dev)?);
@@ -110,16 +124,35 @@ impl ReplayBuffer {
     pub fn load(path: &Path, obs_dim: usize, act_dim: usize) -> Result<Self> {
         let m = load_tensors(path)?;
         let get = |k: &str| -> Result<Vec<f32>> {
-            let t = m.get(k).with_context(|| format!("{}: replay tensor {k:?} is missing", path.display()))?;
+            let t = m
+                .get(k)
+                .with_context(|| format!("{}: replay tensor {k:?} is missing", path.display()))?;
             Ok(t.flatten_all()?.to_vec1()?)
         };
-        let meta: Vec<f64> = m.get("meta").with_context(|| format!("{}: replay tensor \"meta\" is missing", path.display()))?.to_vec1()?;
+        let meta: Vec<f64> = m
+            .get("meta")
+            .with_context(|| format!("{}: replay tensor \"meta\" is missing", path.display()))?
+            .to_vec1()?;
         let (obs, act, rew, next_obs, done) = (get("obs")?, get("act")?, get("rew")?, get("next_obs")?, get("done")?);
         let len = rew.len();
         if obs.len() != len * obs_dim || next_obs.len() != len * obs_dim || act.len() != len * act_dim || done.len() != len {
-            bail!("{}: replay buffer shapes do not match obs {obs_dim} / action {act_dim}", path.display());
+            bail!(
+                "{}: replay buffer shapes do not match obs {obs_dim} / action {act_dim}",
+                path.display()
+            );
         }
-        Ok(Self { obs_dim, act_dim, cap: meta[0] as usize, len, pos: meta[1] as usize, obs, act, rew, next_obs, done })
+        Ok(Self {
+            obs_dim,
+            act_dim,
+            cap: meta[0] as usize,
+            len,
+            pos: meta[1] as usize,
+            obs,
+            act,
+            rew,
+            next_obs,
+            done,
+        })
     }
 }
 
@@ -127,7 +160,11 @@ impl ReplayBuffer {
 pub fn save_tensors(m: &HashMap<String, Tensor>, path: &Path) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().unwrap_or_default().to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().unwrap_or_default().to_string_lossy(),
+        std::process::id()
+    ));
     candle_core::safetensors::save(m, &tmp).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())

@@ -1,9 +1,9 @@
 //! The DDPG training loop, CleanRL-style: one function, top to bottom.
 
+use super::TrainConfig;
 use super::agent::{Agent, Losses};
 use super::noise::{ActionNoise, ParamNoise};
 use super::replay::ReplayBuffer;
-use super::TrainConfig;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, make};
 use crate::util::{Rng, read_to_string, rng, write_atomic};
@@ -73,7 +73,9 @@ pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
 pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
     let mut env = build_env(cfg)?;
-    let ActionSpace::Box { low, high } = env.action_space() else { bail!("{}: DDPG needs a continuous action space", cfg.env) };
+    let ActionSpace::Box { low, high } = env.action_space() else {
+        bail!("{}: DDPG needs a continuous action space", cfg.env)
+    };
     let mirror = if d.reflection { env.mirror() } else { None };
     if d.reflection && mirror.is_none() {
         bail!("reflection = true, but env {} has no mirror maps", cfg.env);
@@ -82,14 +84,25 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     let mut init = rng(cfg.seed, 0);
     let mut agent = Agent::new(obs_dim, &env.action_space(), d, &mut init)?;
     let mut replay = ReplayBuffer::new(obs_dim, act_dim, d.buffer_size);
-    let mut st = TrainState { step: 0, episode: 0, rng: rng(cfg.seed, 3), param_noise: ParamNoise { std: d.noise.param_noise_std }, csv_rows: 0 };
+    let mut st = TrainState {
+        step: 0,
+        episode: 0,
+        rng: rng(cfg.seed, 3),
+        param_noise: ParamNoise {
+            std: d.noise.param_noise_std,
+        },
+        csv_rows: 0,
+    };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
 
     if resume && ck.join("state.json").exists() {
         let saved = TrainConfig::load(&dir.join("config.toml"))?;
         if saved != *cfg {
-            bail!("{}: config differs from the run being resumed (use the saved config, or a new --out)", dir.join("config.toml").display());
+            bail!(
+                "{}: config differs from the run being resumed (use the saved config, or a new --out)",
+                dir.join("config.toml").display()
+            );
         }
         agent.load(&ck.join("model.safetensors"), true)?;
         replay = ReplayBuffer::load(&ck.join("replay.safetensors"), obs_dim, act_dim)?;
@@ -104,7 +117,10 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
         write_atomic(&csv_path, format!("{CSV_HEADER}\n").as_bytes())?;
     }
-    let mut csv = std::fs::OpenOptions::new().append(true).open(&csv_path).with_context(|| format!("opening {}", csv_path.display()))?;
+    let mut csv = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&csv_path)
+        .with_context(|| format!("opening {}", csv_path.display()))?;
 
     let half: Vec<f64> = low.iter().zip(&high).map(|(l, h)| 0.5 * f64::from(h - l)).collect();
     let mut noise = ActionNoise::new(act_dim);
@@ -113,12 +129,19 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     let step0 = st.step;
     let mut last_ckpt = st.step;
     let mut recent: Vec<f64> = Vec::new();
-    let mut losses = Losses { qf_loss: f32::NAN, actor_loss: f32::NAN };
+    let mut losses = Losses {
+        qf_loss: f32::NAN,
+        actor_loss: f32::NAN,
+    };
 
     while st.step < cfg.total_steps {
         let mut obs = env.reset(Some(episode_seed(cfg.seed, st.episode)));
         noise.reset();
-        let perturbed = if ParamNoise::choose(&d.noise, &mut st.rng) { Some(agent.perturbed_actor(st.param_noise.std, &mut st.rng)?) } else { None };
+        let perturbed = if ParamNoise::choose(&d.noise, &mut st.rng) {
+            Some(agent.perturbed_actor(st.param_noise.std, &mut st.rng)?)
+        } else {
+            None
+        };
         let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
         let s = loop {
             // 1. act: uniform before learning starts, then the policy plus exploration.
@@ -130,9 +153,17 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
                 let a = agent.act(&obs)?;
                 let sigma = d.noise.sigma_at(st.step);
                 let n = noise.sample(&d.noise, sigma, &mut st.rng);
-                a.iter().zip(&n).zip(&half).map(|((a, n), h)| (f64::from(*a) + n * h) as f32).collect()
+                a.iter()
+                    .zip(&n)
+                    .zip(&half)
+                    .map(|((a, n), h)| (f64::from(*a) + n * h) as f32)
+                    .collect()
             };
-            let action: Vec<f32> = action.iter().zip(low.iter().zip(&high)).map(|(a, (l, h))| a.clamp(*l, *h)).collect();
+            let action: Vec<f32> = action
+                .iter()
+                .zip(low.iter().zip(&high))
+                .map(|(a, (l, h))| a.clamp(*l, *h))
+                .collect();
             // 2. step and store; only true terminations stop the bootstrap.
             let s = env.step(&action)?;
             replay.push(&obs, &action, (s.reward * d.reward_scale) as f32, &s.observation, s.terminated);
@@ -149,7 +180,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
             }
             // 4. adapt the parameter-noise scale to a target distance in action space.
             if let Some(p) = &perturbed
-                && st.step % d.noise.param_noise_adapt_every.max(1) == 0
+                && st.step.is_multiple_of(d.noise.param_noise_adapt_every.max(1))
                 && replay.len() >= d.batch_size
             {
                 let b = replay.sample(d.batch_size, &mut st.rng);
@@ -186,8 +217,15 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
         bar.set_position(st.step);
         bar.set_message(format!("return {mean_recent:.1} qf_loss {:.3}", losses.qf_loss));
-        if !progress_visible(progress) && progress && st.episode % 20 == 0 {
-            eprintln!("[{}] step {} episode {} charts/episodic_return {:.2} SPS {:.0}", dir.display(), st.step, st.episode, mean_recent, sps);
+        if !progress_visible(progress) && progress && st.episode.is_multiple_of(20) {
+            eprintln!(
+                "[{}] step {} episode {} charts/episodic_return {:.2} SPS {:.0}",
+                dir.display(),
+                st.step,
+                st.episode,
+                mean_recent,
+                sps
+            );
         }
         if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
             csv.flush()?;
@@ -197,8 +235,17 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     }
     bar.finish_and_clear();
     let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-    let recent_return = if recent.is_empty() { f64::NAN } else { recent.iter().sum::<f64>() / recent.len() as f64 };
-    Ok(TrainSummary { steps: st.step, episodes: st.episode, recent_return, sps })
+    let recent_return = if recent.is_empty() {
+        f64::NAN
+    } else {
+        recent.iter().sum::<f64>() / recent.len() as f64
+    };
+    Ok(TrainSummary {
+        steps: st.step,
+        episodes: st.episode,
+        recent_return,
+        sps,
+    })
 }
 
 fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
@@ -237,7 +284,10 @@ pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, pr
                     s.spawn(move || train(&c, &dir, resume, progress).map(|r| (seed, r)))
                 })
                 .collect();
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked")))).collect()
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
+                .collect()
         });
         for r in outs {
             results.push(r?);
@@ -299,8 +349,24 @@ pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, mut policy: impl FnMu
     let n = rets.len() as f64;
     let mean = rets.iter().sum::<f64>() / n;
     let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let (md, xd) = if dists.is_empty() { (None, None) } else { (Some(dists.iter().sum::<f64>() / dists.len() as f64), Some(dists.iter().cloned().fold(f64::MIN, f64::max))) };
-    Ok(EvalStats { episodes, mean_return: mean, std_return: std, max_return: rets.iter().cloned().fold(f64::MIN, f64::max), mean_distance: md, max_distance: xd, falls, steps_per_s: steps as f64 / t0.elapsed().as_secs_f64().max(1e-9) })
+    let (md, xd) = if dists.is_empty() {
+        (None, None)
+    } else {
+        (
+            Some(dists.iter().sum::<f64>() / dists.len() as f64),
+            Some(dists.iter().cloned().fold(f64::MIN, f64::max)),
+        )
+    };
+    Ok(EvalStats {
+        episodes,
+        mean_return: mean,
+        std_return: std,
+        max_return: rets.iter().cloned().fold(f64::MIN, f64::max),
+        mean_distance: md,
+        max_distance: xd,
+        falls,
+        steps_per_s: steps as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+    })
 }
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
@@ -318,7 +384,10 @@ pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
     if !run.is_dir() {
         bail!("{}: no such run folder", run.display());
     }
-    let mut v: Vec<PathBuf> = std::fs::read_dir(run)?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("config.toml").exists()).collect();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(run)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("config.toml").exists())
+        .collect();
     v.sort();
     if v.is_empty() {
         bail!("{}: holds no agent (no config.toml in it or its subfolders)", run.display());

@@ -33,7 +33,12 @@ impl Default for CartPole {
 impl CartPole {
     /// A cart-pole (call `reset` before use).
     pub fn new() -> Self {
-        Self { state: [0.0; 4], steps: 0, done: false, rng: rng(0, 0) }
+        Self {
+            state: [0.0; 4],
+            steps: 0,
+            done: false,
+            rng: rng(0, 0),
+        }
     }
     /// Start from an exact state `[x, x_dot, theta, theta_dot]`.
     pub fn reset_to_state(&mut self, state: [f64; 4]) -> Vec<f32> {
@@ -75,8 +80,7 @@ impl Env for CartPole {
         let force = if action[0] == 1.0 { FORCE_MAG } else { -FORCE_MAG };
         let (sintheta, costheta) = theta.sin_cos();
         let temp = (force + POLEMASS_LENGTH * theta_dot * theta_dot * sintheta) / TOTAL_MASS;
-        let thetaacc = (GRAVITY * sintheta - costheta * temp)
-            / (LENGTH * (4.0 / 3.0 - MASSPOLE * costheta * costheta / TOTAL_MASS));
+        let thetaacc = (GRAVITY * sintheta - costheta * temp) / (LENGTH * (4.0 / 3.0 - MASSPOLE * costheta * costheta / TOTAL_MASS));
         let xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS;
         x += TAU * x_dot;
         x_dot += TAU * xacc;
@@ -97,7 +101,9 @@ impl Env for CartPole {
         })
     }
     fn observation_names(&self) -> Vec<String> {
-        ["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"].map(String::from).to_vec()
+        ["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"]
+            .map(String::from)
+            .to_vec()
     }
     fn action_names(&self) -> Vec<String> {
         vec!["push_right".into()]

@@ -33,7 +33,11 @@ impl Default for Pendulum {
 impl Pendulum {
     /// A pendulum at rest hanging down (call `reset` before use).
     pub fn new() -> Self {
-        Self { state: [PI, 0.0], steps: 0, rng: rng(0, 0) }
+        Self {
+            state: [PI, 0.0],
+            steps: 0,
+            rng: rng(0, 0),
+        }
     }
     /// Start from an exact state `[theta, theta_dot]` (to replay recorded trajectories).
     pub fn reset_to_state(&mut self, state: [f64; 2]) -> Vec<f32> {
@@ -59,7 +63,10 @@ impl Env for Pendulum {
         3
     }
     fn action_space(&self) -> ActionSpace {
-        ActionSpace::Box { low: vec![-MAX_TORQUE], high: vec![MAX_TORQUE] }
+        ActionSpace::Box {
+            low: vec![-MAX_TORQUE],
+            high: vec![MAX_TORQUE],
+        }
     }
     fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
         if let Some(s) = seed {

@@ -27,7 +27,13 @@ pub struct AdamConfig {
 impl AdamConfig {
     /// Adam with the given learning rate and the usual defaults.
     pub fn with_lr(lr: f64) -> Self {
-        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 }
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        }
     }
 }
 
@@ -44,7 +50,12 @@ impl Adam {
     /// Zeroed moments for these parameters.
     pub fn new(vars: &[&Var], cfg: AdamConfig) -> Self {
         let m: Vec<Vec<f32>> = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
-        Self { cfg, v: m.clone(), m, t: 0 }
+        Self {
+            cfg,
+            v: m.clone(),
+            m,
+            t: 0,
+        }
     }
 
     /// Steps taken.
@@ -95,16 +106,24 @@ impl Adam {
         for i in 0..self.m.len() {
             for (name, dst) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let key = format!("{prefix}.{name}{i}");
-                let t = map.get(&key).with_context(|| format!("{source}: optimizer tensor {key:?} is missing"))?;
+                let t = map
+                    .get(&key)
+                    .with_context(|| format!("{source}: optimizer tensor {key:?} is missing"))?;
                 let vals: Vec<f32> = t.flatten_all()?.to_vec1()?;
                 if vals.len() != dst.len() {
-                    bail!("{source}: optimizer tensor {key:?} has {} values, expected {}", vals.len(), dst.len());
+                    bail!(
+                        "{source}: optimizer tensor {key:?} has {} values, expected {}",
+                        vals.len(),
+                        dst.len()
+                    );
                 }
                 *dst = vals;
             }
         }
         let key = format!("{prefix}.t");
-        let t = map.get(&key).with_context(|| format!("{source}: optimizer tensor {key:?} is missing"))?;
+        let t = map
+            .get(&key)
+            .with_context(|| format!("{source}: optimizer tensor {key:?} is missing"))?;
         self.t = t.to_vec1::<f64>()?[0] as u64;
         Ok(())
     }

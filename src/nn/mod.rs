@@ -94,7 +94,11 @@ impl Mlp {
         if let Head::Tanh { low, high } = &cfg.head
             && (low.len() != out_dim || high.len() != out_dim)
         {
-            bail!("tanh head bounds have {} / {} entries, network outputs {out_dim}", low.len(), high.len());
+            bail!(
+                "tanh head bounds have {} / {} entries, network outputs {out_dim}",
+                low.len(),
+                high.len()
+            );
         }
         let mut dims = vec![in_dim];
         dims.extend(&cfg.hidden);
@@ -109,18 +113,31 @@ impl Mlp {
             let b = var_from(uniform(rng, fo, if last { cfg.final_init } else { bound }), &[1, fo])?;
             layers.push(Linear { w, b });
             if !last && cfg.layer_norm {
-                norms.push(LayerNorm { gamma: var_from(vec![1.0; fo], &[1, fo])?, beta: var_from(vec![0.0; fo], &[1, fo])? });
+                norms.push(LayerNorm {
+                    gamma: var_from(vec![1.0; fo], &[1, fo])?,
+                    beta: var_from(vec![0.0; fo], &[1, fo])?,
+                });
             }
         }
         let head_scale = match &cfg.head {
             Head::Tanh { low, high } => {
                 let mid: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (l + h)).collect();
                 let half: Vec<f32> = low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect();
-                Some((Tensor::from_vec(mid, (1, out_dim), &Device::Cpu)?, Tensor::from_vec(half, (1, out_dim), &Device::Cpu)?))
+                Some((
+                    Tensor::from_vec(mid, (1, out_dim), &Device::Cpu)?,
+                    Tensor::from_vec(half, (1, out_dim), &Device::Cpu)?,
+                ))
             }
             _ => None,
         };
-        Ok(Self { cfg: cfg.clone(), layers, norms, head_scale, in_dim, out_dim })
+        Ok(Self {
+            cfg: cfg.clone(),
+            layers,
+            norms,
+            head_scale,
+            in_dim,
+            out_dim,
+        })
     }
 
     /// Input width.
@@ -157,9 +174,12 @@ impl Mlp {
         let t = |v: &Var| if detach { v.as_tensor().detach() } else { v.as_tensor().clone() };
         let n = self.layers.len();
         let mut h = x.clone();
+        // Bias through a matmul with a ones column: its backward is one more matmul instead of
+        // broadcast_add's reduction, ~17% of an update at batch 256 (measured-here notes).
+        let ones = Tensor::ones((x.dim(0)?, 1), DType::F32, x.device())?;
         for (i, l) in self.layers.iter().enumerate() {
             if i >= start {
-                h = h.matmul(&t(&l.w))?.broadcast_add(&t(&l.b))?;
+                h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
             } else {
                 h = h.broadcast_add(&t(&l.b))?;
             }
@@ -239,7 +259,10 @@ impl Mlp {
 
     /// Tensors for a checkpoint, each name prefixed.
     pub fn tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
-        self.named_vars().into_iter().map(|(n, v)| (format!("{prefix}.{n}"), v.as_tensor().clone())).collect()
+        self.named_vars()
+            .into_iter()
+            .map(|(n, v)| (format!("{prefix}.{n}"), v.as_tensor().clone()))
+            .collect()
     }
 
     /// Load parameters from a checkpoint map; a missing name or a shape mismatch is an error
@@ -249,7 +272,11 @@ impl Mlp {
             let key = format!("{prefix}.{n}");
             let t = map.get(&key).with_context(|| format!("{source}: tensor {key:?} is missing"))?;
             if t.dims() != v.dims() {
-                bail!("{source}: tensor {key:?} has shape {:?}, the network expects {:?}", t.dims(), v.dims());
+                bail!(
+                    "{source}: tensor {key:?} has shape {:?}, the network expects {:?}",
+                    t.dims(),
+                    v.dims()
+                );
             }
             v.set(&t.to_dtype(DType::F32)?)?;
         }

@@ -16,6 +16,9 @@
 //! **Status: experimental.** Geometry (lengths, moment arms) matches OpenSim within tolerance;
 //! the coupled dynamics are not yet stable (see the README's "Runner status").
 
+// Index loops over legs (0..2) and joints (0..3) mirror the model's equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod model;
 pub mod muscles;
 pub mod spline;
@@ -59,7 +62,12 @@ pub struct RunnerConfig {
 
 impl Default for RunnerConfig {
     fn default() -> Self {
-        Self { difficulty: 0, max_obstacles: 3, substeps: 4, solver_iterations: 1 }
+        Self {
+            difficulty: 0,
+            max_obstacles: 3,
+            substeps: 4,
+            solver_iterations: 1,
+        }
     }
 }
 
@@ -237,7 +245,9 @@ impl RunEnv {
             // Reduced-coordinate (multibody) joints: impulse joints drift ~1 cm under the 50 kg
             // pelvis and their position correction pumped energy into the chain.
             let mut ins = |a: usize, b: usize, anchor: [f64; 2]| {
-                w.multibody_joints.insert(handles[a], handles[b], joint(anchor), true).expect("tree joint")
+                w.multibody_joints
+                    .insert(handles[a], handles[b], joint(anchor), true)
+                    .expect("tree joint")
             };
             joints[side][0] = ins(PELVIS, FEMUR[side], m.hip_loc);
             joints[side][1] = ins(FEMUR[side], TIBIA[side], fr.knee_offset);
@@ -287,7 +297,13 @@ impl RunEnv {
         let (s, c) = angle.sin_cos();
         let lc = self.body_def(i).com;
         let com = [pos[0] + c * lc[0] - s * lc[1], pos[1] + s * lc[0] + c * lc[1]];
-        BodyState { pos, angle, com, vel: [v.x as f64, v.y as f64], angvel: rb.angvel() as f64 }
+        BodyState {
+            pos,
+            angle,
+            com,
+            vel: [v.x as f64, v.y as f64],
+            angvel: rb.angvel() as f64,
+        }
     }
 
     fn read(&self) -> ([BodyState; 7], Joints) {
@@ -396,7 +412,16 @@ impl RunEnv {
                 if depth > 0.0 {
                     let p = [c[0], c[1] - r + 0.5 * depth];
                     let v = Self::point_vel(foot, p);
-                    let fc = Self::hunt_crossley(depth, [0.0, 1.0], v, r, m.floor_stiffness, m.floor_dissipation, m.friction, m.transition_velocity);
+                    let fc = Self::hunt_crossley(
+                        depth,
+                        [0.0, 1.0],
+                        v,
+                        r,
+                        m.floor_stiffness,
+                        m.floor_dissipation,
+                        m.friction,
+                        m.transition_velocity,
+                    );
                     f[0] += fc[0];
                     f[1] += fc[1];
                 }
@@ -559,7 +584,11 @@ impl RunEnv {
         let ys: Vec<f64> = (0..n_first).map(|_| self.rng.random_range(-0.25..0.25)).collect();
         let rs: Vec<f64> = (0..n_first).map(|_| 0.05 + exp(&mut self.rng)).collect();
         for i in 0..n_first {
-            self.obstacles.push(Obstacle { x: xs[i], y: ys[i] * rs[i], r: rs[i] });
+            self.obstacles.push(Obstacle {
+                x: xs[i],
+                y: ys[i] * rs[i],
+                r: rs[i],
+            });
         }
         if self.cfg.max_obstacles > 3 {
             let extra = self.cfg.max_obstacles.min(20) - 3;
@@ -573,10 +602,15 @@ impl RunEnv {
             let ys: Vec<f64> = (0..extra).map(|_| self.rng.random_range(-0.05..0.25)).collect();
             let rs: Vec<f64> = (0..extra).map(|_| 0.05 + exp(&mut self.rng)).collect();
             for i in 0..extra {
-                self.obstacles.push(Obstacle { x: xs[i], y: ys[i] * rs[i], r: rs[i] });
+                self.obstacles.push(Obstacle {
+                    x: xs[i],
+                    y: ys[i] * rs[i],
+                    r: rs[i],
+                });
             }
         }
-        self.obstacles.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)).then(a.r.total_cmp(&b.r)));
+        self.obstacles
+            .sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)).then(a.r.total_cmp(&b.r)));
         if self.cfg.difficulty >= 2 {
             for idx in [3, 12] {
                 let n: f64 = StandardNormal.sample(&mut self.rng);
@@ -649,7 +683,11 @@ pub fn observation_names() -> Vec<String> {
         .iter()
         .map(|o| {
             let n = o["name"].as_str().expect("name");
-            if n.starts_with("strength_muscle11") { "strength_iliopsoas_l".to_string() } else { n.to_string() }
+            if n.starts_with("strength_muscle11") {
+                "strength_iliopsoas_l".to_string()
+            } else {
+                n.to_string()
+            }
         })
         .collect()
 }
@@ -667,7 +705,10 @@ impl Env for RunEnv {
         OBS_SIZE
     }
     fn action_space(&self) -> ActionSpace {
-        ActionSpace::Box { low: vec![0.0; N_MUSCLES], high: vec![1.0; N_MUSCLES] }
+        ActionSpace::Box {
+            low: vec![0.0; N_MUSCLES],
+            high: vec![1.0; N_MUSCLES],
+        }
     }
     fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
         if let Some(s) = seed {
@@ -708,7 +749,13 @@ impl Env for RunEnv {
             info.blew_up = true;
             info.distance = Some(self.last_x - self.start_x);
             let obs = vec![0.0; OBS_SIZE];
-            return Ok(Step { observation: obs, reward: 0.0, terminated: false, truncated: true, info });
+            return Ok(Step {
+                observation: obs,
+                reward: 0.0,
+                terminated: false,
+                truncated: true,
+                info,
+            });
         }
         let obs = self.observe(&b, &j);
         let x = b[PELVIS].pos[0];
@@ -719,7 +766,13 @@ impl Env for RunEnv {
         self.dead = fell || truncated;
         info.fell = fell;
         info.distance = Some(x - self.start_x);
-        Ok(Step { observation: obs, reward, terminated: fell, truncated, info })
+        Ok(Step {
+            observation: obs,
+            reward,
+            terminated: fell,
+            truncated,
+            info,
+        })
     }
     fn observation_names(&self) -> Vec<String> {
         observation_names()
@@ -752,5 +805,9 @@ pub fn runner_mirror() -> MirrorMap {
     swap(33, 35); // talus y
     swap(36, 37); // psoas strengths
     let act_perm = (0..N_MUSCLES).map(|i| (i + 9) % N_MUSCLES).collect();
-    MirrorMap { obs_perm, obs_sign: vec![1.0; OBS_SIZE], act_perm }
+    MirrorMap {
+        obs_perm,
+        obs_sign: vec![1.0; OBS_SIZE],
+        act_perm,
+    }
 }

@@ -50,9 +50,9 @@ pub enum PointKind {
     /// Location (x, y) in the segment frame follows splines of the knee angle.
     Moving {
         /// x(knee).
-        x: SimmSpline,
+        x: Box<SimmSpline>,
         /// y(knee).
-        y: SimmSpline,
+        y: Box<SimmSpline>,
     },
 }
 
@@ -212,7 +212,10 @@ fn merge(parts: &[(f64, [f64; 2], f64)]) -> BodyDef {
     let mass: f64 = parts.iter().map(|p| p.0).sum();
     let cx = parts.iter().map(|p| p.0 * p.1[0]).sum::<f64>() / mass;
     let cy = parts.iter().map(|p| p.0 * p.1[1]).sum::<f64>() / mass;
-    let izz = parts.iter().map(|p| p.2 + p.0 * ((p.1[0] - cx).powi(2) + (p.1[1] - cy).powi(2))).sum();
+    let izz = parts
+        .iter()
+        .map(|p| p.2 + p.0 * ((p.1[0] - cx).powi(2) + (p.1[1] - cy).powi(2)))
+        .sum();
     BodyDef { mass, com: [cx, cy], izz }
 }
 
@@ -251,9 +254,17 @@ impl Model {
             (mass("head"), in_torso([head_o[0] + hc[0], head_o[1] + hc[1]]), izz("head")),
         ]);
         let fc = com("femur_r");
-        let femur = BodyDef { mass: mass("femur_r"), com: [fc[0], fc[1]], izz: izz("femur_r") };
+        let femur = BodyDef {
+            mass: mass("femur_r"),
+            com: [fc[0], fc[1]],
+            izz: izz("femur_r"),
+        };
         let tic = com("tibia_r");
-        let tibia = BodyDef { mass: mass("tibia_r"), com: [tic[0], tic[1]], izz: izz("tibia_r") };
+        let tibia = BodyDef {
+            mass: mass("tibia_r"),
+            com: [tic[0], tic[1]],
+            izz: izz("tibia_r"),
+        };
         let calcn_o = loc("calcn_r");
         let toes_o = loc("toes_r");
         let toes_origin = [calcn_o[0] + toes_o[0], calcn_o[1] + toes_o[1]];
@@ -316,7 +327,10 @@ impl Model {
                             },
                             "MovingPathPoint" => {
                                 assert!(off == [0.0, 0.0], "moving points sit on unmerged bodies");
-                                PointKind::Moving { x: spline(&p["x_location"]), y: spline(&p["y_location"]) }
+                                PointKind::Moving {
+                                    x: Box::new(spline(&p["x_location"])),
+                                    y: Box::new(spline(&p["y_location"])),
+                                }
                             }
                             t => panic!("unexpected path point type {t}"),
                         };
@@ -325,7 +339,12 @@ impl Model {
                             PointKind::Moving { .. } => z0 + f(&p["z_location"]["y"][0]),
                             _ => z0 + l[2],
                         };
-                        PathPoint { name: p["name"].as_str().unwrap().into(), seg, loc: [off[0] + l[0], off[1] + l[1], z], kind }
+                        PathPoint {
+                            name: p["name"].as_str().unwrap().into(),
+                            seg,
+                            loc: [off[0] + l[0], off[1] + l[1], z],
+                            kind,
+                        }
                     })
                     .collect();
                 MuscleDef {
@@ -352,17 +371,34 @@ impl Model {
             })
             .collect();
 
-        let sphere = |n: &str| d["contact_geometry"].as_array().unwrap().iter().find(|g| g["name"] == n).unwrap().clone();
+        let sphere = |n: &str| {
+            d["contact_geometry"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|g| g["name"] == n)
+                .unwrap()
+                .clone()
+        };
         let heel_s = sphere("r_heel");
         let toe_s = sphere("r_toe");
         let hl = v3(&heel_s["location_m"]);
         let tl = v3(&toe_s["location_m"]);
         let heel = [calcn_o[0] + hl[0], calcn_o[1] + hl[1], hip_z + calcn_o[2].abs() + hl[2]];
-        let toe = [toes_origin[0] + tl[0], toes_origin[1] + tl[1], hip_z + calcn_o[2].abs() + toes_o[2].abs() + tl[2]];
+        let toe = [
+            toes_origin[0] + tl[0],
+            toes_origin[1] + tl[1],
+            hip_z + calcn_o[2].abs() + toes_o[2].abs() + tl[2],
+        ];
         let hc = &d["hunt_crossley_forces"][0]["contact_parameters"][0];
         let deg = 180.0 / std::f64::consts::PI;
         let lim = |c: &str| {
-            let l = d["coordinate_limit_forces"].as_array().unwrap().iter().find(|l| l["coordinate"] == c).unwrap();
+            let l = d["coordinate_limit_forces"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|l| l["coordinate"] == c)
+                .unwrap();
             LimitDef {
                 k_up: f(&l["upper_stiffness_Nm_per_deg"]) * deg,
                 q_up: f(&l["upper_limit_deg"]) / deg,

@@ -84,7 +84,10 @@ impl LegFrames {
             Seg::Pelvis => [z, z, z],
             Seg::Femur => [perp(sub(p, self.o_femur)), z, z],
             Seg::Tibia => {
-                let dk = add(add(self.ds_dk, perp(sub(p, self.o_tibia))), rot(self.cs[1].0, self.cs[1].1, dlocal_dk));
+                let dk = add(
+                    add(self.ds_dk, perp(sub(p, self.o_tibia))),
+                    rot(self.cs[1].0, self.cs[1].1, dlocal_dk),
+                );
                 [perp(sub(p, self.o_femur)), dk, z]
             }
             Seg::Foot => [
@@ -137,7 +140,11 @@ pub fn path_length(mus: &MuscleDef, legs: &LegFrames) -> (f64, [f64; 3]) {
 /// First-order activation dynamics (Thelen 2003), integrated exactly over `dt` for a constant
 /// time constant: stable at any step.
 pub fn activation_step(m: &MuscleDef, a: f64, u: f64, dt: f64) -> f64 {
-    let tau = if u > a { m.tau_act * (0.5 + 1.5 * a) } else { m.tau_deact / (0.5 + 1.5 * a) };
+    let tau = if u > a {
+        m.tau_act * (0.5 + 1.5 * a)
+    } else {
+        m.tau_deact / (0.5 + 1.5 * a)
+    };
     let next = u + (a - u) * (-dt / tau).exp();
     next.clamp(m.min_activation, 1.0)
 }
@@ -200,7 +207,11 @@ pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 
 }
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
-    if ln > 1.0 { ((m.kpe * (ln - 1.0) / m.e0m).exp() - 1.0) / (m.kpe.exp() - 1.0) } else { 0.0 }
+    if ln > 1.0 {
+        ((m.kpe * (ln - 1.0) / m.e0m).exp() - 1.0) / (m.kpe.exp() - 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Advance the fibre length over `dt` by implicit Euler (a monotone 1-D Newton solve): the

@@ -20,7 +20,13 @@ impl SimmSpline {
         if n < 3 {
             b[0] = (y[1] - y[0]) / (x[1] - x[0]);
             b[1] = b[0];
-            return Self { x: x.to_vec(), y: y.to_vec(), b, c, d };
+            return Self {
+                x: x.to_vec(),
+                y: y.to_vec(),
+                b,
+                c,
+                d,
+            };
         }
         let nm1 = n - 1;
         d[0] = x[1] - x[0];
@@ -58,7 +64,13 @@ impl SimmSpline {
         }
         c[nm1] *= 3.0;
         d[nm1] = d[n - 2];
-        Self { x: x.to_vec(), y: y.to_vec(), b, c, d }
+        Self {
+            x: x.to_vec(),
+            y: y.to_vec(),
+            b,
+            c,
+            d,
+        }
     }
 
     /// Value and first derivative at `t`.

@@ -1,0 +1,80 @@
+//! DDPG gradient updates per second: obs 41, actions 18, nets [64, 64], batch 64 and 256, one
+//! agent on one thread and two agents on two threads. Prints the PyTorch 2.15 reference measured
+//! on this machine type (shared/bench/torch_ddpg_update.py) beside each number.
+//!
+//! `cargo bench --bench ddpg_update [-- --json]`
+use musclepat::ddpg::{Agent, DdpgConfig, ReplayBuffer};
+use musclepat::env::ActionSpace;
+use musclepat::util::rng;
+use rand::Rng;
+use std::time::Instant;
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+fn agent_and_buffer(seed: u64) -> (Agent, ReplayBuffer) {
+    let cfg = DdpgConfig::default();
+    let space = ActionSpace::Box {
+        low: vec![0.0; 18],
+        high: vec![1.0; 18],
+    };
+    let mut r = rng(seed, 0);
+    let agent = Agent::new(41, &space, &cfg, &mut r).unwrap();
+    let mut buf = ReplayBuffer::new(41, 18, 10_000);
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..41).map(|_| r.random()).collect();
+        let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
+        buf.push(&o, &a, r.random(), &o, false);
+    }
+    (agent, buf)
+}
+
+/// Updates per second of one agent over `secs` seconds.
+fn run(batch: usize, secs: f64, seed: u64) -> f64 {
+    let (mut agent, buf) = agent_and_buffer(seed);
+    let mut r = rng(seed, 1);
+    for _ in 0..50 {
+        agent.update(&buf.sample(batch, &mut r), None).unwrap();
+    }
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    while t0.elapsed().as_secs_f64() < secs {
+        for _ in 0..20 {
+            agent.update(&buf.sample(batch, &mut r), None).unwrap();
+        }
+        n += 20;
+    }
+    n as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn main() {
+    musclepat::init_threads();
+    let json = std::env::args().any(|a| a == "--json");
+    let secs = 3.0;
+    for (batch, torch) in [(64usize, 604.0), (256, 394.0)] {
+        let one = run(batch, secs, 0);
+        let two: f64 = std::thread::scope(|s| {
+            let h: Vec<_> = (0..2).map(|i| s.spawn(move || run(batch, secs, i + 1))).collect();
+            h.into_iter().map(|h| h.join().unwrap()).sum()
+        });
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({"name": format!("ddpg_update_b{batch}_1agent"), "value": one, "unit": "updates/s", "batch": batch, "agents": 1, "pytorch_reference": torch, "ratio_vs_pytorch": one / torch})
+            );
+            println!(
+                "{}",
+                serde_json::json!({"name": format!("ddpg_update_b{batch}_2agents"), "value": two, "unit": "updates/s", "batch": batch, "agents": 2, "scaling_vs_1agent": two / one})
+            );
+        } else {
+            println!(
+                "batch {batch:>3}: 1 agent {one:>7.0} updates/s  (PyTorch 2.15, 1 thread: {torch:.0}; ratio {:.2}x)",
+                one / torch
+            );
+            println!(
+                "batch {batch:>3}: 2 agents {two:>6.0} updates/s total ({:.2}x one agent)",
+                two / one
+            );
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! Networks (seeded init, heads, layer norm, activations) and the CLI's env tools.
+use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
+use musclepat::util::rng;
+use std::process::Command;
+
+fn cfg(act: Activation, ln: bool, head: Head) -> MlpConfig {
+    MlpConfig {
+        hidden: vec![16, 16],
+        activation: act,
+        layer_norm: ln,
+        head,
+        final_init: 3e-3,
+    }
+}
+
+#[test]
+fn same_seed_same_network_every_activation_and_head() {
+    for act in [Activation::Relu, Activation::Elu, Activation::Selu, Activation::Tanh] {
+        for ln in [false, true] {
+            let c = cfg(act, ln, Head::Sigmoid);
+            let a = Mlp::new(5, 3, &c, &mut rng(7, 0)).unwrap();
+            let b = Mlp::new(5, 3, &c, &mut rng(7, 0)).unwrap();
+            let x = [0.3, -1.0, 2.0, 0.5, 0.0];
+            let (ya, yb) = (a.forward_row(&x).unwrap(), b.forward_row(&x).unwrap());
+            assert_eq!(ya, yb);
+            assert!(
+                ya.iter().all(|v| (0.0..=1.0).contains(v)),
+                "{act:?} sigmoid head out of range: {ya:?}"
+            );
+        }
+    }
+    let tanh = cfg(
+        Activation::Relu,
+        false,
+        Head::Tanh {
+            low: vec![-2.0],
+            high: vec![4.0],
+        },
+    );
+    let net = Mlp::new(2, 1, &tanh, &mut rng(1, 0)).unwrap();
+    let y = net.forward_row(&[100.0, -100.0]).unwrap()[0];
+    assert!((-2.0..=4.0).contains(&y));
+    assert!(
+        Mlp::new(2, 2, &tanh, &mut rng(1, 0)).is_err(),
+        "bounds of the wrong width are an error"
+    );
+}
+
+#[test]
+fn gradients_flow_through_layer_norm_and_selu() {
+    let c = cfg(Activation::Selu, true, Head::Linear);
+    let net = Mlp::new(4, 1, &c, &mut rng(3, 0)).unwrap();
+    let x = candle_core::Tensor::from_slice(&[0.1f32, 0.2, -0.3, 0.4, 1.0, 0.0, 0.5, -0.5], (2, 4), &candle_core::Device::Cpu).unwrap();
+    let loss = net.forward(&x).unwrap().sqr().unwrap().mean_all().unwrap();
+    let g = loss.backward().unwrap();
+    for (name, v) in net.named_vars() {
+        assert!(g.get(v.as_tensor()).is_some(), "no gradient for {name}");
+    }
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_musclepat"))
+}
+
+#[test]
+fn env_info_and_rollout_work_for_every_env() {
+    let out = bin().args(["env", "info", "--env", "runner"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("obs[2] pelvis_ty") && text.contains("act[0] hamstrings_r") && text.contains("act[17] tib_ant_l"),
+        "{text}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let acts = dir.path().join("a.csv");
+    std::fs::write(&acts, "torque\n0.5\n-1\n2\n").unwrap();
+    let obs = dir.path().join("obs.csv");
+    let st = bin()
+        .args(["env", "rollout", "--env", "pendulum", "--seed", "3", "--actions"])
+        .arg(&acts)
+        .arg("--out")
+        .arg(&obs)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let csv = std::fs::read_to_string(&obs).unwrap();
+    assert!(csv.starts_with("step,cos_theta,sin_theta,theta_dot,reward"));
+    assert_eq!(csv.lines().count(), 1 + 1 + 3);
+    // Bad input: NaN action row and a missing file are errors naming the file.
+    std::fs::write(&acts, "NaN\n").unwrap();
+    let out = bin()
+        .args(["env", "rollout", "--env", "pendulum", "--actions"])
+        .arg(&acts)
+        .arg("--out")
+        .arg(&obs)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("a.csv"));
+    let out = bin()
+        .args(["env", "rollout", "--env", "cartpole", "--actions", "/no/such.csv", "--out"])
+        .arg(&obs)
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/no/such.csv"));
+    let out = bin().args(["env", "info", "--env", "mujoco"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown env"));
+}
