@@ -155,22 +155,16 @@ impl Mlp {
 
     /// Forward pass on a `[batch, in]` tensor.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.forward_impl(x, false, 0)
+        self.forward_impl(x, false)
     }
 
     /// Forward with parameters detached from the graph: gradients flow to the input only.
     /// The actor loss uses this on the critic, which saves the critic's weight gradients.
     pub fn forward_detached(&self, x: &Tensor) -> Result<Tensor> {
-        self.forward_impl(x, true, 0)
+        self.forward_impl(x, true)
     }
 
-    /// The hidden pre-activation of the first layer excluded: `x` is already `x W_0`
-    /// (used by the split-first-layer Q over a pattern library, see `dqn::LibraryQ`).
-    pub fn forward_from_first_preactivation(&self, h0: &Tensor) -> Result<Tensor> {
-        self.forward_impl(h0, false, 1)
-    }
-
-    fn forward_impl(&self, x: &Tensor, detach: bool, start: usize) -> Result<Tensor> {
+    fn forward_impl(&self, x: &Tensor, detach: bool) -> Result<Tensor> {
         let t = |v: &Var| if detach { v.as_tensor().detach() } else { v.as_tensor().clone() };
         let n = self.layers.len();
         let mut h = x.clone();
@@ -178,11 +172,7 @@ impl Mlp {
         // broadcast_add's reduction, ~17% of an update at batch 256 (measured-here notes).
         let ones = Tensor::ones((x.dim(0)?, 1), DType::F32, x.device())?;
         for (i, l) in self.layers.iter().enumerate() {
-            if i >= start {
-                h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
-            } else {
-                h = h.broadcast_add(&t(&l.b))?;
-            }
+            h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
             if i + 1 < n {
                 if self.cfg.layer_norm {
                     let ln = &self.norms[i];
@@ -199,11 +189,6 @@ impl Mlp {
                 h.tanh()?.broadcast_mul(half)?.broadcast_add(mid)?
             }
         })
-    }
-
-    /// First-layer weight `[in, hidden0]` and bias `[1, hidden0]`.
-    pub fn first_layer(&self) -> (&Tensor, &Tensor) {
-        (self.layers[0].w.as_tensor(), self.layers[0].b.as_tensor())
     }
 
     /// Convenience: forward one input row, return the output row.
