@@ -72,7 +72,7 @@ pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
 /// Train one agent into `dir`. With `resume`, continue bit-for-bit from its last checkpoint.
 pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
-    let mut env = build_env(cfg)?;
+    let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
     };
@@ -81,8 +81,6 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         bail!("reflection = true, but env {} has no mirror maps", cfg.env);
     }
     let (obs_dim, act_dim) = (env.observation_size(), low.len());
-    let mut init = rng(cfg.seed, 0);
-    let mut agent = Agent::new(obs_dim, &env.action_space(), d, &mut init)?;
     let mut replay = ReplayBuffer::new(obs_dim, act_dim, d.buffer_size);
     let mut st = TrainState {
         step: 0,
