@@ -6,7 +6,7 @@ use musclepat::env::{Env, RunEnv, RunnerConfig};
 use rand::Rng;
 
 fn main() {
-    for (substeps, iters) in [(4, 1), (4, 4), (8, 1)] {
+    for (substeps, iters) in [(2, 1), (1, 1), (4, 2)] {
         let cfg = RunnerConfig {
             difficulty: 2,
             substeps,
@@ -20,13 +20,12 @@ fn main() {
         for t in 0..300 {
             let s = env.step(&[0.0; 18]).unwrap();
             if t % 25 == 0 || s.terminated || s.truncated {
-                let w = env.work_audit();
+                let w = [env.muscle_work()];
                 line += &format!(
-                    " t{t}:y={:.3},dE={:.0}J,W_mus={:.0}J,W_con={:.0}J{}",
+                    " t{t}:y={:.3},dE={:.0}J,W_mus={:.0}J{}",
                     s.observation[2],
                     env.mechanical_energy() - e0,
                     w[0],
-                    w[1],
                     if s.info.blew_up { ",BLOW-UP" } else { "" }
                 );
             }

@@ -1,20 +1,26 @@
 //! The 2017 osim-rl `RunEnv`, re-created on rapier2d with Thelen-2003 muscles.
 //!
-//! * **Skeleton**: 7 rapier rigid bodies joined by impulse revolute joints; the knee's
+//! * **Skeleton**: 7 rapier rigid bodies (pelvis+torso+head, femurs, tibias, feet) joined by
+//!   reduced-coordinate (multibody) revolute joints, so joints never drift apart. The knee's
 //!   `CustomJoint` translation (SimmSplines of the knee angle) is followed by moving the knee
 //!   anchor on the femur every substep.
 //! * **Muscles**: 18 musculotendon paths (fixed, conditional and moving points, 3-D with constant
-//!   z) with exact moment arms; their tension enters as generalized joint torques (OpenSim's
-//!   `T * r`), rigid tendon (see `muscles`).
-//! * **Contact**: the model's Hunt-Crossley force law evaluated analytically for the heel and toe
-//!   spheres against the floor plane and the obstacle spheres. Rapier's own contacts are rigid
-//!   (impulse-based) and would change the ground reaction the original agents learned on; the
-//!   analytic query (sphere-plane, sphere-sphere) also costs nothing next to a broad phase.
-//! * **Limits**: CoordinateLimitForces as torques; their magnitude feeds the reward penalty.
-//! * Forces are recomputed at every substep (`substeps` per 0.01 s control step).
-//!
-//! **Status: experimental.** Geometry (lengths, moment arms) matches OpenSim within tolerance;
-//! the coupled dynamics are not yet stable (see the README's "Runner status").
+//!   z) with exact moment arms; compliant-tendon Thelen fibres integrated implicitly; their
+//!   tension enters as generalized joint torques (OpenSim's `T * r`) applied as torque pairs.
+//! * **Contact**: rapier's own contact solver between the heel and toe balls (r = 0.05, friction
+//!   0.8) and the floor and obstacle balls. The model's explicit Hunt-Crossley law was tried
+//!   first: its friction regularisation (0.8 N per 0.1 m/s of slip on a ~1 kg foot) needs steps
+//!   below 0.1 ms to stay stable, i.e. ~100x the cost. Rapier's contacts are implicit, stable at
+//!   the 5 ms substep, and rigid: the model starts lifted so its lowest sphere rests on the
+//!   floor (the original's soft contact let it sink up to 3.9 cm).
+//! * **Obstacles** are balls in the plane of motion, i.e. logs across the track: the original's
+//!   spheres sat at z = 0 between the feet (z = +-0.09), and with the radius the observation
+//!   reports (r >= 0.05) most would be missed in 3-D. The physical radius is the observed one.
+//! * **Limits**: CoordinateLimitForces as spring-dampers in rapier's implicit joint motors
+//!   (explicit limit torques on the light foot need ~0.3 ms steps); the reward penalty uses the
+//!   same law computed as torques ([`limit_torque`]).
+//! * Muscles, limits and the knee anchor are updated at every substep (`substeps` per 0.01 s
+//!   control step).
 
 // Index loops over legs (0..2) and joints (0..3) mirror the model's equations.
 #![allow(clippy::needless_range_loop)]
@@ -32,6 +38,7 @@ use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::time::Instant;
 
 /// Number of muscles.
 pub const N_MUSCLES: usize = 18;
@@ -54,10 +61,19 @@ pub struct RunnerConfig {
     pub difficulty: u32,
     /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2).
     pub max_obstacles: usize,
-    /// Physics substeps per 0.01 s control step.
+    /// Physics substeps per 0.01 s control step; muscles, limits and the knee anchor are
+    /// updated once per substep. 2 is the least that keeps the muscle-joint coupling sound:
+    /// with 1, a muscle force held for 10 ms flings the light foot to 170 rad/s (see
+    /// `benches/runner.rs`, which prints the joint-speed spread per setting).
     pub substeps: usize,
-    /// Rapier solver iterations per substep.
+    /// Rapier solver iterations per substep (rapier 0.36 runs them as internal substeps of
+    /// the multibody and contact solve).
     pub solver_iterations: usize,
+    /// Rapier's separate position-correction passes per iteration (its default is 1). With 0
+    /// the correction rides in the velocity solve: the joint-speed spread then matches a 16x
+    /// finer simulation, where 1 pass made the contacts jitter (median |qd| 1.15 vs 0.64 rad/s)
+    /// and cost 20% more.
+    pub stabilization_iterations: usize,
 }
 
 impl Default for RunnerConfig {
@@ -65,8 +81,9 @@ impl Default for RunnerConfig {
         Self {
             difficulty: 0,
             max_obstacles: 3,
-            substeps: 4,
+            substeps: 2,
             solver_iterations: 1,
+            stabilization_iterations: 0,
         }
     }
 }
@@ -113,7 +130,7 @@ pub struct RunEnv {
     joints: [[MultibodyJointHandle; 3]; 2],
     activation: [f64; N_MUSCLES],
     fibre: [f64; N_MUSCLES],
-    work: [f64; 2],
+    work: f64,
     excitation: [f64; N_MUSCLES],
     strength: [f64; N_MUSCLES],
     obstacles: Vec<Obstacle>,
@@ -123,6 +140,20 @@ pub struct RunEnv {
     last_x: f64,
     blowups: u64,
     dead: bool,
+    timing: Option<Timing>,
+}
+
+/// Where a runner's time went (see [`RunEnv::set_timing`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timing {
+    /// Control steps timed.
+    pub steps: u64,
+    /// Whole `step` calls (s).
+    pub total_s: f64,
+    /// Muscle paths, activation and fibre dynamics, limits and knee anchor (s).
+    pub muscles_s: f64,
+    /// rapier's pipeline step: multibody dynamics, contacts, joint motors (s).
+    pub physics_s: f64,
 }
 
 fn wrap(a: f64) -> f64 {
@@ -165,7 +196,7 @@ impl RunEnv {
             joints: [[MultibodyJointHandle::invalid(); 3]; 2],
             activation: [0.05; N_MUSCLES],
             fibre: [0.1; N_MUSCLES],
-            work: [0.0; 2],
+            work: 0.0,
             excitation: [0.0; N_MUSCLES],
             strength: [1.0; N_MUSCLES],
             obstacles: Vec::new(),
@@ -175,6 +206,7 @@ impl RunEnv {
             last_x: 0.0,
             blowups: 0,
             dead: false,
+            timing: None,
         };
         env.build_world(model.default_pelvis, [[0.0; 3]; 2]);
         env
@@ -200,6 +232,17 @@ impl RunEnv {
     pub fn blowups(&self) -> u64 {
         self.blowups
     }
+    /// Start (or stop, with `false`) timing the sections of `step`; off by default because the
+    /// clock reads cost ~0.1 µs per substep.
+    pub fn set_timing(&mut self, on: bool) {
+        self.timing = on.then(Timing::default);
+    }
+
+    /// Time split since [`Self::set_timing`]`(true)`.
+    pub fn timing(&self) -> Option<Timing> {
+        self.timing
+    }
+
     /// Control steps taken in this episode.
     pub fn steps(&self) -> usize {
         self.steps
@@ -212,7 +255,15 @@ impl RunEnv {
         w.gravity = Vector::new(0.0, -GRAVITY as f32);
         w.integration_parameters.dt = (CONTROL_DT / self.cfg.substeps.max(1) as f64) as f32;
         w.integration_parameters.num_solver_iterations = self.cfg.solver_iterations.max(1);
-        let [tilt, px, py] = pelvis;
+        w.integration_parameters.num_internal_stabilization_iterations = self.cfg.stabilization_iterations;
+        let [tilt, px, mut py] = pelvis;
+        // Rapier's contacts are rigid: a start with the spheres sunk into the floor (the
+        // original's soft Hunt-Crossley equilibrium, up to 3.9 cm) would be pushed out violently.
+        // The model is lifted until the lowest sphere rests on the floor.
+        let lowest = Self::lowest_sphere(m, [tilt, px, py], legs);
+        if lowest < m.sphere_radius {
+            py += m.sphere_radius - lowest;
+        }
         let pelvis_pose = Pose::new(Vector::new(px as f32, py as f32), tilt as f32);
         let mk = |w: &mut PhysicsWorld, pose: Pose, b: &model::BodyDef| {
             let rb = RigidBodyBuilder::dynamic()
@@ -253,6 +304,38 @@ impl RunEnv {
             joints[side][1] = ins(FEMUR[side], TIBIA[side], fr.knee_offset);
             joints[side][2] = ins(TIBIA[side], FOOT[side], m.ankle_loc);
         }
+        // Contact: rapier's own (implicit) contact solver between the heel/toe balls and the
+        // floor and obstacles. Only feet touch the environment; the two feet, which sit at
+        // different z in the original, never touch each other.
+        let feet = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
+        let world_group = InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And);
+        for s in 0..2 {
+            for sph in [m.heel, m.toe] {
+                let c = ColliderBuilder::ball(m.sphere_radius as f32)
+                    .translation(Vector::new(sph[0] as f32, sph[1] as f32))
+                    .friction(m.friction as f32)
+                    .restitution(0.0)
+                    .density(0.0)
+                    .collision_groups(feet)
+                    .build();
+                w.colliders.insert_with_parent(c, handles[FOOT[s]], &mut w.bodies);
+            }
+        }
+        let ground = w.bodies.insert(RigidBodyBuilder::fixed().build());
+        let floor = ColliderBuilder::cuboid(1.0e4, 1.0)
+            .translation(Vector::new(0.0, -1.0))
+            .friction(m.friction as f32)
+            .collision_groups(world_group)
+            .build();
+        w.colliders.insert_with_parent(floor, ground, &mut w.bodies);
+        for o in &self.obstacles {
+            let c = ColliderBuilder::ball(o.r as f32)
+                .translation(Vector::new(o.x as f32, o.y as f32))
+                .friction(0.0)
+                .collision_groups(world_group)
+                .build();
+            w.colliders.insert_with_parent(c, ground, &mut w.bodies);
+        }
         self.world = w;
         self.bodies = handles;
         self.joints = joints;
@@ -266,6 +349,21 @@ impl RunEnv {
                 self.fibre[i] = equilibrium_fibre_length(&m.muscles[i], self.activation[i], l);
             }
         }
+    }
+
+    /// Height of the lowest heel/toe sphere centre for a pose.
+    fn lowest_sphere(m: &Model, pelvis: [f64; 3], legs: [[f64; 3]; 2]) -> f64 {
+        let [tilt, _, py] = pelvis;
+        let (st, ct) = tilt.sin_cos();
+        let mut lowest = f64::INFINITY;
+        for q in legs {
+            let fr = LegFrames::new(m, q);
+            for sph in [m.heel, m.toe] {
+                let p = fr.point(model::Seg::Foot, [sph[0], sph[1]]);
+                lowest = lowest.min(py + st * p[0] + ct * p[1]);
+            }
+        }
+        lowest
     }
 
     /// Put the model in a pose given by coordinates (tilt, x, y, then hip/knee/ankle right and
@@ -324,6 +422,26 @@ impl RunEnv {
         self.read().1.q
     }
 
+    /// Joint speeds (rad/s), ordered as [`Self::joint_angles`].
+    pub fn joint_speeds(&self) -> [[f64; 3]; 2] {
+        self.read().1.qd
+    }
+
+    /// Lock one joint (`side` 0 right / 1 left; `joint` 0 hip, 1 knee, 2 ankle) at its current
+    /// angle, for tests that isolate a joint.
+    pub fn lock_joint(&mut self, side: usize, joint: usize) {
+        let q = self.read().1.q[side][joint] as f32;
+        if let Some(jt) = self.joint_mut(side, joint) {
+            jt.set_limits(JointAxis::AngX, [q, q]);
+        }
+    }
+
+    /// Hold the pelvis still (a fixed multibody root), for tests that isolate the legs.
+    pub fn fix_pelvis(&mut self) {
+        let rb = &mut self.world.bodies[self.bodies[PELVIS]];
+        rb.set_body_type(RigidBodyType::Fixed, true);
+    }
+
     /// Velocity of a world point attached to body state `b`.
     fn point_vel(b: &BodyState, p: [f64; 2]) -> [f64; 2] {
         [b.vel[0] - b.angvel * (p[1] - b.com[1]), b.vel[1] + b.angvel * (p[0] - b.com[0])]
@@ -334,40 +452,19 @@ impl RunEnv {
         [b.pos[0] + c * local[0] - s * local[1], b.pos[1] + s * local[0] + c * local[1]]
     }
 
-    /// Hunt-Crossley force (Simbody's law) on a sphere; returns (force xy, contact point).
-    #[allow(clippy::too_many_arguments)]
-    fn hunt_crossley(depth: f64, normal: [f64; 2], vel: [f64; 2], radius_eff: f64, k: f64, c: f64, mu: f64, vt: f64) -> [f64; 2] {
-        // Both geometries carry the same parameters: Simbody's stiffness is k^(2/3), halved.
-        let stiff = 0.5 * k.powf(2.0 / 3.0);
-        let fh = (4.0 / 3.0) * stiff * depth * (radius_eff * stiff * depth).sqrt();
-        let vn = -(vel[0] * normal[0] + vel[1] * normal[1]); // approach speed
-        let fnorm = fh * (1.0 + 1.5 * c * vn);
-        if fnorm <= 0.0 {
-            return [0.0, 0.0];
-        }
-        let mut f = [fnorm * normal[0], fnorm * normal[1]];
-        if mu > 0.0 {
-            let vdotn = -vn;
-            let tan = [vel[0] - vdotn * normal[0], vel[1] - vdotn * normal[1]];
-            let slip = (tan[0] * tan[0] + tan[1] * tan[1]).sqrt();
-            if slip > 0.0 {
-                let ff = fnorm * (slip / vt).min(1.0) * mu;
-                f[0] -= ff * tan[0] / slip;
-                f[1] -= ff * tan[1] / slip;
-            }
-        }
-        f
-    }
-
     fn substep(&mut self) {
         let m = self.model;
-        let (b, j) = self.read();
+        let t0 = self.timing.as_ref().map(|_| Instant::now());
+        let (_, j) = self.read();
         let dt = CONTROL_DT / self.cfg.substeps.max(1) as f64;
         let mut tau = [[0.0f64; 3]; 2];
         for s in 0..2 {
             let fr = LegFrames::new(m, j.q[s]);
+            // The knee translation is held over the substep: take it at the mid-step angle.
+            let knee_mid = j.q[s][1] + 0.5 * j.qd[s][1] * dt;
+            let (kx, ky) = (m.knee_x.eval(knee_mid).0, m.knee_y.eval(knee_mid).0);
             if let Some(joint) = self.joint_mut(s, 1) {
-                joint.set_local_anchor1(v2(fr.knee_offset));
+                joint.set_local_anchor1(v2([kx, ky]));
             }
             for k in 0..9 {
                 let i = s * 9 + k;
@@ -398,64 +495,12 @@ impl RunEnv {
                 }
             }
         }
-        // Contact forces on the feet.
-        let mut contact = [[(0.0f64, 0.0f64, [0.0f64; 2]); 2]; 2];
-        let r = m.sphere_radius;
-        for s in 0..2 {
-            let zs = if s == 0 { 1.0 } else { -1.0 };
-            let foot = &b[FOOT[s]];
-            for (si, sph) in [m.heel, m.toe].iter().enumerate() {
-                let c = Self::body_point(foot, [sph[0], sph[1]]);
-                let z = zs * sph[2];
-                let mut f = [0.0, 0.0];
-                let depth = r - c[1];
-                if depth > 0.0 {
-                    let p = [c[0], c[1] - r + 0.5 * depth];
-                    let v = Self::point_vel(foot, p);
-                    let fc = Self::hunt_crossley(
-                        depth,
-                        [0.0, 1.0],
-                        v,
-                        r,
-                        m.floor_stiffness,
-                        m.floor_dissipation,
-                        m.friction,
-                        m.transition_velocity,
-                    );
-                    f[0] += fc[0];
-                    f[1] += fc[1];
-                }
-                for o in &self.obstacles {
-                    let d = [c[0] - o.x, c[1] - o.y, z];
-                    let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                    let depth = r + o.r - dist;
-                    if depth > 0.0 && dist > 1e-9 {
-                        let n3 = [d[0] / dist, d[1] / dist];
-                        let p = [c[0] - n3[0] * (r - 0.5 * depth), c[1] - n3[1] * (r - 0.5 * depth)];
-                        let v = Self::point_vel(foot, p);
-                        // The obstacle's in-plane normal; the out-of-plane part is carried by
-                        // the planar constraint, as in the original's 3-D contact.
-                        let reff = r * o.r / (r + o.r);
-                        let fc = Self::hunt_crossley(depth, n3, v, reff, 1e6 / o.r, 1e-5, 0.0, 1.0);
-                        f[0] += fc[0];
-                        f[1] += fc[1];
-                    }
-                }
-                contact[s][si] = (f[0], f[1], c);
-            }
-        }
-        for s in 0..2 {
-            for c in 0..3 {
-                self.work[0] += tau[s][c] * j.qd[s][c] * dt;
-            }
-            for (fx, fy, p) in contact[s] {
-                let v = Self::point_vel(&b[FOOT[s]], p);
-                self.work[1] += (fx * v[0] + fy * v[1]) * dt;
-            }
-        }
+        let t1 = t0.map(|_| Instant::now());
         let bodies = &mut self.world.bodies;
         for h in self.bodies {
             bodies[h].reset_forces(false);
+            // rapier keeps torques until reset_torques (reset_forces clears forces only).
+            bodies[h].reset_torques(false);
         }
         for s in 0..2 {
             let chain = [PELVIS, FEMUR[s], TIBIA[s], FOOT[s]];
@@ -464,17 +509,20 @@ impl RunEnv {
                 bodies[self.bodies[chain[c + 1]]].add_torque(t, false);
                 bodies[self.bodies[chain[c]]].add_torque(-t, false);
             }
-            let foot = &b[FOOT[s]];
-            for (fx, fy, p) in contact[s] {
-                if fx != 0.0 || fy != 0.0 {
-                    let arm = [p[0] - foot.com[0], p[1] - foot.com[1]];
-                    let rb = &mut bodies[self.bodies[FOOT[s]]];
-                    rb.add_force(Vector::new(fx as f32, fy as f32), false);
-                    rb.add_torque((arm[0] * fy - arm[1] * fx) as f32, false);
-                }
-            }
         }
         self.world.step();
+        if let (Some(t), Some(t0), Some(t1)) = (self.timing.as_mut(), t0, t1) {
+            t.muscles_s += (t1 - t0).as_secs_f64();
+            t.physics_s += t1.elapsed().as_secs_f64();
+        }
+        // The torques are held over the substep and rapier moves the joints with their new
+        // speeds, so the muscles' work is exactly tau * qd_new * dt.
+        let qd = self.read().1.qd;
+        for s in 0..2 {
+            for c in 0..3 {
+                self.work += tau[s][c] * qd[s][c] * dt;
+            }
+        }
     }
 
     fn joint_mut(&mut self, side: usize, c: usize) -> Option<&mut GenericJoint> {
@@ -482,8 +530,8 @@ impl RunEnv {
         Some(&mut mb.link_mut(link)?.joint.data)
     }
 
-    /// Work done since reset by the muscles (joint torques) and by contact forces (J).
-    pub fn work_audit(&self) -> [f64; 2] {
+    /// Work done by the muscles on the skeleton since reset (J).
+    pub fn muscle_work(&self) -> f64 {
         self.work
     }
 
@@ -716,12 +764,13 @@ impl Env for RunEnv {
         }
         self.draw_obstacles();
         let m = self.model;
-        self.build_world(m.default_pelvis, [[0.0; 3]; 2]);
+        // Activations first: the fibres are equilibrated with them in build_world.
         for (a, mus) in self.activation.iter_mut().zip(&m.muscles) {
             *a = mus.default_activation;
         }
+        self.build_world(m.default_pelvis, [[0.0; 3]; 2]);
         self.excitation = [0.0; N_MUSCLES];
-        self.work = [0.0; 2];
+        self.work = 0.0;
         self.steps = 0;
         self.dead = false;
         let (b, j) = self.read();
@@ -737,9 +786,34 @@ impl Env for RunEnv {
         for (e, a) in self.excitation.iter_mut().zip(action) {
             *e = f64::from(a.clamp(0.0, 1.0));
         }
+        let start = self.timing.as_ref().map(|_| Instant::now());
         for _ in 0..self.cfg.substeps.max(1) {
             self.substep();
         }
+        let step = self.finish_step();
+        if let (Some(t), Some(start)) = (self.timing.as_mut(), start) {
+            t.steps += 1;
+            t.total_s += start.elapsed().as_secs_f64();
+        }
+        step
+    }
+    fn observation_names(&self) -> Vec<String> {
+        observation_names()
+    }
+    fn action_names(&self) -> Vec<String> {
+        muscle_names()
+    }
+    fn max_episode_steps(&self) -> usize {
+        MAX_STEPS
+    }
+    fn mirror(&self) -> Option<MirrorMap> {
+        Some(runner_mirror())
+    }
+}
+
+impl RunEnv {
+    /// Reward, termination and observation after the substeps of one control step.
+    fn finish_step(&mut self) -> Result<Step> {
         self.steps += 1;
         let (b, j) = self.read();
         let mut info = Info::default();
@@ -773,18 +847,6 @@ impl Env for RunEnv {
             truncated,
             info,
         })
-    }
-    fn observation_names(&self) -> Vec<String> {
-        observation_names()
-    }
-    fn action_names(&self) -> Vec<String> {
-        muscle_names()
-    }
-    fn max_episode_steps(&self) -> usize {
-        MAX_STEPS
-    }
-    fn mirror(&self) -> Option<MirrorMap> {
-        Some(runner_mirror())
     }
 }
 

@@ -96,6 +96,8 @@ pub struct MuscleDef {
     pub e0m: f64,
     /// Passive shape factor.
     pub kpe: f64,
+    /// `1 / (exp(kpe) - 1)`, precomputed for the passive curve.
+    pub inv_exp_kpe_m1: f64,
     /// Active force-length shape factor.
     pub gamma: f64,
     /// Force-velocity shape factor.
@@ -360,6 +362,7 @@ impl Model {
                     e0m: f(&m["FmaxMuscleStrain"]),
                     e0t: f(&m["FmaxTendonStrain"]),
                     kpe: f(&m["KshapePassive"]),
+                    inv_exp_kpe_m1: 1.0 / (f(&m["KshapePassive"]).exp() - 1.0),
                     gamma: f(&m["KshapeActive"]),
                     af: f(&m["Af"]),
                     flen: f(&m["Flen"]),

@@ -208,31 +208,68 @@ pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
     if ln > 1.0 {
-        ((m.kpe * (ln - 1.0) / m.e0m).exp() - 1.0) / (m.kpe.exp() - 1.0)
+        ((m.kpe * (ln - 1.0) / m.e0m).exp() - 1.0) * m.inv_exp_kpe_m1
     } else {
         0.0
     }
 }
 
-/// Advance the fibre length over `dt` by implicit Euler (a monotone 1-D Newton solve): the
-/// force-velocity damper in series with the tendon is stiff, explicit steps would blow up.
+/// Advance the fibre length over `dt` by implicit Euler: the force-velocity damper in series
+/// with the tendon is stiff, explicit steps would blow up. The residual
+/// `g(l) = l - lm0 - dt * v(l)` rises monotonically with `l` (a shorter fibre stretches the
+/// tendon and lengthens), negative at `0.2 lopt` and positive at `3 lopt`, so the root is
+/// bracketed; the Illinois variant of regula falsi, started from the explicit-Euler guess,
+/// converges superlinearly and cannot leave the bracket. (Newton with a finite-difference
+/// derivative cost two evaluations per iteration; a plain secant diverged on the tendon's kinks.)
 /// Returns the new fibre length and the tendon force (N, before strength scaling).
 pub fn fibre_step(m: &MuscleDef, activation: f64, lm0: f64, lmt: f64, dt: f64) -> (f64, f64) {
+    let (lo, hi) = (0.2 * m.lopt, 3.0 * m.lopt);
+    // 1e-7 lopt (~10 nm): far below any physical effect; tighter costs ~20% of the runner's time.
+    let tol = 1e-7 * m.lopt;
     let g = |l: f64| l - lm0 - dt * fibre_velocity(m, activation, l, lmt);
-    let mut l = lm0;
-    for _ in 0..6 {
-        let gl = g(l);
-        let eps = 1e-7;
-        let dg = (g(l + eps) - gl) / eps;
-        let next = l - gl / dg.max(1e-3);
-        if (next - l).abs() < 1e-9 {
-            l = next;
-            break;
+    let g0 = g(lm0);
+    let mut root = lm0;
+    if g0.abs() > tol {
+        let guess = (lm0 - g0).clamp(lo, hi);
+        let gg = g(guess);
+        // Bracket [a, b] with g(a) < 0 < g(b).
+        let ((mut a, mut ga), (mut b, mut gb)) = match (g0 < 0.0, gg < 0.0) {
+            (true, false) => ((lm0, g0), (guess, gg)),
+            (false, true) => ((guess, gg), (lm0, g0)),
+            (true, true) => ((guess, gg), (hi, g(hi))),
+            (false, false) => ((lo, g(lo)), (guess, gg)),
+        };
+        root = if gg.abs() < g0.abs() { guess } else { lm0 };
+        let mut side = 0i8;
+        for _ in 0..30 {
+            if gb <= 0.0 || ga >= 0.0 || b - a <= 1e-12 * m.lopt {
+                // The bracket ends are the root to rounding (or g is not monotone here).
+                root = if ga.abs() < gb.abs() { a } else { b };
+                break;
+            }
+            let c = (a - ga * (b - a) / (gb - ga)).clamp(a, b);
+            let gc = g(c);
+            root = c;
+            if gc.abs() <= tol {
+                break;
+            }
+            if gc < 0.0 {
+                (a, ga) = (c, gc);
+                if side == -1 {
+                    gb *= 0.5; // Illinois: halve the stale end so it cannot stall
+                }
+                side = -1;
+            } else {
+                (b, gb) = (c, gc);
+                if side == 1 {
+                    ga *= 0.5;
+                }
+                side = 1;
+            }
         }
-        l = next.clamp(0.2 * m.lopt, 3.0 * m.lopt);
     }
-    let (_, _, ft) = fibre_geometry(m, l, lmt);
-    (l, ft * m.fmax)
+    let (_, _, ft) = fibre_geometry(m, root, lmt);
+    (root, ft * m.fmax)
 }
 
 /// Fibre length in static equilibrium (zero fibre velocity) for a path length and activation.

@@ -1,0 +1,134 @@
+//! Runner control steps per second: random excitations (each muscle redrawn with probability
+//! 0.2 per step, so the gait is not a pure chatter), difficulty 2, one thread, episodes reset
+//! as they end. Prints the measured rate beside the reference figures measured on this machine
+//! type (`shared/notes/measured-here.md`: the original OpenSim `RunEnv`, MuJoCo, MyoSuite) and
+//! the time split between muscles and rapier. Also runs other substep settings, with the
+//! spread of joint speeds as a measure of how far each is from a converged simulation.
+//!
+//! `cargo bench --bench runner [-- --json]`
+use musclepat::env::{Env, RunEnv, RunnerConfig};
+use rand::Rng;
+use std::time::Instant;
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+const OPENSIM: f64 = 52.0;
+const MUJOCO_WALKER: f64 = 6000.0;
+const MYOSUITE: f64 = 750.0;
+const TARGET: f64 = 50_000.0;
+
+struct Measured {
+    steps_per_s: f64,
+    muscles: f64,
+    physics: f64,
+    episodes: u64,
+    blowups: u64,
+    qd_p99: f64,
+    qd_max: f64,
+}
+
+fn measure(cfg: RunnerConfig, secs: f64) -> Measured {
+    let mut env = RunEnv::new(cfg);
+    let mut rng = musclepat::util::rng(7, 0);
+    env.reset(Some(7));
+    let mut a = vec![0.5f32; 18];
+    let mut step = |env: &mut RunEnv, rng: &mut musclepat::util::Rng, episodes: &mut u64| {
+        for v in a.iter_mut() {
+            if rng.random::<f32>() < 0.2 {
+                *v = rng.random::<f32>();
+            }
+        }
+        let s = env.step(&a).unwrap();
+        if s.terminated || s.truncated {
+            *episodes += 1;
+            env.reset(None);
+        }
+    };
+    let mut episodes = 0;
+    for _ in 0..2000 {
+        step(&mut env, &mut rng, &mut episodes);
+    }
+    // Untimed pass for the rate, then a timed pass for the split (the clock reads cost a little).
+    let (t0, mut n) = (Instant::now(), 0u64);
+    while t0.elapsed().as_secs_f64() < secs {
+        for _ in 0..500 {
+            step(&mut env, &mut rng, &mut episodes);
+        }
+        n += 500;
+    }
+    let steps_per_s = n as f64 / t0.elapsed().as_secs_f64();
+    env.set_timing(true);
+    let mut speeds = Vec::with_capacity(60_000);
+    for _ in 0..10_000 {
+        step(&mut env, &mut rng, &mut episodes);
+        speeds.extend(env.joint_speeds().iter().flatten().map(|v| v.abs()));
+    }
+    let t = env.timing().unwrap();
+    speeds.sort_by(f64::total_cmp);
+    Measured {
+        steps_per_s,
+        muscles: t.muscles_s / t.total_s,
+        physics: t.physics_s / t.total_s,
+        episodes,
+        blowups: env.blowups(),
+        qd_p99: speeds[speeds.len() * 99 / 100],
+        qd_max: speeds[speeds.len() - 1],
+    }
+}
+
+fn main() {
+    musclepat::init_threads();
+    let json = std::env::args().any(|a| a == "--json");
+    let base = RunnerConfig {
+        difficulty: 2,
+        ..Default::default()
+    };
+    let with = |substeps: usize, solver_iterations: usize| RunnerConfig {
+        substeps,
+        solver_iterations,
+        ..base.clone()
+    };
+    // The default, a cheaper setting that is not sound, and finer references: the joint-speed
+    // spread (p99, max of |qd| over the timed steps) shows how far each is from converged.
+    let variants = [
+        ("default", base.clone()),
+        ("substeps1", with(1, 1)),
+        ("substeps4", with(4, 1)),
+        ("substeps16_reference", with(16, 2)),
+    ];
+    let mut default_rate = 0.0;
+    for (name, cfg) in variants {
+        let (sub, it) = (cfg.substeps, cfg.solver_iterations);
+        let m = measure(cfg, 4.0);
+        if name == "default" {
+            default_rate = m.steps_per_s;
+        }
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({"name": format!("runner_{name}"), "value": m.steps_per_s, "unit": "steps/s", "steps_per_s": m.steps_per_s,
+                    "substeps": sub, "solver_iterations": it, "difficulty": 2, "muscle_share": m.muscles, "physics_share": m.physics,
+                    "episodes": m.episodes, "blowups": m.blowups, "joint_speed_p99": m.qd_p99, "joint_speed_max": m.qd_max, "ratio_vs_opensim": m.steps_per_s / OPENSIM,
+                    "ratio_vs_mujoco_walker2d": m.steps_per_s / MUJOCO_WALKER, "ratio_vs_target": m.steps_per_s / TARGET,
+                    "ratio_vs_default": m.steps_per_s / default_rate})
+            );
+        } else {
+            println!(
+                "{name:<20} (substeps {sub}, iterations {it}): {:>7.0} steps/s | {:.0}x OpenSim RunEnv ({OPENSIM}), {:.1}x MuJoCo Walker2d ({MUJOCO_WALKER}), {:.0}x MyoSuite ({MYOSUITE}), {:.2}x the 50k target | time: muscles {:.0}%, rapier {:.0}%, rest {:.0}% | |qd| p99 {:.1}, max {:.1} rad/s | {} episodes, {} blow-ups",
+                m.steps_per_s,
+                m.steps_per_s / OPENSIM,
+                m.steps_per_s / MUJOCO_WALKER,
+                m.steps_per_s / MYOSUITE,
+                m.steps_per_s / TARGET,
+                100.0 * m.muscles,
+                100.0 * m.physics,
+                100.0 * (1.0 - m.muscles - m.physics),
+                m.qd_p99,
+                m.qd_max,
+                m.episodes,
+                m.blowups
+            );
+        }
+    }
+}

@@ -1,0 +1,210 @@
+//! Physics checks of the runner: collapse without excitation, energy bookkeeping, single-muscle
+//! directions, mirror symmetry, determinism and blow-up handling.
+use musclepat::env::runner::model::Model;
+use musclepat::env::runner::muscles::{LegFrames, path_length};
+use musclepat::env::{Env, RunEnv, RunnerConfig};
+use rand::Rng;
+
+fn runner(difficulty: u32) -> RunEnv {
+    RunEnv::new(RunnerConfig {
+        difficulty,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn no_excitation_collapses_within_3_s_and_never_gains_energy() {
+    let mut env = runner(0);
+    env.reset(Some(0));
+    let e0 = env.mechanical_energy();
+    let mut max_gain = f64::NEG_INFINITY;
+    let mut fell_at = None;
+    for t in 1..=300 {
+        let s = env.step(&[0.0; 18]).unwrap();
+        max_gain = max_gain.max(env.mechanical_energy() - e0);
+        assert!(!s.info.blew_up, "blew up at step {t}");
+        if s.terminated {
+            fell_at = Some(t);
+            break;
+        }
+    }
+    let t = fell_at.expect("no collapse within 3 s") as f64 * 0.01;
+    assert!((0.3..=3.0).contains(&t), "collapsed after {t} s");
+    // Contacts and limit dampers only dissipate; muscles at minimum activation hardly work.
+    assert!(max_gain < 1.0, "mechanical energy rose by {max_gain:.2} J");
+}
+
+/// Regression: rapier's `reset_forces` leaves torques in place, so muscle torques used to pile
+/// up substep after substep; the chain gained ~90 J in its first 10 ms while the muscles did
+/// ~1 J of work, and every episode blew up within 0.1-0.3 s.
+#[test]
+fn energy_gain_is_bounded_by_muscle_work() {
+    let mut env = runner(0);
+    env.reset(Some(3));
+    let e0 = env.mechanical_energy();
+    let mut rng = musclepat::util::rng(3, 0);
+    for t in 0..60 {
+        let a: Vec<f32> = (0..18).map(|_| rng.random::<f32>()).collect();
+        let s = env.step(&a).unwrap();
+        let gain = env.mechanical_energy() - e0;
+        assert!(
+            gain <= env.muscle_work() + 2.0,
+            "step {t}: energy +{gain:.1} J, muscle work {:.1} J",
+            env.muscle_work()
+        );
+        if s.terminated || s.truncated {
+            break;
+        }
+    }
+}
+
+/// Also a regression test: with one substep a muscle force held for 10 ms flung the foot to
+/// 150-300 rad/s and 1-2% of episodes blew up; two substeps keep every joint physiological.
+#[test]
+fn random_excitations_never_blow_up_and_joint_speeds_stay_physiological() {
+    let mut env = runner(2);
+    let mut rng = musclepat::util::rng(11, 0);
+    env.reset(Some(11));
+    let (mut episodes, mut steps) = (0, 0);
+    while steps < 6000 {
+        let a: Vec<f32> = (0..18).map(|_| rng.random::<f32>()).collect();
+        let s = env.step(&a).unwrap();
+        steps += 1;
+        assert!(!s.info.blew_up, "blow-up after {steps} steps");
+        assert!(s.observation.iter().all(|v| v.is_finite()));
+        let fastest = env.joint_speeds().iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(fastest < 40.0, "a joint turns at {fastest:.0} rad/s after {steps} steps");
+        if s.terminated || s.truncated {
+            episodes += 1;
+            env.reset(None);
+        }
+    }
+    assert!(episodes > 10, "random excitations should fall quickly ({episodes} episodes)");
+    assert_eq!(env.blowups(), 0);
+}
+
+/// Each muscle, fully excited from the default pose, turns every joint it crosses (moment arm
+/// above 5 mm) in the direction the arm's sign says. The pelvis and the leg's other joints are
+/// held, so inertial coupling cannot mask the muscle's own torque, and the speed is compared
+/// with the same 50 ms without excitation, so gravity and passive forces cancel out.
+#[test]
+fn each_muscle_turns_its_joints_the_way_its_moment_arm_says() {
+    let m = Model::get();
+    let run = |muscle: Option<usize>, side: usize, joint: usize| {
+        // Enough solver iterations for the locks (joint limits of zero width) to hold.
+        let mut env = RunEnv::new(RunnerConfig {
+            substeps: 10,
+            solver_iterations: 10,
+            ..Default::default()
+        });
+        env.reset(Some(0));
+        env.set_pose([0.0, 0.0, 1.5], [[0.0; 3]; 2]);
+        env.fix_pelvis();
+        for c in 0..3 {
+            if c != joint {
+                env.lock_joint(side, c);
+            }
+        }
+        let mut a = [0.0f32; 18];
+        if let Some(i) = muscle {
+            a[i] = 1.0;
+        }
+        for _ in 0..5 {
+            env.step(&a).unwrap();
+        }
+        env.joint_speeds()[side][joint]
+    };
+    let fr = LegFrames::new(m, [0.0; 3]);
+    let mut checked = 0;
+    for i in 0..18 {
+        let side = i / 9;
+        let (_, dl) = path_length(&m.muscles[i], &fr);
+        for (c, dl_c) in dl.iter().enumerate() {
+            let arm = -dl_c;
+            if arm.abs() < 0.005 {
+                continue;
+            }
+            let dqd = run(Some(i), side, c) - run(None, side, c);
+            assert!(
+                dqd * arm > 0.0,
+                "{}: joint {c} moment arm {arm:+.3} m but speed change {dqd:+.3} rad/s",
+                m.muscles[i].name
+            );
+            checked += 1;
+        }
+    }
+    // 12 per leg: hamstrings, rect_fem and gastroc cross two joints, the other six one.
+    assert_eq!(checked, 24, "muscle-joint pairs checked");
+}
+
+/// The model, its muscles and the mirror maps are left/right symmetric. Rapier solves the four
+/// foot contacts one after another (projected Gauss-Seidel), which breaks exact symmetry, more so
+/// with few solver iterations; with 8 substeps of 4 iterations it stays within 0.05 for 0.2 s
+/// (the default settings drift apart faster, see `examples/runner_diagnostics.rs`).
+#[test]
+fn mirrored_actions_give_mirrored_observations() {
+    let mirror = musclepat::env::runner::runner_mirror();
+    let cfg = RunnerConfig {
+        substeps: 8,
+        solver_iterations: 4,
+        ..Default::default()
+    };
+    let mut a_env = RunEnv::new(cfg.clone());
+    let mut b_env = RunEnv::new(cfg);
+    let oa = a_env.reset(Some(5));
+    let ob = b_env.reset(Some(5));
+    assert_eq!(mirror.obs(&oa), ob, "the start is symmetric");
+    let mut rng = musclepat::util::rng(5, 0);
+    let mut a = vec![0.5f32; 18];
+    for t in 0..20 {
+        for v in a.iter_mut() {
+            if rng.random::<f32>() < 0.2 {
+                *v = rng.random::<f32>();
+            }
+        }
+        let sa = a_env.step(&a).unwrap();
+        let sb = b_env.step(&mirror.act(&a)).unwrap();
+        let ma = mirror.obs(&sa.observation);
+        for (j, (x, y)) in ma.iter().zip(&sb.observation).enumerate() {
+            assert!((x - y).abs() < 0.05, "step {t}, obs {j}: mirrored {x} vs {y}");
+        }
+        assert_eq!(sa.terminated, sb.terminated);
+        if sa.terminated {
+            break;
+        }
+    }
+}
+
+#[test]
+fn same_seed_and_actions_give_a_bit_identical_trajectory() {
+    let roll = || {
+        let mut env = runner(2);
+        let mut obs = vec![env.reset(Some(9))];
+        let mut rng = musclepat::util::rng(9, 0);
+        for _ in 0..100 {
+            let a: Vec<f32> = (0..18).map(|_| rng.random::<f32>()).collect();
+            let s = env.step(&a).unwrap();
+            obs.push(s.observation);
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        obs
+    };
+    assert_eq!(roll(), roll());
+}
+
+#[test]
+fn nan_excitation_is_an_error_and_feet_start_on_the_floor() {
+    let mut env = runner(0);
+    let obs = env.reset(Some(0));
+    let mut a = [0.5f32; 18];
+    a[4] = f32::NAN;
+    let err = env.step(&a).unwrap_err().to_string();
+    assert!(err.contains("NaN") || err.contains("nan") || err.contains("finite"), "{err}");
+    // Lowest sphere centre at its radius: pelvis lifted from 0.91 by the sunk depth.
+    let sk = env.skeleton();
+    let lowest = sk.legs.iter().flat_map(|l| [l[3][1], l[4][1]]).fold(f64::INFINITY, f64::min);
+    assert!((lowest - 0.05).abs() < 1e-6, "lowest sphere centre {lowest}");
+    assert!(obs[2] > 0.91 && obs[2] < 0.96, "pelvis y {}", obs[2]);
+}
