@@ -4,6 +4,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use musclepat::ddpg::{self, TrainConfig, train::agent_dirs};
 use musclepat::env::{self, RunnerConfig};
+use musclepat::harvest::{self, PatternLibrary, View};
 use musclepat::util::{read_number_rows, rng, write_atomic};
 use rand::Rng as _;
 use std::path::PathBuf;
@@ -31,6 +32,90 @@ enum Cmd {
     /// Environment tools.
     #[command(subcommand)]
     Env(EnvCmd),
+    /// Count the binary patterns of trained actors (or recorded excitations) into a library.
+    Harvest(HarvestArgs),
+    /// Show, merge and summarise pattern libraries.
+    #[command(subcommand)]
+    Patterns(PatternsCmd),
+}
+
+#[derive(Args)]
+struct HarvestArgs {
+    /// Run folders (or agent folders) of trained DDPG agents.
+    runs: Vec<PathBuf>,
+    /// CSV files of recorded excitations (one row of numbers per step) instead of runs.
+    #[arg(long = "from-actions", num_args = 1.., conflicts_with = "runs")]
+    from_actions: Vec<PathBuf>,
+    /// Episodes per agent (fresh seeds, no exploration noise).
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Runner difficulty of the harvest episodes (default: each run's own).
+    #[arg(long)]
+    difficulty: Option<u32>,
+    /// An output is "on" above this.
+    #[arg(long, default_value_t = 0.5)]
+    threshold: f32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Library file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum TableFormat {
+    Md,
+    Csv,
+    Json,
+}
+
+#[derive(Subcommand)]
+enum PatternsCmd {
+    /// The paper-style table: ID, pattern, occurrence %, cumulative %.
+    Show {
+        /// Library file.
+        library: PathBuf,
+        /// Fold each pattern with its mirror (legs swapped).
+        #[arg(long, conflicts_with = "legs")]
+        fold: bool,
+        /// Per-leg (9-muscle) patterns, both legs pooled.
+        #[arg(long)]
+        legs: bool,
+        /// Only the K most frequent rows.
+        #[arg(long)]
+        top: Option<usize>,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "md")]
+        format: TableFormat,
+    },
+    /// Merge libraries (counts add; commutative and associative).
+    Merge {
+        /// Libraries to merge.
+        #[arg(required = true, num_args = 2..)]
+        libraries: Vec<PathBuf>,
+        /// Output library.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Statistics: unique patterns, folded and per-leg uniques, singletons, top-8 share,
+    /// rank-frequency exponent, saturation.
+    Stats {
+        /// Library file.
+        library: PathBuf,
+        /// One JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the paper's printed top-8 table as a (partial) library.
+    Paper {
+        /// Output library.
+        #[arg(long, default_value = "patterns/paper-top8.json")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -99,6 +184,9 @@ enum EnvCmd {
         /// Output CSV.
         #[arg(long)]
         out: PathBuf,
+        /// Also write the actions taken (one row per step, as `harvest --from-actions` reads).
+        #[arg(long)]
+        actions_out: Option<PathBuf>,
     },
     /// Name the observation and action entries.
     Info {
@@ -213,6 +301,7 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             actions,
             steps,
             out,
+            actions_out,
         } => {
             let mut e = env::make(
                 &name,
@@ -235,6 +324,7 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
                 }
             };
             let mut obs = e.reset(Some(seed));
+            let mut taken = String::new();
             let mut text = format!("step,{},reward,terminated,truncated\n", e.observation_names().join(","));
             let fmt = |o: &[f32]| o.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
             text += &format!("0,{},,,\n", fmt(&obs));
@@ -247,6 +337,7 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
                     )
                 })?;
                 obs = s.observation;
+                taken += &format!("{}\n", fmt(a));
                 text += &format!(
                     "{},{},{},{},{}\n",
                     i + 1,
@@ -261,9 +352,128 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             }
             write_atomic(&out, text.as_bytes())?;
             println!("wrote {}", out.display());
+            if let Some(p) = actions_out {
+                write_atomic(&p, taken.as_bytes())?;
+                println!("wrote {}", p.display());
+            }
         }
     }
     Ok(())
+}
+
+fn cmd_harvest(a: HarvestArgs) -> Result<()> {
+    let (lib, timing) = if !a.from_actions.is_empty() {
+        (harvest::harvest_actions(&a.from_actions, a.threshold)?, None)
+    } else {
+        if a.runs.is_empty() {
+            bail!("harvest: give run folders, or --from-actions FILE.csv...");
+        }
+        let cfg = harvest::HarvestConfig {
+            episodes: a.episodes,
+            difficulty: a.difficulty,
+            threshold: a.threshold,
+            threads: a.threads,
+        };
+        let h = harvest::harvest_runs(&a.runs, &cfg)?;
+        (h.library.clone(), Some(h))
+    };
+    lib.save(&a.out)?;
+    let st = lib.stats();
+    if a.json {
+        let mut v = serde_json::to_value(&st)?;
+        v["out"] = a.out.display().to_string().into();
+        if let Some(h) = &timing {
+            v["wall_s"] = h.wall_s.into();
+            v["actor_s"] = h.actor_s.into();
+            v["env_s"] = h.env_s.into();
+            v["count_s"] = h.count_s.into();
+        }
+        println!("{v}");
+    } else {
+        println!(
+            "wrote {}: {} steps, {} unique patterns ({} folded, {} per leg), top 8 cover {:.1}%",
+            a.out.display(),
+            st.total_steps,
+            st.unique,
+            st.folded_unique,
+            st.legs_unique,
+            100.0 * st.top8_share
+        );
+        if let Some(h) = timing {
+            let busy = (h.actor_s + h.env_s + h.count_s).max(1e-12);
+            println!(
+                "time: {:.2} s wall; of the busy time, actor {:.1}%, env {:.1}%, counting {:.2}% ({:.2} µs per step)",
+                h.wall_s,
+                100.0 * h.actor_s / busy,
+                100.0 * h.env_s / busy,
+                100.0 * h.count_s / busy,
+                1e6 * h.count_s / h.steps.max(1) as f64
+            );
+        }
+    }
+    Ok(())
+}
+
+fn cmd_patterns(c: PatternsCmd) -> Result<()> {
+    match c {
+        PatternsCmd::Show {
+            library,
+            fold,
+            legs,
+            top,
+            format,
+        } => {
+            let lib = PatternLibrary::load(&library)?;
+            if lib.is_empty() {
+                bail!("{}: the library is empty", library.display());
+            }
+            let view = if fold {
+                View::Folded
+            } else if legs {
+                View::Legs
+            } else {
+                View::Raw
+            };
+            let rows: Vec<_> = lib.ranked(view).into_iter().take(top.unwrap_or(usize::MAX)).collect();
+            print!("{}", harvest::table::render(&rows, format.into(), lib.is_partial())?);
+        }
+        PatternsCmd::Merge { libraries, out } => {
+            let lib = harvest::merge_files(&libraries)?;
+            lib.save(&out)?;
+            println!(
+                "wrote {}: {} libraries, {} steps, {} unique patterns",
+                out.display(),
+                libraries.len(),
+                lib.total_steps(),
+                lib.len()
+            );
+        }
+        PatternsCmd::Stats { library, json } => {
+            let lib = PatternLibrary::load(&library)?;
+            let st = lib.stats();
+            if json {
+                println!("{}", serde_json::to_string(&st)?);
+            } else {
+                println!("{}", harvest::table::stats_text(&st));
+            }
+        }
+        PatternsCmd::Paper { out } => {
+            let lib = harvest::paper_top8()?;
+            lib.save(&out)?;
+            println!("wrote {} (partial: the paper's top 8 of 214 patterns)", out.display());
+        }
+    }
+    Ok(())
+}
+
+impl From<TableFormat> for harvest::table::Format {
+    fn from(f: TableFormat) -> Self {
+        match f {
+            TableFormat::Md => Self::Markdown,
+            TableFormat::Csv => Self::Csv,
+            TableFormat::Json => Self::Json,
+        }
+    }
 }
 
 fn main() -> Result<()> {
@@ -272,5 +482,7 @@ fn main() -> Result<()> {
         Cmd::Train(a) => cmd_train(a),
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Env(c) => cmd_env(c),
+        Cmd::Harvest(a) => cmd_harvest(a),
+        Cmd::Patterns(c) => cmd_patterns(c),
     }
 }

@@ -106,3 +106,80 @@ fn env_info_and_rollout_work_for_every_env() {
     let out = bin().args(["env", "info", "--env", "mujoco"]).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown env"));
 }
+
+/// `env rollout --actions-out` -> `harvest --from-actions` -> `patterns show/stats/merge`.
+#[test]
+fn harvest_and_patterns_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let acts = dir.path().join("taken.csv");
+    let obs = dir.path().join("obs.csv");
+    let st = bin()
+        .args(["env", "rollout", "--env", "runner", "--seed", "1", "--steps", "30", "--out"])
+        .arg(&obs)
+        .arg("--actions-out")
+        .arg(&acts)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let lib = dir.path().join("lib.json");
+    let out = bin()
+        .arg("harvest")
+        .arg("--from-actions")
+        .arg(&acts)
+        .arg("--out")
+        .arg(&lib)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let steps = v["total_steps"].as_u64().unwrap();
+    assert!((1..=30).contains(&steps), "{v}");
+    for key in [
+        "unique",
+        "folded_unique",
+        "legs_unique",
+        "singletons",
+        "top8_share",
+        "pareto_exponent",
+        "saturation",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key} in {v}");
+    }
+    let out = bin().args(["patterns", "stats", "--json"]).arg(&lib).output().unwrap();
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["total_steps"].as_u64(), Some(steps));
+    let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json");
+    let out = bin().args(["patterns", "show", "--top", "2"]).arg(&paper).output().unwrap();
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("| 1 | `110100001101001110` | 8.1 | 8.1 |"), "{table}");
+    assert!(table.contains("| 2 | `110100001100000110` | 4.5 | 12.6 |"), "{table}");
+    assert!(!table.contains("| 3 |"));
+    let out = bin()
+        .args(["patterns", "show", "--legs", "--format", "csv"])
+        .arg(&paper)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("id,pattern,count,percent,cumulative_percent\n1,110100001,"));
+    let merged = dir.path().join("merged.json");
+    let st = bin()
+        .args(["patterns", "merge"])
+        .arg(&lib)
+        .arg(&paper)
+        .arg("--out")
+        .arg(&merged)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = bin().args(["patterns", "stats", "--json"]).arg(&merged).output().unwrap();
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(m["total_steps"].as_u64(), Some(steps + 1000));
+    assert_eq!(m["partial"].as_bool(), Some(true));
+    // Bad input: a run folder that does not exist, a malformed library.
+    let out = bin().args(["harvest", "/no/such/run", "--out"]).arg(&lib).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("/no/such/run"));
+    std::fs::write(&lib, "{\"format\": \"musclepat-pattern-library\", \"version\": 1}").unwrap();
+    let out = bin().args(["patterns", "show"]).arg(&lib).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("lib.json"), "{err}");
+}

@@ -45,7 +45,8 @@ fn episode_seed(seed: u64, episode: u64) -> u64 {
     seed.wrapping_mul(1_000_003).wrapping_add(episode)
 }
 
-fn build_env(cfg: &TrainConfig) -> Result<ActionRepeat> {
+/// The env of a training config, with its action repeat.
+pub fn build_env(cfg: &TrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.ddpg.action_repeat))
 }
 

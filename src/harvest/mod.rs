@@ -1,1 +1,290 @@
-//! harvest
+//! The harvester: trained actors (or recorded excitations) in, a [`PatternLibrary`] out.
+//!
+//! Each trained actor runs deterministically (no exploration noise) on fresh episode seeds; its
+//! output vector is binarized at every decision and counted, along with how saturated the raw
+//! outputs were. Agents (and, for a single agent, halves of its episodes) run on all cores.
+
+pub mod library;
+pub mod pattern;
+pub mod table;
+
+pub use library::{Expansion, LibraryStats, PatternLibrary, Ranked, Saturation, Source, View};
+pub use pattern::{Pattern, RUNNER_WIDTH, binarize};
+
+use crate::ddpg::train::{agent_dirs, build_env, load_agent};
+use crate::env::Env;
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Harvest episode seeds, disjoint from training and evaluation seeds.
+pub const HARVEST_SEED_BASE: u64 = 1 << 41;
+
+/// Harvest settings.
+#[derive(Debug, Clone)]
+pub struct HarvestConfig {
+    /// Episodes per agent.
+    pub episodes: usize,
+    /// Runner difficulty of the harvest episodes (default: each run's own).
+    pub difficulty: Option<u32>,
+    /// Binarization threshold.
+    pub threshold: f32,
+    /// Worker threads (default: all cores).
+    pub threads: Option<usize>,
+}
+
+impl Default for HarvestConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 10,
+            difficulty: None,
+            threshold: 0.5,
+            threads: None,
+        }
+    }
+}
+
+/// A harvest's library and where its time went.
+#[derive(Debug, Clone)]
+pub struct Harvest {
+    /// The counted patterns.
+    pub library: PatternLibrary,
+    /// Decisions counted.
+    pub steps: u64,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+    /// Thread-seconds in actor forwards.
+    pub actor_s: f64,
+    /// Thread-seconds in env steps.
+    pub env_s: f64,
+    /// Thread-seconds binarizing and counting.
+    pub count_s: f64,
+}
+
+struct Job {
+    dir: PathBuf,
+    episodes: std::ops::Range<usize>,
+}
+
+/// Run every agent under `runs` (run folders or agent folders) and count its patterns.
+pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
+    if cfg.episodes == 0 {
+        bail!("harvest needs at least one episode per agent");
+    }
+    let mut dirs = Vec::new();
+    for r in runs {
+        dirs.extend(agent_dirs(r)?);
+    }
+    if dirs.is_empty() {
+        bail!("harvest: no run folders given");
+    }
+    let threads = cfg
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    // One job per agent; with fewer agents than cores, agents' episodes are split up.
+    let split = threads.div_ceil(dirs.len()).clamp(1, cfg.episodes);
+    let mut jobs = Vec::new();
+    for d in &dirs {
+        for k in 0..split {
+            let lo = cfg.episodes * k / split;
+            let hi = cfg.episodes * (k + 1) / split;
+            if hi > lo {
+                jobs.push(Job {
+                    dir: d.clone(),
+                    episodes: lo..hi,
+                });
+            }
+        }
+    }
+    let t0 = Instant::now();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Result<Vec<(usize, Harvest)>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads.min(jobs.len()))
+            .map(|_| {
+                s.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(job) = jobs.get(i) else { break };
+                        out.push((i, harvest_job(job, cfg)?));
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("harvest worker panicked")).collect()
+    });
+    let mut parts = Vec::new();
+    for r in results {
+        parts.extend(r?);
+    }
+    // Combine in job order: counts are integer sums, so the result does not depend on which
+    // thread finished first.
+    parts.sort_by_key(|(i, _)| *i);
+    let mut it = parts.into_iter().map(|(_, h)| h);
+    let mut total = it.next().context("harvest produced nothing")?;
+    for h in it {
+        total.library.absorb(&h.library)?;
+        total.steps += h.steps;
+        total.actor_s += h.actor_s;
+        total.env_s += h.env_s;
+        total.count_s += h.count_s;
+    }
+    total.wall_s = t0.elapsed().as_secs_f64();
+    Ok(total)
+}
+
+fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
+    let (agent, mut tcfg) = load_agent(&job.dir).with_context(|| format!("harvest {}", job.dir.display()))?;
+    if let Some(d) = cfg.difficulty {
+        tcfg.runner.difficulty = d;
+    }
+    let mut env = build_env(&tcfg)?;
+    let names = env.action_names();
+    let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of {}", job.dir.display(), tcfg.env))?;
+    let id = format!("run:{}", job.dir.display());
+    lib.add_source(Source {
+        id: id.clone(),
+        kind: "run".into(),
+        path: job.dir.display().to_string(),
+        checkpoint: Some(job.dir.join("checkpoint/model.safetensors").display().to_string()),
+        seed: Some(tcfg.seed),
+        env: Some(tcfg.env.clone()),
+        difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
+        action_repeat: Some(tcfg.ddpg.action_repeat),
+        episodes: 0,
+        steps: 0,
+    })?;
+    let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
+    for e in job.episodes.clone() {
+        let mut obs = env.reset(Some(HARVEST_SEED_BASE + e as u64));
+        loop {
+            let t = Instant::now();
+            let a = agent.act(&obs)?;
+            let t1 = Instant::now();
+            lib.record(&id, e as u32, &a)
+                .with_context(|| format!("{}: episode {e}", job.dir.display()))?;
+            let t2 = Instant::now();
+            let s = env.step(&a)?;
+            env_s += t2.elapsed().as_secs_f64();
+            actor_s += (t1 - t).as_secs_f64();
+            count_s += (t2 - t1).as_secs_f64();
+            steps += 1;
+            obs = s.observation;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+    }
+    Ok(Harvest {
+        library: lib,
+        steps,
+        wall_s: 0.0,
+        actor_s,
+        env_s,
+        count_s,
+    })
+}
+
+/// Count patterns from CSV files of recorded excitations: one row per step, `width` numbers
+/// (a non-numeric first line is a header); each file is one episode of its own source.
+pub fn harvest_actions(files: &[PathBuf], threshold: f32) -> Result<PatternLibrary> {
+    let mut lib: Option<PatternLibrary> = None;
+    for f in files {
+        let rows = crate::util::read_number_rows(f)?;
+        let Some(first) = rows.first() else {
+            bail!("{}: no excitation rows", f.display());
+        };
+        let width = first.len();
+        let lib = match &mut lib {
+            Some(l) => l,
+            None => lib.insert(
+                PatternLibrary::new(muscle_names_for(width), threshold)
+                    .with_context(|| format!("{}: rows of {width} numbers", f.display()))?,
+            ),
+        };
+        let id = format!("actions:{}", f.display());
+        lib.add_source(Source {
+            id: id.clone(),
+            kind: "actions".into(),
+            path: f.display().to_string(),
+            checkpoint: None,
+            seed: None,
+            env: None,
+            difficulty: None,
+            action_repeat: None,
+            episodes: 0,
+            steps: 0,
+        })?;
+        for (i, r) in rows.iter().enumerate() {
+            if r.len() != lib.width() {
+                bail!("{}: row {} has {} numbers, expected {}", f.display(), i + 1, r.len(), lib.width());
+            }
+            lib.record(&id, 0, r).with_context(|| format!("{}: row {}", f.display(), i + 1))?;
+        }
+    }
+    lib.context("harvest --from-actions: no files given")
+}
+
+/// Muscle names for a width: the runner's 18, or `muscle_0..` for other widths.
+pub fn muscle_names_for(width: usize) -> Vec<String> {
+    if width == RUNNER_WIDTH {
+        crate::env::runner::muscle_names()
+    } else {
+        (0..width).map(|i| format!("muscle_{i}")).collect()
+    }
+}
+
+/// The paper's printed table (Melnik et al. 2017, Table "Patterns of muscles activation"): the 8
+/// most frequent of 214 patterns with their occurrence frequencies (%). Counts are per mille
+/// of a nominal 1000 steps; the library is partial.
+pub fn paper_top8() -> Result<PatternLibrary> {
+    const ROWS: [(&str, u64); 8] = [
+        ("110100001101001110", 81),
+        ("110100001100000110", 45),
+        ("000100001101001110", 40),
+        ("111001110110100001", 35),
+        ("101001110110100001", 35),
+        ("111001101100000110", 27),
+        ("110100001100011110", 24),
+        ("010100001101001110", 23),
+    ];
+    let rows: Vec<(Pattern, u64)> = ROWS.iter().map(|(p, c)| Ok((p.parse()?, *c))).collect::<Result<_>>()?;
+    PatternLibrary::from_counts(
+        crate::env::runner::muscle_names(),
+        0.5,
+        &rows,
+        1000,
+        Source {
+            id: "paper:melnik2017-table".into(),
+            kind: "paper".into(),
+            path: "Learning to Run challenge solutions (NIPS 2017), Melnik, Schilling & Ritter, Table 'Patterns of muscles activation and occurrence frequencies'".into(),
+            checkpoint: None,
+            seed: None,
+            env: Some("runner".into()),
+            difficulty: None,
+            action_repeat: None,
+            episodes: 0,
+            steps: 0,
+        },
+        "The 8 most frequent of the 214 patterns the paper found, with its printed frequencies (0.1% resolution) as counts per 1000 steps; the other 206 patterns (69% of steps) are not listed.",
+    )
+}
+
+/// Load several libraries and merge them.
+pub fn merge_files(files: &[PathBuf]) -> Result<PatternLibrary> {
+    let mut it = files.iter();
+    let first = it.next().context("patterns merge: no libraries given")?;
+    let mut lib = PatternLibrary::load(first)?;
+    for f in it {
+        let other = PatternLibrary::load(f)?;
+        lib.merge_from(&other).with_context(|| format!("merging {}", f.display()))?;
+    }
+    Ok(lib)
+}
+
+/// Where a library is written by default: `patterns/NAME.json`.
+pub fn default_library_path(name: &str) -> PathBuf {
+    Path::new("patterns").join(format!("{name}.json"))
+}

@@ -1,0 +1,703 @@
+//! The pattern library: which patterns occurred, how often, where; its views, statistics, merge
+//! and file format.
+
+use super::pattern::{Pattern, binarize};
+use anyhow::{Context, Result, bail};
+use hashbrown::HashMap;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// `format` field of a library file.
+pub const FORMAT: &str = "musclepat-pattern-library";
+/// `version` field of a library file.
+pub const VERSION: u32 = 1;
+/// Outputs within this distance of 0 or 1 count as saturated.
+pub const SATURATION_MARGIN: f32 = 0.05;
+
+/// Where counted steps came from: a trained agent or a file of recorded excitations.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Source {
+    /// Unique key of the source inside a library (e.g. `run:runs/x/seed_0@checkpoint`).
+    pub id: String,
+    /// `run` (a trained agent), `actions` (a CSV of excitations) or `paper` (printed figures).
+    pub kind: String,
+    /// Run folder or file.
+    pub path: String,
+    /// Checkpoint file the actor came from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<String>,
+    /// The agent's training seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Environment name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env: Option<String>,
+    /// Runner difficulty of the harvest episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub difficulty: Option<u32>,
+    /// Env steps each actor output was held (action repeat); counts are per decision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_repeat: Option<usize>,
+    /// Episodes (or CSV files) harvested.
+    pub episodes: u64,
+    /// Steps (decisions) counted from this source.
+    pub steps: u64,
+}
+
+/// Steps of one pattern from one source, and the episodes it occurred in.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceCount {
+    /// Steps.
+    pub steps: u64,
+    /// Episode indices (within the source) where it occurred.
+    pub episodes: BTreeSet<u32>,
+}
+
+/// One pattern's counts.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PatternEntry {
+    /// Steps on which it was the binarized output.
+    pub count: u64,
+    /// Per source id.
+    pub sources: BTreeMap<String, SourceCount>,
+}
+
+/// How saturated the raw actor outputs were: per muscle, how many outputs lay within
+/// [`SATURATION_MARGIN`] of 0 or 1.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Saturation {
+    /// Output vectors seen.
+    pub outputs: u64,
+    /// Per muscle: outputs within the margin of 0 or 1.
+    pub near_binary: Vec<u64>,
+}
+
+impl Saturation {
+    /// Fraction of all outputs within the margin of 0 or 1.
+    pub fn fraction(&self) -> f64 {
+        let n = self.outputs * self.near_binary.len() as u64;
+        if n == 0 {
+            0.0
+        } else {
+            self.near_binary.iter().sum::<u64>() as f64 / n as f64
+        }
+    }
+    /// Per-muscle fractions.
+    pub fn per_muscle(&self) -> Vec<f64> {
+        self.near_binary.iter().map(|&c| c as f64 / self.outputs.max(1) as f64).collect()
+    }
+}
+
+/// Which counts a table or statistic is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum View {
+    /// Full patterns as they occurred.
+    #[default]
+    Raw,
+    /// A pattern and its mirror (legs swapped) counted together, under the more frequent one.
+    Folded,
+    /// Per-leg halves: each step counts its two legs' patterns.
+    Legs,
+}
+
+/// A row of a ranked table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Ranked {
+    /// 1-based rank.
+    pub id: usize,
+    /// Text form (per-leg width for [`View::Legs`]).
+    pub pattern: String,
+    /// Occurrences.
+    pub count: u64,
+    /// Share of all counted steps (%).
+    pub percent: f64,
+    /// Cumulative share up to this row (%).
+    pub cumulative_percent: f64,
+}
+
+/// A rank-frequency fit `log count = c - exponent * log rank` (least squares on log-log).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PowerLawFit {
+    /// The exponent (Zipf's s; a Pareto tail index is 1/s).
+    pub exponent: f64,
+    /// Intercept `c` (natural log of the fitted top count).
+    pub intercept: f64,
+    /// Coefficient of determination of the log-log fit.
+    pub r_squared: f64,
+    /// Points fitted.
+    pub points: usize,
+}
+
+/// Summary statistics of a library (`musclepat patterns stats`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LibraryStats {
+    /// Steps counted.
+    pub total_steps: u64,
+    /// Unique patterns.
+    pub unique: usize,
+    /// Unique after folding mirrors.
+    pub folded_unique: usize,
+    /// Unique per-leg patterns (both legs pooled).
+    pub legs_unique: usize,
+    /// Patterns seen exactly once.
+    pub singletons: usize,
+    /// Share of steps covered by the 8 most frequent patterns (fraction).
+    pub top8_share: f64,
+    /// Rank-frequency exponent of the raw counts (least squares on log-log).
+    pub pareto_exponent: Option<f64>,
+    /// R^2 of that fit.
+    pub pareto_r_squared: Option<f64>,
+    /// Fraction of raw actor outputs within 0.05 of 0 or 1 (when outputs were seen).
+    pub saturation: Option<f64>,
+    /// Per-muscle saturation.
+    pub saturation_per_muscle: Option<Vec<f64>>,
+    /// Whether the library lists only part of what was counted (e.g. a printed top 8).
+    pub partial: bool,
+}
+
+/// How to widen a library into an action set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expansion {
+    /// The patterns as found.
+    #[default]
+    None,
+    /// Plus every pattern's mirror.
+    Mirrors,
+    /// Every combination of a per-leg pattern (pooled over both legs) on each leg.
+    LegProduct,
+}
+
+/// Counts of binary muscle patterns across runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatternLibrary {
+    muscles: Vec<String>,
+    threshold: f32,
+    partial: bool,
+    note: String,
+    total_steps: u64,
+    counts: HashMap<Pattern, PatternEntry>,
+    sources: BTreeMap<String, Source>,
+    saturation: Option<Saturation>,
+}
+
+impl PatternLibrary {
+    /// An empty library over these muscles (an even number, at most 32), binarizing at
+    /// `threshold`.
+    pub fn new(muscles: Vec<String>, threshold: f32) -> Result<Self> {
+        Pattern::new(0, muscles.len()).context("pattern library muscles")?;
+        if !(threshold > 0.0 && threshold < 1.0) {
+            bail!("pattern library threshold {threshold}: must lie strictly between 0 and 1");
+        }
+        Ok(Self {
+            muscles,
+            threshold,
+            partial: false,
+            note: String::new(),
+            total_steps: 0,
+            counts: HashMap::new(),
+            sources: BTreeMap::new(),
+            saturation: None,
+        })
+    }
+
+    /// Muscle names (pattern bit order).
+    pub fn muscles(&self) -> &[String] {
+        &self.muscles
+    }
+    /// Pattern width.
+    pub fn width(&self) -> usize {
+        self.muscles.len()
+    }
+    /// Binarization threshold.
+    pub fn threshold(&self) -> f32 {
+        self.threshold
+    }
+    /// Steps counted (for a partial library: the denominator of its shares).
+    pub fn total_steps(&self) -> u64 {
+        self.total_steps
+    }
+    /// Unique patterns.
+    pub fn len(&self) -> usize {
+        self.counts.len()
+    }
+    /// Whether no pattern was counted.
+    pub fn is_empty(&self) -> bool {
+        self.counts.is_empty()
+    }
+    /// Whether the library lists only part of its steps.
+    pub fn is_partial(&self) -> bool {
+        self.partial
+    }
+    /// Free-text note.
+    pub fn note(&self) -> &str {
+        &self.note
+    }
+    /// Sources by id.
+    pub fn sources(&self) -> &BTreeMap<String, Source> {
+        &self.sources
+    }
+    /// Saturation of the raw outputs, when they were seen.
+    pub fn saturation(&self) -> Option<&Saturation> {
+        self.saturation.as_ref()
+    }
+    /// Occurrences of a pattern.
+    pub fn count(&self, p: &Pattern) -> u64 {
+        self.counts.get(p).map_or(0, |e| e.count)
+    }
+    /// One pattern's entry.
+    pub fn entry(&self, p: &Pattern) -> Option<&PatternEntry> {
+        self.counts.get(p)
+    }
+
+    /// Register where the next steps come from (its `steps`/`episodes` are added to on
+    /// [`Self::record`]). A source id already present is an error: counting it twice would
+    /// double its steps.
+    pub fn add_source(&mut self, mut source: Source) -> Result<()> {
+        if self.sources.contains_key(&source.id) {
+            bail!("pattern library already has a source {:?}", source.id);
+        }
+        source.steps = 0;
+        source.episodes = 0;
+        self.sources.insert(source.id.clone(), source);
+        Ok(())
+    }
+
+    /// Count one step of raw outputs (binarized at the library's threshold) from `source`'s
+    /// episode `episode`; also tallies saturation. Returns the pattern.
+    pub fn record(&mut self, source: &str, episode: u32, outputs: &[f32]) -> Result<Pattern> {
+        if outputs.len() != self.width() {
+            bail!("{} outputs for a library of {} muscles", outputs.len(), self.width());
+        }
+        let p = binarize(outputs, self.threshold)?;
+        let src = self
+            .sources
+            .get_mut(source)
+            .with_context(|| format!("pattern library has no source {source:?}; add_source first"))?;
+        src.steps += 1;
+        src.episodes = src.episodes.max(u64::from(episode) + 1);
+        let sat = self.saturation.get_or_insert_with(|| Saturation {
+            outputs: 0,
+            near_binary: vec![0; outputs.len()],
+        });
+        sat.outputs += 1;
+        for (n, &x) in sat.near_binary.iter_mut().zip(outputs) {
+            if x <= SATURATION_MARGIN || x >= 1.0 - SATURATION_MARGIN {
+                *n += 1;
+            }
+        }
+        self.add_count(p, source, episode, 1);
+        Ok(p)
+    }
+
+    fn add_count(&mut self, p: Pattern, source: &str, episode: u32, n: u64) {
+        let e = self.counts.entry(p).or_default();
+        e.count += n;
+        let sc = e.sources.entry(source.to_string()).or_default();
+        sc.steps += n;
+        sc.episodes.insert(episode);
+        self.total_steps += n;
+    }
+
+    /// Merge another library into a new one: counts, sources and saturation add up. The
+    /// operation is commutative and associative, so harvests from different machines combine
+    /// exactly in any order. Muscles and threshold must agree, and a source may appear in only
+    /// one of the two.
+    pub fn merge(&self, other: &Self) -> Result<Self> {
+        let mut out = self.clone();
+        out.merge_from(other)?;
+        Ok(out)
+    }
+
+    /// In-place [`Self::merge`].
+    pub fn merge_from(&mut self, other: &Self) -> Result<()> {
+        self.merge_impl(other, false)
+    }
+
+    /// Merge parts of one harvest that share sources (one agent's episodes split over
+    /// threads): a shared source's steps add up and its episode count is the larger one
+    /// (episode indices are absolute).
+    pub(crate) fn absorb(&mut self, other: &Self) -> Result<()> {
+        self.merge_impl(other, true)
+    }
+
+    fn merge_impl(&mut self, other: &Self, shared_sources: bool) -> Result<()> {
+        if self.muscles != other.muscles {
+            bail!("cannot merge pattern libraries over different muscles");
+        }
+        if self.threshold != other.threshold {
+            bail!(
+                "cannot merge pattern libraries binarized at {} and {}",
+                self.threshold,
+                other.threshold
+            );
+        }
+        if !shared_sources && let Some(id) = other.sources.keys().find(|k| self.sources.contains_key(*k)) {
+            bail!("both pattern libraries count source {id:?}: merging would count it twice");
+        }
+        for (k, v) in &other.sources {
+            match self.sources.get_mut(k) {
+                Some(mine) => {
+                    mine.steps += v.steps;
+                    mine.episodes = mine.episodes.max(v.episodes);
+                }
+                None => {
+                    self.sources.insert(k.clone(), v.clone());
+                }
+            }
+        }
+        for (p, e) in &other.counts {
+            let mine = self.counts.entry(*p).or_default();
+            mine.count += e.count;
+            for (k, sc) in &e.sources {
+                let m = mine.sources.entry(k.clone()).or_default();
+                m.steps += sc.steps;
+                m.episodes.extend(sc.episodes.iter().copied());
+            }
+        }
+        self.total_steps += other.total_steps;
+        self.partial |= other.partial;
+        if !other.note.is_empty() && self.note != other.note {
+            // Notes are joined in sorted order, so the merge stays commutative.
+            let mut notes: Vec<&str> = self
+                .note
+                .split(" | ")
+                .chain(other.note.split(" | "))
+                .filter(|s| !s.is_empty())
+                .collect();
+            notes.sort_unstable();
+            notes.dedup();
+            self.note = notes.join(" | ");
+        }
+        self.saturation = match (self.saturation.take(), &other.saturation) {
+            (Some(a), Some(b)) => Some(Saturation {
+                outputs: a.outputs + b.outputs,
+                near_binary: a.near_binary.iter().zip(&b.near_binary).map(|(x, y)| x + y).collect(),
+            }),
+            (a, b) => a.or_else(|| b.clone()),
+        };
+        Ok(())
+    }
+
+    /// Counts in a view, most frequent first (ties by text).
+    pub fn view_counts(&self, view: View) -> Vec<(String, u64)> {
+        let mut m: HashMap<String, u64> = HashMap::new();
+        for (p, e) in &self.counts {
+            match view {
+                View::Raw => *m.entry(p.to_string()).or_default() += e.count,
+                View::Folded => {
+                    // Labelled by the member of the pair that occurred more (ties: the
+                    // canonical one), so the table never shows a pattern nobody produced.
+                    let other = self.count(&p.mirror());
+                    let label = if e.count > other || (e.count == other && *p == p.canonical()) {
+                        *p
+                    } else {
+                        p.mirror()
+                    };
+                    *m.entry(label.to_string()).or_default() += e.count;
+                }
+                View::Legs => {
+                    let s = p.to_string();
+                    let (a, b) = s.split_at(p.per_leg());
+                    *m.entry(a.to_string()).or_default() += e.count;
+                    *m.entry(b.to_string()).or_default() += e.count;
+                }
+            }
+        }
+        let mut v: Vec<(String, u64)> = m.into_iter().collect();
+        v.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+        v
+    }
+
+    /// The paper-style table of a view: rank, pattern, share and cumulative share.
+    pub fn ranked(&self, view: View) -> Vec<Ranked> {
+        let denom = (self.total_steps * if view == View::Legs { 2 } else { 1 }).max(1) as f64;
+        let mut cum = 0.0;
+        self.view_counts(view)
+            .into_iter()
+            .enumerate()
+            .map(|(i, (pattern, count))| {
+                let percent = 100.0 * count as f64 / denom;
+                cum += percent;
+                Ranked {
+                    id: i + 1,
+                    pattern,
+                    count,
+                    percent,
+                    cumulative_percent: cum,
+                }
+            })
+            .collect()
+    }
+
+    /// Share of counted steps covered by the `k` most frequent patterns of a view (fraction).
+    pub fn top_share(&self, view: View, k: usize) -> f64 {
+        let denom = (self.total_steps * if view == View::Legs { 2 } else { 1 }).max(1) as f64;
+        self.view_counts(view).iter().take(k).map(|(_, c)| *c as f64).sum::<f64>() / denom
+    }
+
+    /// Least-squares fit of `log count` against `log rank` (needs 3 or more distinct patterns).
+    pub fn power_law_fit(&self, view: View) -> Option<PowerLawFit> {
+        let counts = self.view_counts(view);
+        if counts.len() < 3 {
+            return None;
+        }
+        let n = counts.len();
+        let a = nalgebra::DMatrix::from_fn(n, 2, |i, j| if j == 0 { 1.0 } else { ((i + 1) as f64).ln() });
+        let y = nalgebra::DVector::from_iterator(n, counts.iter().map(|(_, c)| (*c as f64).ln()));
+        let coef = a.clone().svd(true, true).solve(&y, 1e-12).ok()?;
+        let fitted = &a * &coef;
+        let mean = y.mean();
+        let ss_tot: f64 = y.iter().map(|v| (v - mean).powi(2)).sum();
+        let ss_res: f64 = y.iter().zip(fitted.iter()).map(|(v, f)| (v - f).powi(2)).sum();
+        Some(PowerLawFit {
+            exponent: -coef[1],
+            intercept: coef[0],
+            r_squared: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { 1.0 },
+            points: n,
+        })
+    }
+
+    /// Summary statistics.
+    pub fn stats(&self) -> LibraryStats {
+        let fit = self.power_law_fit(View::Raw);
+        LibraryStats {
+            total_steps: self.total_steps,
+            unique: self.counts.len(),
+            folded_unique: self.view_counts(View::Folded).len(),
+            legs_unique: self.view_counts(View::Legs).len(),
+            singletons: self.counts.values().filter(|e| e.count == 1).count(),
+            top8_share: self.top_share(View::Raw, 8),
+            pareto_exponent: fit.map(|f| f.exponent),
+            pareto_r_squared: fit.map(|f| f.r_squared),
+            saturation: self.saturation.as_ref().map(Saturation::fraction),
+            saturation_per_muscle: self.saturation.as_ref().map(Saturation::per_muscle),
+            partial: self.partial,
+        }
+    }
+
+    /// Patterns, most frequent first (ties by bits).
+    pub fn patterns(&self) -> Vec<Pattern> {
+        let mut v: Vec<(Pattern, u64)> = self.counts.iter().map(|(p, e)| (*p, e.count)).collect();
+        v.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+        v.into_iter().map(|(p, _)| p).collect()
+    }
+
+    /// An action set for the DQN stage: the `top` most frequent patterns (all when `None`),
+    /// widened by `expansion`. Ordered: library patterns by frequency, then added ones by bits.
+    pub fn action_set(&self, top: Option<usize>, expansion: Expansion) -> Result<Vec<Pattern>> {
+        let base: Vec<Pattern> = self.patterns().into_iter().take(top.unwrap_or(usize::MAX)).collect();
+        if base.is_empty() {
+            bail!("the pattern library is empty: no actions");
+        }
+        let mut seen: BTreeSet<Pattern> = base.iter().copied().collect();
+        let mut extra = BTreeSet::new();
+        match expansion {
+            Expansion::None => {}
+            Expansion::Mirrors => {
+                for p in &base {
+                    if seen.insert(p.mirror()) {
+                        extra.insert(p.mirror());
+                    }
+                }
+            }
+            Expansion::LegProduct => {
+                let per_leg = self.width() / 2;
+                let legs: BTreeSet<u32> = base.iter().flat_map(|p| [p.legs().0, p.legs().1]).collect();
+                for &a in &legs {
+                    for &b in &legs {
+                        let p = Pattern::from_legs(a, b, per_leg)?;
+                        if seen.insert(p) {
+                            extra.insert(p);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(base.into_iter().chain(extra).collect())
+    }
+
+    /// A library of printed figures: `rows` of (pattern, count) out of `total_steps`, marked
+    /// partial when the rows do not add up to the total.
+    pub fn from_counts(
+        muscles: Vec<String>,
+        threshold: f32,
+        rows: &[(Pattern, u64)],
+        total_steps: u64,
+        source: Source,
+        note: &str,
+    ) -> Result<Self> {
+        let mut lib = Self::new(muscles, threshold)?;
+        let id = source.id.clone();
+        lib.add_source(source)?;
+        for (p, c) in rows {
+            if p.width() != lib.width() {
+                bail!("pattern {p} has {} muscles, the library {}", p.width(), lib.width());
+            }
+            lib.add_count(*p, &id, 0, *c);
+        }
+        let counted = lib.total_steps;
+        if counted > total_steps {
+            bail!("rows count {counted} steps, more than the total {total_steps}");
+        }
+        lib.partial = counted < total_steps;
+        lib.total_steps = total_steps;
+        let src = lib.sources.get_mut(&id).expect("just added");
+        src.steps = total_steps;
+        src.episodes = 1;
+        lib.note = note.to_string();
+        Ok(lib)
+    }
+
+    /// Write as JSON, atomically.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let file = self.to_file();
+        let text = serde_json::to_string_pretty(&file)?;
+        crate::util::write_atomic(path, text.as_bytes())
+    }
+
+    /// Read and validate a library file; errors name the file and the offending field.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::util::read_to_string(path)?;
+        Self::from_json(&text).with_context(|| format!("{}: invalid pattern library", path.display()))
+    }
+
+    /// Parse and validate library JSON.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let v: serde_json::Value = serde_json::from_str(text).context("not JSON")?;
+        match v.get("format").and_then(|f| f.as_str()) {
+            Some(FORMAT) => {}
+            Some(f) => bail!("field `format`: {f:?}, expected {FORMAT:?}"),
+            None => bail!("field `format`: missing (expected {FORMAT:?})"),
+        }
+        match v.get("version").and_then(|f| f.as_u64()) {
+            Some(x) if x == u64::from(VERSION) => {}
+            Some(x) => bail!("field `version`: {x}, this build reads version {VERSION}"),
+            None => bail!("field `version`: missing"),
+        }
+        let file: LibraryFile = serde_json::from_value(v).context("fields")?;
+        Self::from_file(file)
+    }
+
+    fn to_file(&self) -> LibraryFile {
+        let patterns = self
+            .patterns()
+            .into_iter()
+            .map(|p| {
+                let e = &self.counts[&p];
+                PatternRecord {
+                    pattern: p.to_string(),
+                    count: e.count,
+                    sources: e.sources.clone(),
+                }
+            })
+            .collect();
+        LibraryFile {
+            format: FORMAT.into(),
+            version: VERSION,
+            muscles: self.muscles.clone(),
+            threshold: self.threshold,
+            total_steps: self.total_steps,
+            partial: self.partial,
+            note: self.note.clone(),
+            sources: self.sources.values().cloned().collect(),
+            saturation: self.saturation.clone(),
+            patterns,
+        }
+    }
+
+    fn from_file(f: LibraryFile) -> Result<Self> {
+        let mut lib = Self::new(f.muscles, f.threshold).context("fields `muscles`/`threshold`")?;
+        for (i, s) in f.sources.into_iter().enumerate() {
+            if lib.sources.contains_key(&s.id) {
+                bail!("field `sources[{i}].id`: duplicate {:?}", s.id);
+            }
+            lib.sources.insert(s.id.clone(), s);
+        }
+        let mut counted = 0u64;
+        for (i, r) in f.patterns.into_iter().enumerate() {
+            let p = Pattern::parse_width(&r.pattern, lib.width()).with_context(|| format!("field `patterns[{i}].pattern`"))?;
+            if r.count == 0 {
+                bail!("field `patterns[{i}].count`: 0 (a listed pattern occurred at least once)");
+            }
+            let by_source: u64 = r.sources.values().map(|s| s.steps).sum();
+            if by_source != r.count {
+                bail!("field `patterns[{i}].sources`: steps add up to {by_source}, count is {}", r.count);
+            }
+            if let Some(k) = r.sources.keys().find(|k| !lib.sources.contains_key(*k)) {
+                bail!("field `patterns[{i}].sources`: unknown source {k:?}");
+            }
+            if lib.counts.contains_key(&p) {
+                bail!("field `patterns[{i}].pattern`: {} listed twice", r.pattern);
+            }
+            counted += r.count;
+            lib.counts.insert(
+                p,
+                PatternEntry {
+                    count: r.count,
+                    sources: r.sources,
+                },
+            );
+        }
+        if counted > f.total_steps || (!f.partial && counted != f.total_steps) {
+            bail!(
+                "field `total_steps`: {} but the patterns count {counted}{}",
+                f.total_steps,
+                if f.partial { "" } else { " (and `partial` is false)" }
+            );
+        }
+        if let Some(s) = &f.saturation {
+            if s.near_binary.len() != lib.width() {
+                bail!(
+                    "field `saturation.near_binary`: {} entries for {} muscles",
+                    s.near_binary.len(),
+                    lib.width()
+                );
+            }
+            if let Some(i) = s.near_binary.iter().position(|&c| c > s.outputs) {
+                bail!(
+                    "field `saturation.near_binary[{i}]`: more than `saturation.outputs` ({})",
+                    s.outputs
+                );
+            }
+        }
+        lib.total_steps = f.total_steps;
+        lib.partial = f.partial;
+        lib.note = f.note;
+        lib.saturation = f.saturation;
+        Ok(lib)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatternRecord {
+    pattern: String,
+    count: u64,
+    #[serde(default)]
+    sources: BTreeMap<String, SourceCount>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LibraryFile {
+    format: String,
+    version: u32,
+    muscles: Vec<String>,
+    threshold: f32,
+    total_steps: u64,
+    #[serde(default)]
+    partial: bool,
+    #[serde(default)]
+    note: String,
+    #[serde(default)]
+    sources: Vec<Source>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    saturation: Option<Saturation>,
+    patterns: Vec<PatternRecord>,
+}

@@ -1,0 +1,307 @@
+//! The harvester and the pattern library: known counts from synthetic actor outputs, folding,
+//! statistics, merge laws (proptest), file validation, and harvesting real runs and CSVs.
+use musclepat::harvest::{self, Expansion, HarvestConfig, Pattern, PatternLibrary, Source, View};
+use proptest::prelude::*;
+use std::path::PathBuf;
+
+fn names() -> Vec<String> {
+    musclepat::env::runner::muscle_names()
+}
+
+fn source(id: &str) -> Source {
+    Source {
+        id: id.into(),
+        kind: "actions".into(),
+        path: id.into(),
+        checkpoint: None,
+        seed: None,
+        env: None,
+        difficulty: None,
+        action_repeat: None,
+        episodes: 0,
+        steps: 0,
+    }
+}
+
+/// Outputs that binarize to `p`, saturated except for muscle 17 (0.3 or 0.7).
+fn outputs(p: Pattern, soft_last: bool) -> Vec<f32> {
+    let mut v: Vec<f32> = p.excitations().iter().map(|&x| if x > 0.5 { 0.99 } else { 0.01 }).collect();
+    if soft_last {
+        v[17] = if p.get(17) { 0.7 } else { 0.3 };
+    }
+    v
+}
+
+const P1: &str = "110100001101001110";
+const P5: &str = "101001110110100001";
+const P2: &str = "110100001100000110";
+const P9: &str = "000000001101001001";
+
+#[test]
+fn synthetic_outputs_give_known_counts_and_statistics() {
+    let mut lib = PatternLibrary::new(names(), 0.5).unwrap();
+    lib.add_source(source("a")).unwrap();
+    lib.add_source(source("b")).unwrap();
+    let plan = [(P1, 50u64, "a"), (P5, 30, "b"), (P2, 15, "a"), (P9, 1, "b")];
+    for (text, n, src) in plan {
+        let p: Pattern = text.parse().unwrap();
+        for k in 0..n {
+            let got = lib.record(src, (k % 3) as u32, &outputs(p, k % 2 == 0)).unwrap();
+            assert_eq!(got, p);
+        }
+    }
+    assert_eq!(lib.total_steps(), 96);
+    assert_eq!(lib.count(&P1.parse().unwrap()), 50);
+    assert_eq!(lib.entry(&P2.parse().unwrap()).unwrap().sources["a"].episodes.len(), 3);
+    let st = lib.stats();
+    assert_eq!((st.unique, st.singletons), (4, 1));
+    // The paper's patterns 1 and 5 are mirrors: folded, they are one pattern of 80 steps.
+    assert_eq!(st.folded_unique, 3);
+    let folded = lib.ranked(View::Folded);
+    assert_eq!((folded[0].pattern.as_str(), folded[0].count), (P1, 80));
+    assert!((folded[0].percent - 100.0 * 80.0 / 96.0).abs() < 1e-9);
+    // Per-leg halves of the four patterns: 110100001, 101001110, 100000110, 000000001, 101001001.
+    assert_eq!(st.legs_unique, 5);
+    assert!((st.top8_share - 1.0).abs() < 1e-12);
+    assert!((lib.top_share(View::Raw, 1) - 50.0 / 96.0).abs() < 1e-12);
+    let ranked = lib.ranked(View::Raw);
+    assert_eq!(ranked.iter().map(|r| r.count).collect::<Vec<_>>(), vec![50, 30, 15, 1]);
+    assert!((ranked.last().unwrap().cumulative_percent - 100.0).abs() < 1e-9);
+    // Saturation: muscle 17 was soft on every other step, the other 17 always saturated.
+    let sat = lib.saturation().unwrap();
+    let soft = [50u64, 30, 15, 1].iter().map(|n| n.div_ceil(2)).sum::<u64>();
+    assert_eq!(sat.near_binary[17], 96 - soft);
+    assert!(sat.near_binary[..17].iter().all(|&c| c == 96));
+    assert!((st.saturation.unwrap() - (17.0 * 96.0 + (96 - soft) as f64) / (18.0 * 96.0)).abs() < 1e-12);
+    assert_eq!(lib.sources()["a"].steps, 65);
+}
+
+#[test]
+fn rank_frequency_fit_recovers_a_zipf_exponent() {
+    let mut lib = PatternLibrary::new(names(), 0.5).unwrap();
+    lib.add_source(source("z")).unwrap();
+    for rank in 1..=60u32 {
+        let n = (5000.0 * (rank as f64).powf(-1.3)).round() as u64;
+        let p = Pattern::new(rank, 18).unwrap();
+        for _ in 0..n.max(1) {
+            lib.record("z", 0, &outputs(p, false)).unwrap();
+        }
+    }
+    let fit = lib.power_law_fit(View::Raw).unwrap();
+    assert!((fit.exponent - 1.3).abs() < 0.05, "exponent {}", fit.exponent);
+    assert!(fit.r_squared > 0.99, "R^2 {}", fit.r_squared);
+    let st = lib.stats();
+    assert!((st.pareto_exponent.unwrap() - fit.exponent).abs() < 1e-12);
+}
+
+#[test]
+fn action_sets_widen_by_mirrors_and_leg_products() {
+    let mut lib = PatternLibrary::new(names(), 0.5).unwrap();
+    lib.add_source(source("s")).unwrap();
+    for t in [P1, P1, P5, P2] {
+        lib.record("s", 0, &outputs(t.parse().unwrap(), false)).unwrap();
+    }
+    let base = lib.action_set(None, Expansion::None).unwrap();
+    assert_eq!(base[0].to_string(), P1, "most frequent first");
+    assert_eq!(base.len(), 3);
+    // P1 and P5 are each other's mirrors; only P2's mirror is new.
+    assert_eq!(lib.action_set(None, Expansion::Mirrors).unwrap().len(), 4);
+    // Leg halves: 110100001, 101001110, 100000110 -> 3 x 3 combinations.
+    let prod = lib.action_set(None, Expansion::LegProduct).unwrap();
+    assert_eq!(prod.len(), 9);
+    assert_eq!(lib.action_set(Some(1), Expansion::None).unwrap().len(), 1);
+    let empty = PatternLibrary::new(names(), 0.5).unwrap();
+    assert!(empty.action_set(None, Expansion::None).is_err());
+}
+
+fn arb_library(tag: &'static str) -> impl Strategy<Value = PatternLibrary> {
+    (
+        1usize..4,
+        prop::collection::vec((0u32..40, 0u32..3, 0usize..3), 0..60),
+        any::<bool>(),
+    )
+        .prop_map(move |(n_src, steps, partial)| {
+            let mut lib = PatternLibrary::new(names(), 0.5).unwrap();
+            let ids: Vec<String> = (0..n_src).map(|i| format!("{tag}{i}")).collect();
+            for id in &ids {
+                lib.add_source(source(id)).unwrap();
+            }
+            for (bits, ep, s) in steps {
+                let p = Pattern::new(bits * 2654435761 % (1 << 18), 18).unwrap();
+                lib.record(&ids[s % n_src], ep, &outputs(p, ep == 1)).unwrap();
+            }
+            if partial {
+                let printed = PatternLibrary::from_counts(
+                    names(),
+                    0.5,
+                    &[(P1.parse().unwrap(), 3)],
+                    10,
+                    source(&format!("{tag}-printed")),
+                    tag,
+                )
+                .unwrap();
+                lib = lib.merge(&printed).unwrap();
+            }
+            lib
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn merge_is_commutative_and_associative(a in arb_library("a"), b in arb_library("b"), c in arb_library("c")) {
+        let ab = a.merge(&b).unwrap();
+        prop_assert_eq!(&ab, &b.merge(&a).unwrap());
+        let ab_c = ab.merge(&c).unwrap();
+        let a_bc = a.merge(&b.merge(&c).unwrap()).unwrap();
+        prop_assert_eq!(&ab_c, &a_bc);
+        prop_assert_eq!(ab_c.total_steps(), a.total_steps() + b.total_steps() + c.total_steps());
+        // ... and survives a save/load round trip unchanged.
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("m.json");
+        ab_c.save(&f).unwrap();
+        prop_assert_eq!(PatternLibrary::load(&f).unwrap(), ab_c);
+    }
+}
+
+#[test]
+fn merge_refuses_what_would_be_wrong() {
+    let mut a = PatternLibrary::new(names(), 0.5).unwrap();
+    a.add_source(source("x")).unwrap();
+    let b = a.clone();
+    assert!(a.merge(&b).unwrap_err().to_string().contains("count it twice"));
+    let c = PatternLibrary::new(names(), 0.6).unwrap();
+    assert!(a.merge(&c).unwrap_err().to_string().contains("binarized at"));
+    let d = PatternLibrary::new((0..4).map(|i| i.to_string()).collect(), 0.5).unwrap();
+    assert!(a.merge(&d).unwrap_err().to_string().contains("different muscles"));
+}
+
+#[test]
+fn loading_names_the_file_and_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = harvest::paper_top8().unwrap();
+    let f = dir.path().join("lib.json");
+    good.save(&f).unwrap();
+    assert_eq!(PatternLibrary::load(&f).unwrap(), good);
+    let text = std::fs::read_to_string(&f).unwrap();
+    let cases = [
+        (
+            text.replace("\"110100001101001110\"", "\"11010000110100111\""),
+            "patterns[0].pattern",
+        ),
+        (
+            text.replace("\"110100001101001110\"", "\"11010000110100111x\""),
+            "patterns[0].pattern",
+        ),
+        (text.replace("musclepat-pattern-library", "something-else"), "format"),
+        (text.replace("\"version\": 1", "\"version\": 7"), "version"),
+        (text.replace("\"total_steps\": 1000", "\"total_steps\": 100"), "total_steps"),
+        (text.replace("\"partial\": true", "\"partial\": false"), "total_steps"),
+        (text.replace("\"hamstrings_r\",", ""), "muscles"),
+        (
+            text.replacen("\"paper:melnik2017-table\": {", "\"paper:other\": {", 1),
+            "unknown source",
+        ),
+        (text[..text.len() / 2].to_string(), "not JSON"),
+    ];
+    for (i, (bad, field)) in cases.iter().enumerate() {
+        assert_ne!(bad, &text, "case {i} did not change the file");
+        let p = dir.path().join(format!("bad{i}.json"));
+        std::fs::write(&p, bad).unwrap();
+        let err = format!("{:#}", PatternLibrary::load(&p).unwrap_err());
+        assert!(err.contains(&p.display().to_string()), "case {i}: {err}");
+        assert!(err.contains(field), "case {i}: expected {field:?} in {err}");
+    }
+    let missing = format!("{:#}", PatternLibrary::load(&dir.path().join("nope.json")).unwrap_err());
+    assert!(missing.contains("nope.json"), "{missing}");
+}
+
+#[test]
+fn shipped_paper_top8_matches_the_paper() {
+    let f = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json");
+    let lib = PatternLibrary::load(&f).unwrap();
+    assert_eq!(lib, harvest::paper_top8().unwrap());
+    assert!(lib.is_partial());
+    let st = lib.stats();
+    assert_eq!(st.unique, 8);
+    assert!((st.top8_share - 0.31).abs() < 1e-9, "the paper's top 8 cover 31.0%");
+    assert_eq!(lib.ranked(View::Raw)[0].pattern, P1);
+    assert!((lib.ranked(View::Raw)[0].percent - 8.1).abs() < 1e-9);
+}
+
+#[test]
+fn harvest_from_action_csvs() {
+    let dir = tempfile::tempdir().unwrap();
+    let f1 = dir.path().join("ep1.csv");
+    let f2 = dir.path().join("ep2.csv");
+    let row = |p: &str| {
+        outputs(p.parse().unwrap(), false)
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    std::fs::write(&f1, format!("{}\n{}\n{}\n", names().join(","), row(P1), row(P1))).unwrap();
+    std::fs::write(&f2, format!("{}\n", row(P5))).unwrap();
+    let lib = harvest::harvest_actions(&[f1.clone(), f2.clone()], 0.5).unwrap();
+    assert_eq!(lib.total_steps(), 3);
+    assert_eq!(lib.count(&P1.parse().unwrap()), 2);
+    assert_eq!(lib.sources().len(), 2);
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, format!("{}\n0.1,0.2\n", row(P1))).unwrap();
+    let err = format!("{:#}", harvest::harvest_actions(&[bad], 0.5).unwrap_err());
+    assert!(
+        err.contains("bad.csv") && err.contains("row 2") && err.contains("expected 18"),
+        "{err}"
+    );
+    let nan = dir.path().join("nan.csv");
+    std::fs::write(&nan, format!("{}\n", row(P1).replacen("0.99", "NaN", 1))).unwrap();
+    let err = format!("{:#}", harvest::harvest_actions(&[nan], 0.5).unwrap_err());
+    assert!(err.contains("nan.csv") && err.contains("NaN"), "{err}");
+}
+
+/// A briefly trained runner agent is harvested; the library does not depend on how many
+/// threads shared the episodes, and counts every decision.
+#[test]
+fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = musclepat::ddpg::TrainConfig {
+        env: "runner".into(),
+        total_steps: 300,
+        checkpoint_every: 100,
+        ..Default::default()
+    };
+    cfg.ddpg.learning_starts = 100;
+    cfg.ddpg.action_repeat = 2;
+    musclepat::ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let run = |threads| {
+        harvest::harvest_runs(
+            &[dir.path().to_path_buf()],
+            &HarvestConfig {
+                episodes: 4,
+                difficulty: Some(2),
+                threads: Some(threads),
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let one = run(1);
+    let two = run(2);
+    assert_eq!(one.library, two.library);
+    assert_eq!(one.library.total_steps(), one.steps);
+    assert!(one.steps >= 4, "at least one decision per episode");
+    let src = one.library.sources().values().next().unwrap();
+    assert_eq!((src.episodes, src.difficulty, src.action_repeat), (4, Some(2), Some(2)));
+    assert!(one.library.saturation().is_some());
+    // Counting is cheap next to the actor and the env.
+    assert!(
+        one.count_s < one.actor_s + one.env_s,
+        "count {} s vs actor+env {} s",
+        one.count_s,
+        one.actor_s + one.env_s
+    );
+    let err = harvest::harvest_runs(&[dir.path().join("missing")], &HarvestConfig::default()).unwrap_err();
+    assert!(err.to_string().contains("missing"), "{err}");
+}
