@@ -3,6 +3,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use musclepat::ddpg::{self, TrainConfig, train::agent_dirs};
+use musclepat::dqn::{self, DqnTrainConfig};
 use musclepat::env::{self, RunnerConfig};
 use musclepat::harvest::{self, PatternLibrary, View};
 use musclepat::util::{read_number_rows, rng, write_atomic};
@@ -37,6 +38,108 @@ enum Cmd {
     /// Show, merge and summarise pattern libraries.
     #[command(subcommand)]
     Patterns(PatternsCmd),
+    /// Train DQN agents whose actions are library patterns (or a discrete env's actions).
+    Dqn(DqnArgs),
+    /// Evaluate actor/critic ensembles choosing among actor proposals and library patterns.
+    Ace(AceArgs),
+    /// Continue trained DDPG agents, exploring with the library pattern of highest Q.
+    Explore(ExploreArgs),
+}
+
+#[derive(Args)]
+struct ExploreArgs {
+    /// Run folder (or agent folder) of trained DDPG agents.
+    #[arg(long)]
+    run: PathBuf,
+    /// Pattern library; without it the agents continue with plain DDPG (the baseline).
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Only the K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// More agent steps per agent.
+    #[arg(long)]
+    steps: u64,
+    /// Probability of a library action at the start ...
+    #[arg(long, default_value_t = 0.5)]
+    prob: f64,
+    /// ... annealed to this ...
+    #[arg(long, default_value_t = 0.1)]
+    prob_final: f64,
+    /// ... over this many steps (default: --steps).
+    #[arg(long)]
+    anneal_steps: Option<u64>,
+    /// Output run folder (one subfolder per agent).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct DqnArgs {
+    /// Environment: runner (needs --library) or cartpole.
+    #[arg(long)]
+    env: Option<String>,
+    /// Pattern library: its patterns are the actions.
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Only the K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// Widen the library: none, mirrors, leg-product.
+    #[arg(long, value_enum)]
+    expansion: Option<harvest::Expansion>,
+    /// Initialise the critic from a DDPG agent folder.
+    #[arg(long)]
+    init_critic: Option<PathBuf>,
+    /// Comma-separated seeds, one agent each.
+    #[arg(long, default_value = "0", value_delimiter = ',')]
+    seeds: Vec<u64>,
+    /// Agent steps per agent.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Run folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML config (a `DqnTrainConfig`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Named preset from `presets/` (default for cartpole: dqn-cartpole).
+    #[arg(long)]
+    preset: Option<String>,
+    /// Overrides, e.g. `--set dqn.lr=1e-3`.
+    #[arg(long = "set")]
+    sets: Vec<String>,
+    /// Continue from the last checkpoints.
+    #[arg(long)]
+    resume: bool,
+    /// Runner difficulty.
+    #[arg(long)]
+    difficulty: Option<u32>,
+}
+
+#[derive(Args)]
+struct AceArgs {
+    /// Run folders holding trained DDPG agents (taken in order).
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Number of actors (the first K agents).
+    #[arg(long, default_value_t = 1)]
+    actors: usize,
+    /// Number of critics (the first M agents).
+    #[arg(long, default_value_t = 1)]
+    critics: usize,
+    /// Library whose patterns join the candidates.
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Only the K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// Test episodes.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// One JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -237,27 +340,20 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     let dirs = agent_dirs(&a.run)?;
     let mut all = Vec::new();
     for d in &dirs {
-        let s = ddpg::evaluate(d, a.episodes)?;
+        let (kind, s) = if dqn::is_dqn_run(d)? {
+            ("dqn", dqn::evaluate(d, a.episodes)?)
+        } else {
+            ("ddpg", ddpg::evaluate(d, a.episodes)?)
+        };
         if a.json {
             let mut v = serde_json::to_value(&s)?;
             v["name"] = serde_json::Value::String(d.display().to_string());
+            v["agent"] = kind.into();
+            v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
+            v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
             println!("{v}");
         } else {
-            println!(
-                "{}: mean {:.2} std {:.2} max {:.2} over {} episodes{}",
-                d.display(),
-                s.mean_return,
-                s.std_return,
-                s.max_return,
-                s.episodes,
-                s.mean_distance
-                    .map(|m| format!(
-                        ", distance mean {m:.2} m max {:.2} m, falls {}",
-                        s.max_distance.unwrap_or(0.0),
-                        s.falls
-                    ))
-                    .unwrap_or_default()
-            );
+            println!("{} ({kind}): {}", d.display(), eval_line(&s));
         }
         all.push(s);
     }
@@ -269,7 +365,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         if a.json {
             println!(
                 "{}",
-                serde_json::json!({"name": "aggregate", "agents": all.len(), "mean_return": mean, "std_return": std, "max_return": max, "episodes": all.iter().map(|s| s.episodes).sum::<usize>()})
+                serde_json::json!({"name": "aggregate", "value": mean, "unit": "return", "agents": all.len(), "mean_return": mean, "std_return": std, "max_return": max, "episodes": all.iter().map(|s| s.episodes).sum::<usize>()})
             );
         } else {
             println!(
@@ -476,6 +572,120 @@ impl From<TableFormat> for harvest::table::Format {
     }
 }
 
+fn cmd_dqn(a: DqnArgs) -> Result<()> {
+    let preset = a
+        .preset
+        .clone()
+        .or_else(|| (a.env.as_deref() == Some("cartpole") && a.config.is_none()).then(|| "dqn-cartpole".to_string()));
+    let mut cfg = match (&a.config, &preset) {
+        (Some(p), _) => DqnTrainConfig::load(p)?,
+        (None, Some(name)) => DqnTrainConfig::load(&preset_path(name)?)?,
+        (None, None) => DqnTrainConfig::default(),
+    };
+    if let Some(e) = a.env {
+        env::make(&e, &RunnerConfig::default())?;
+        cfg.env = e;
+    }
+    if let Some(l) = a.library {
+        cfg.library = Some(l);
+    }
+    if a.top.is_some() {
+        cfg.top = a.top;
+    }
+    if let Some(x) = a.expansion {
+        cfg.expansion = x;
+    }
+    if let Some(c) = a.init_critic {
+        cfg.init_critic = Some(c);
+    }
+    if let Some(s) = a.steps {
+        cfg.total_steps = s;
+    }
+    if let Some(d) = a.difficulty {
+        cfg.runner.difficulty = d;
+    }
+    let cfg = cfg.with_overrides(&a.sets)?;
+    for (seed, r) in dqn::train_many(&cfg, &a.seeds, &a.out, a.resume, true)? {
+        println!(
+            "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
+            r.steps, r.episodes, r.actions, r.recent_return, r.sps
+        );
+    }
+    Ok(())
+}
+
+fn cmd_explore(a: ExploreArgs) -> Result<()> {
+    let cfg = ddpg::ExploreConfig {
+        library: a.library,
+        top: a.top,
+        expansion: harvest::Expansion::None,
+        prob: a.prob,
+        prob_final: a.prob_final,
+        anneal_steps: a.anneal_steps.unwrap_or(a.steps),
+        from_step: 0,
+    };
+    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, true)? {
+        println!(
+            "{}: {} steps, {} episodes, recent return {:.2}, {} library actions, {:.0} steps/s",
+            dir.display(),
+            r.steps,
+            r.episodes,
+            r.recent_return,
+            r.library_actions,
+            r.sps
+        );
+    }
+    Ok(())
+}
+
+fn cmd_ace(a: AceArgs) -> Result<()> {
+    let cfg = dqn::ace::AceConfig {
+        actors: a.actors,
+        critics: a.critics,
+        library: a.library.clone(),
+        top: a.top,
+        expansion: harvest::Expansion::None,
+        episodes: a.episodes,
+    };
+    let (s, counts) = dqn::ace::evaluate_ace(&a.runs, &cfg)?;
+    let name = format!("A{}C{}{}", a.actors, a.critics, if a.library.is_some() { "+library" } else { "" });
+    if a.json {
+        let mut v = serde_json::to_value(&s)?;
+        v["name"] = name.into();
+        v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
+        v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
+        v["choices"] = serde_json::to_value(&counts)?;
+        println!("{v}");
+    } else {
+        println!(
+            "{name}: {}; chosen: actor {} pattern {} mean {}",
+            eval_line(&s),
+            counts.actor,
+            counts.pattern,
+            counts.mean
+        );
+    }
+    Ok(())
+}
+
+fn eval_line(s: &ddpg::EvalStats) -> String {
+    format!(
+        "mean {:.2} std {:.2} max {:.2} over {} episodes{}, {:.0} steps/s",
+        s.mean_return,
+        s.std_return,
+        s.max_return,
+        s.episodes,
+        s.mean_distance
+            .map(|m| format!(
+                ", distance mean {m:.2} m max {:.2} m, falls {}",
+                s.max_distance.unwrap_or(0.0),
+                s.falls
+            ))
+            .unwrap_or_default(),
+        s.steps_per_s
+    )
+}
+
 fn main() -> Result<()> {
     musclepat::init_threads();
     match Cli::parse().cmd {
@@ -484,5 +694,8 @@ fn main() -> Result<()> {
         Cmd::Env(c) => cmd_env(c),
         Cmd::Harvest(a) => cmd_harvest(a),
         Cmd::Patterns(c) => cmd_patterns(c),
+        Cmd::Dqn(a) => cmd_dqn(a),
+        Cmd::Ace(a) => cmd_ace(a),
+        Cmd::Explore(a) => cmd_explore(a),
     }
 }

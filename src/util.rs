@@ -54,3 +54,33 @@ pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
     }
     Ok(rows)
 }
+
+/// Apply `key.path=value` overrides to any config (TOML values; bare words are strings);
+/// an unknown key is an error naming it.
+pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &T, sets: &[String]) -> Result<T> {
+    let mut v = toml::Value::try_from(cfg)?;
+    for s in sets {
+        let (key, val) = s.split_once('=').with_context(|| format!("override {s:?} is not key=value"))?;
+        let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("x = {val}"))
+            .map(|mut t| t.remove("x").expect("x"))
+            .unwrap_or_else(|_| toml::Value::String(val.to_string()));
+        let mut cur = &mut v;
+        let parts: Vec<&str> = key.split('.').collect();
+        for (i, p) in parts.iter().enumerate() {
+            let table = cur
+                .as_table_mut()
+                .with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
+            if i + 1 == parts.len() {
+                if !table.contains_key(*p) {
+                    anyhow::bail!("override {key:?}: unknown setting {p:?}");
+                }
+                table.insert(p.to_string(), parsed.clone());
+                break;
+            }
+            cur = table
+                .get_mut(*p)
+                .with_context(|| format!("override {key:?}: unknown section {p:?}"))?;
+        }
+    }
+    v.try_into().with_context(|| "overrides give an invalid config")
+}

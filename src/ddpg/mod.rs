@@ -11,7 +11,8 @@ pub mod train;
 pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind};
 pub use replay::ReplayBuffer;
-pub use train::{EvalStats, evaluate, train, train_many};
+pub use train::TrainSummary;
+pub use train::{EvalStats, evaluate, explore, train, train_many};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
@@ -117,6 +118,55 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// DDPG settings.
     pub ddpg: DdpgConfig,
+    /// Critic-guided exploration over a pattern library (scenario A; off without a library).
+    pub explore: ExploreConfig,
+}
+
+/// Critic-guided exploration (the paper's scenario A): with probability `prob` (annealed
+/// linearly to `prob_final` over `anneal_steps` from `from_step`) execute the library pattern
+/// the critic values most, `argmax_p Q(s, p)`, instead of the actor's noisy action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExploreConfig {
+    /// Pattern library (none: plain DDPG exploration).
+    pub library: Option<std::path::PathBuf>,
+    /// Only its `top` most frequent patterns.
+    pub top: Option<usize>,
+    /// Library widening.
+    pub expansion: crate::harvest::Expansion,
+    /// Probability of a library action when exploration starts ...
+    pub prob: f64,
+    /// ... annealed linearly to this ...
+    pub prob_final: f64,
+    /// ... over this many agent steps.
+    pub anneal_steps: u64,
+    /// Agent step at which library exploration starts (the resumed run's step).
+    pub from_step: u64,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            library: None,
+            top: None,
+            expansion: crate::harvest::Expansion::None,
+            prob: 0.5,
+            prob_final: 0.1,
+            anneal_steps: 100_000,
+            from_step: 0,
+        }
+    }
+}
+
+impl ExploreConfig {
+    /// Library-action probability at agent step `step`.
+    pub fn prob_at(&self, step: u64) -> f64 {
+        if step < self.from_step {
+            return 0.0;
+        }
+        let f = ((step - self.from_step) as f64 / self.anneal_steps.max(1) as f64).min(1.0);
+        self.prob + f * (self.prob_final - self.prob)
+    }
 }
 
 impl Default for TrainConfig {
@@ -128,6 +178,7 @@ impl Default for TrainConfig {
             total_steps: 20_000,
             checkpoint_every: 5_000,
             ddpg: DdpgConfig::default(),
+            explore: ExploreConfig::default(),
         }
     }
 }
@@ -139,32 +190,8 @@ impl TrainConfig {
         toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))
     }
 
-    /// Apply `key.path=value` overrides (TOML values; bare words are strings).
+    /// Apply `key.path=value` overrides (see [`crate::util::apply_overrides`]).
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        let mut v = toml::Value::try_from(self)?;
-        for s in sets {
-            let (key, val) = s.split_once('=').with_context(|| format!("override {s:?} is not key=value"))?;
-            let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("x = {val}"))
-                .map(|mut t| t.remove("x").expect("x"))
-                .unwrap_or_else(|_| toml::Value::String(val.to_string()));
-            let mut cur = &mut v;
-            let parts: Vec<&str> = key.split('.').collect();
-            for (i, p) in parts.iter().enumerate() {
-                let table = cur
-                    .as_table_mut()
-                    .with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
-                if i + 1 == parts.len() {
-                    if !table.contains_key(*p) {
-                        anyhow::bail!("override {key:?}: unknown setting {p:?}");
-                    }
-                    table.insert(p.to_string(), parsed.clone());
-                    break;
-                }
-                cur = table
-                    .get_mut(*p)
-                    .with_context(|| format!("override {key:?}: unknown section {p:?}"))?;
-            }
-        }
-        v.try_into().with_context(|| "overrides give an invalid config")
+        crate::util::apply_overrides(self, sets)
     }
 }

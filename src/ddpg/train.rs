@@ -25,6 +25,8 @@ struct TrainState {
     rng: Rng,
     param_noise: ParamNoise,
     csv_rows: u64,
+    #[serde(default)]
+    library_actions: u64,
 }
 
 /// Summary of a finished training run.
@@ -38,10 +40,12 @@ pub struct TrainSummary {
     pub recent_return: f64,
     /// Agent steps per second over this invocation.
     pub sps: f64,
+    /// Actions taken from the pattern library (critic-guided exploration), whole run.
+    pub library_actions: u64,
 }
 
 /// Seed of the env for a given training episode (so a resumed run meets the same episodes).
-fn episode_seed(seed: u64, episode: u64) -> u64 {
+pub(crate) fn episode_seed(seed: u64, episode: u64) -> u64 {
     seed.wrapping_mul(1_000_003).wrapping_add(episode)
 }
 
@@ -50,7 +54,7 @@ pub fn build_env(cfg: &TrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.ddpg.action_repeat))
 }
 
-fn ckpt_dir(dir: &Path) -> PathBuf {
+pub(crate) fn ckpt_dir(dir: &Path) -> PathBuf {
     dir.join("checkpoint")
 }
 
@@ -91,6 +95,20 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
             std: d.noise.param_noise_std,
         },
         csv_rows: 0,
+        library_actions: 0,
+    };
+    // Scenario A: the library's patterns, valued by this agent's own critic.
+    let mut explore_q = match &cfg.explore.library {
+        Some(path) => {
+            let lib = crate::harvest::PatternLibrary::load(path)?;
+            let set = crate::dqn::library_actions(&lib, act_dim, cfg.explore.top, cfg.explore.expansion)
+                .with_context(|| format!("explore.library {}", path.display()))?;
+            Some((
+                crate::dqn::LibraryQ::new(&agent.critic, obs_dim, &set.critic_inputs)?,
+                set.critic_inputs,
+            ))
+        }
+        None => None,
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
@@ -144,8 +162,17 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
         let s = loop {
             // 1. act: uniform before learning starts, then the policy plus exploration.
+            let library_turn = match &mut explore_q {
+                Some(_) if st.step >= d.learning_starts => st.rng.random::<f64>() < cfg.explore.prob_at(st.step),
+                _ => false,
+            };
             let action: Vec<f32> = if st.step < d.learning_starts {
                 low.iter().zip(&high).map(|(l, h)| st.rng.random_range(*l..=*h)).collect()
+            } else if library_turn && let Some((lq, pats)) = &mut explore_q {
+                // The critic changed since the last library turn: refresh its action half.
+                lq.refresh(&agent.critic)?;
+                st.library_actions += 1;
+                pats[lq.best(&agent.critic, &obs)?.0].clone()
             } else if let Some(p) = &perturbed {
                 p.forward_row(&obs)?
             } else {
@@ -244,6 +271,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         episodes: st.episode,
         recent_return,
         sps,
+        library_actions: st.library_actions,
     })
 }
 
@@ -255,11 +283,11 @@ fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) 
     write_atomic(&ck.join("state.json"), serde_json::to_string(st)?.as_bytes())
 }
 
-fn progress_visible(progress: bool) -> bool {
+pub(crate) fn progress_visible(progress: bool) -> bool {
     progress && std::io::stderr().is_terminal()
 }
 
-fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::ProgressBar {
     if !progress_visible(progress) {
         return indicatif::ProgressBar::hidden();
     }
@@ -392,4 +420,61 @@ pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
         bail!("{}: holds no agent (no config.toml in it or its subfolders)", run.display());
     }
     Ok(v)
+}
+
+/// Critic-guided exploration (scenario A): continue every trained agent under `run` for
+/// `steps` more agent steps into `out/<agent folder name>`, exploring with `explore` (without a
+/// library this is plain continued DDPG, the baseline). The agents are copied first (config,
+/// log, checkpoint; `state.json` last), so `run` is left untouched; re-running resumes.
+pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfig, progress: bool) -> Result<Vec<(PathBuf, TrainSummary)>> {
+    let mut jobs = Vec::new();
+    for src in agent_dirs(run)? {
+        let name = src.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "agent".into());
+        let dst = out.join(name);
+        let dst_state = ckpt_dir(&dst).join("state.json");
+        if !dst_state.exists() {
+            let src_state = ckpt_dir(&src).join("state.json");
+            if !src_state.exists() {
+                bail!("{}: no checkpoint to continue from", src.display());
+            }
+            std::fs::create_dir_all(ckpt_dir(&dst)).with_context(|| format!("creating {}", dst.display()))?;
+            for f in ["train.csv", "checkpoint/model.safetensors", "checkpoint/replay.safetensors"] {
+                let bytes = std::fs::read(src.join(f)).with_context(|| format!("reading {}", src.join(f).display()))?;
+                write_atomic(&dst.join(f), &bytes)?;
+            }
+            let st: TrainState = serde_json::from_str(&read_to_string(&src_state)?)
+                .with_context(|| format!("{}: invalid training state", src_state.display()))?;
+            let mut cfg = TrainConfig::load(&src.join("config.toml"))?;
+            cfg.explore = super::ExploreConfig {
+                from_step: st.step,
+                ..explore.clone()
+            };
+            cfg.total_steps = st.step + steps;
+            write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
+            write_atomic(&dst_state, &std::fs::read(&src_state)?)?;
+        }
+        jobs.push(dst);
+    }
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut results = Vec::new();
+    for chunk in jobs.chunks(cores.max(1)) {
+        let outs: Vec<Result<(PathBuf, TrainSummary)>> = std::thread::scope(|s| {
+            let hs: Vec<_> = chunk
+                .iter()
+                .map(|dir| {
+                    s.spawn(move || {
+                        let cfg = TrainConfig::load(&dir.join("config.toml"))?;
+                        train(&cfg, dir, true, progress).map(|r| (dir.clone(), r))
+                    })
+                })
+                .collect();
+            hs.into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
+                .collect()
+        });
+        for r in outs {
+            results.push(r?);
+        }
+    }
+    Ok(results)
 }

@@ -1,1 +1,484 @@
-//! dqn
+//! The DQN stage: agents that act only with library patterns, chosen by a critic
+//! `argmax_p Q(s, p)`.
+//!
+//! * [`q_library`]: `Q(s, p)` for a whole action set at once (split first layer).
+//! * [`agent`]: online/target critics, Double-DQN target, Huber loss, n-step returns.
+//! * [`train`] (this file): the training loop, CleanRL/SB3-style, with the same run-folder
+//!   conventions as DDPG (config.toml, train.csv, checkpoints, resume).
+//! * [`ace`]: inference-time selection among actors' proposals and library patterns.
+//!
+//! Critic-guided exploration of a DDPG agent (scenario A) lives in the DDPG loop
+//! (`ExploreConfig` in `crate::ddpg`).
+
+pub mod ace;
+pub mod agent;
+pub mod q_library;
+
+pub use agent::DqnAgent;
+pub use q_library::LibraryQ;
+
+use crate::ddpg::replay::ReplayBuffer;
+use crate::ddpg::train::{EvalStats, ckpt_dir, episode_seed, evaluate_policy, progress_bar, progress_visible};
+use crate::env::wrappers::ActionRepeat;
+use crate::env::{ActionSpace, Env, RunnerConfig, make};
+use crate::harvest::{Expansion, PatternLibrary};
+use crate::nn::Activation;
+use crate::util::{Rng, read_to_string, rng, write_atomic};
+use anyhow::{Context, Result, bail};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Column names of a DQN run's `train.csv`.
+pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,epsilon";
+
+/// DQN hyper-parameters (defaults: SB3's DQN defaults, with a [64, 64] critic like DDPG's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Critic hidden widths (match the DDPG critic to initialise from it).
+    pub hidden: Vec<usize>,
+    /// Hidden nonlinearity.
+    pub activation: Activation,
+    /// Layer norm before each hidden nonlinearity.
+    pub layer_norm: bool,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Discount per agent step.
+    pub gamma: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Replay capacity (transitions).
+    pub buffer_size: usize,
+    /// Uniform-random actions before learning starts (agent steps).
+    pub learning_starts: u64,
+    /// Train every this many agent steps ...
+    pub train_freq: u64,
+    /// ... with this many gradient steps.
+    pub gradient_steps: usize,
+    /// Update the target every this many agent steps.
+    pub target_update_interval: u64,
+    /// Target update rate: 1 copies (classic DQN), below 1 Polyak-averages.
+    pub tau: f64,
+    /// Epsilon decays linearly over this fraction of `total_steps` ...
+    pub exploration_fraction: f64,
+    /// ... from this ...
+    pub exploration_initial_eps: f64,
+    /// ... to this.
+    pub exploration_final_eps: f64,
+    /// Double DQN: the online critic picks the next action, the target values it.
+    pub double_dqn: bool,
+    /// Huber loss (delta 1) instead of squared error.
+    pub huber: bool,
+    /// n-step returns (1 = one-step TD).
+    pub n_step: usize,
+    /// Clip the global gradient norm to this (0: off).
+    pub max_grad_norm: f64,
+    /// Multiply rewards by this before storing them.
+    pub reward_scale: f64,
+    /// Repeat each action this many env steps.
+    pub action_repeat: usize,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            activation: Activation::Relu,
+            layer_norm: false,
+            lr: 1e-4,
+            gamma: 0.99,
+            batch_size: 32,
+            buffer_size: 1_000_000,
+            learning_starts: 100,
+            train_freq: 4,
+            gradient_steps: 1,
+            target_update_interval: 10_000,
+            tau: 1.0,
+            exploration_fraction: 0.1,
+            exploration_initial_eps: 1.0,
+            exploration_final_eps: 0.05,
+            double_dqn: true,
+            huber: true,
+            n_step: 1,
+            max_grad_norm: 10.0,
+            reward_scale: 1.0,
+            action_repeat: 1,
+        }
+    }
+}
+
+/// One DQN run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnTrainConfig {
+    /// Env name.
+    pub env: String,
+    /// Runner settings.
+    pub runner: RunnerConfig,
+    /// Seed: init, exploration, sampling and env episodes.
+    pub seed: u64,
+    /// Agent steps to train.
+    pub total_steps: u64,
+    /// Checkpoint at the first episode end after every this many agent steps.
+    pub checkpoint_every: u64,
+    /// Pattern library whose patterns are the actions (needed for continuous envs; a
+    /// discrete env's actions are its own, as one-hot critic inputs).
+    pub library: Option<PathBuf>,
+    /// Only the `top` most frequent patterns.
+    pub top: Option<usize>,
+    /// Widen the library (mirrors, per-leg product).
+    pub expansion: Expansion,
+    /// Initialise the critic from this DDPG agent folder (its `checkpoint/model.safetensors`).
+    pub init_critic: Option<PathBuf>,
+    /// Hyper-parameters.
+    pub dqn: DqnConfig,
+}
+
+impl Default for DqnTrainConfig {
+    fn default() -> Self {
+        Self {
+            env: "cartpole".into(),
+            runner: RunnerConfig::default(),
+            seed: 0,
+            total_steps: 50_000,
+            checkpoint_every: 10_000,
+            library: None,
+            top: None,
+            expansion: Expansion::None,
+            init_critic: None,
+            dqn: DqnConfig::default(),
+        }
+    }
+}
+
+impl DqnTrainConfig {
+    /// Read a TOML config, naming the file on error.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = read_to_string(path)?;
+        toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))
+    }
+    /// Apply `--set key=value` overrides.
+    pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
+        crate::util::apply_overrides(self, sets)
+    }
+}
+
+/// Whether a run folder's `config.toml` is a DQN run (it has a `[dqn]` table).
+pub fn is_dqn_run(dir: &Path) -> Result<bool> {
+    let text = read_to_string(&dir.join("config.toml"))?;
+    let v: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", dir.join("config.toml").display()))?;
+    Ok(v.contains_key("dqn"))
+}
+
+/// An action set: what the critic sees for each action and what the env is given.
+#[derive(Debug, Clone)]
+pub struct ActionSet {
+    /// Critic inputs (patterns' excitations, or one-hot codes).
+    pub critic_inputs: Vec<Vec<f32>>,
+    /// Env actions.
+    pub env_actions: Vec<Vec<f32>>,
+    /// Names for logs and figures (pattern text, or `action_i`).
+    pub names: Vec<String>,
+}
+
+/// The action set of a config for an env: a library's patterns for a continuous env (their
+/// width must equal the env's action size), the env's own actions (one-hot) for a discrete one.
+pub fn action_set(cfg: &DqnTrainConfig, env: &dyn Env) -> Result<ActionSet> {
+    match (env.action_space(), &cfg.library) {
+        (ActionSpace::Discrete(n), None) => Ok(ActionSet {
+            critic_inputs: (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect()).collect(),
+            env_actions: (0..n).map(|i| vec![i as f32]).collect(),
+            names: (0..n).map(|i| format!("action_{i}")).collect(),
+        }),
+        (ActionSpace::Discrete(_), Some(l)) => bail!("{}: env {} has discrete actions of its own; drop the library", l.display(), cfg.env),
+        (ActionSpace::Box { low, .. }, Some(l)) => {
+            let lib = PatternLibrary::load(l)?;
+            library_actions(&lib, low.len(), cfg.top, cfg.expansion).with_context(|| format!("{}", l.display()))
+        }
+        (ActionSpace::Box { .. }, None) => bail!("env {} has continuous actions: DQN needs a pattern library (--library)", cfg.env),
+    }
+}
+
+/// A library's action set for an env with `act_dim` actions.
+pub fn library_actions(lib: &PatternLibrary, act_dim: usize, top: Option<usize>, expansion: Expansion) -> Result<ActionSet> {
+    if lib.width() != act_dim {
+        bail!("patterns have {} muscles, the env takes {act_dim} actions", lib.width());
+    }
+    let pats = lib.action_set(top, expansion)?;
+    let ex: Vec<Vec<f32>> = pats.iter().map(|p| p.excitations()).collect();
+    Ok(ActionSet {
+        critic_inputs: ex.clone(),
+        env_actions: ex,
+        names: pats.iter().map(|p| p.to_string()).collect(),
+    })
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct DqnState {
+    step: u64,
+    episode: u64,
+    rng: Rng,
+    csv_rows: u64,
+    last_loss: Option<f32>,
+}
+
+/// Summary of a DQN run.
+#[derive(Debug, Clone, Serialize)]
+pub struct DqnSummary {
+    /// Agent steps done.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Mean return of the last 10 training episodes.
+    pub recent_return: f64,
+    /// Agent steps per second over this invocation.
+    pub sps: f64,
+    /// Actions in the set.
+    pub actions: usize,
+}
+
+fn build_env(cfg: &DqnTrainConfig) -> Result<ActionRepeat> {
+    Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.dqn.action_repeat))
+}
+
+/// Build the agent and env of a config (fresh weights, or the DDPG critic it names).
+pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, ActionSet)> {
+    let env = build_env(cfg)?;
+    let set = action_set(cfg, &env)?;
+    let mut init = rng(cfg.seed, 0);
+    let mut agent = DqnAgent::new(env.observation_size(), &set.critic_inputs, &cfg.dqn, &mut init)?;
+    if let Some(dir) = &cfg.init_critic {
+        let ddpg = crate::ddpg::TrainConfig::load(&dir.join("config.toml"))?;
+        if ddpg.ddpg.critic_hidden != cfg.dqn.hidden
+            || ddpg.ddpg.layer_norm != cfg.dqn.layer_norm
+            || ddpg.ddpg.activation != cfg.dqn.activation
+        {
+            bail!(
+                "{}: its critic is {:?} ({:?}, layer_norm {}), the DQN's {:?} ({:?}, layer_norm {})",
+                dir.display(),
+                ddpg.ddpg.critic_hidden,
+                ddpg.ddpg.activation,
+                ddpg.ddpg.layer_norm,
+                cfg.dqn.hidden,
+                cfg.dqn.activation,
+                cfg.dqn.layer_norm
+            );
+        }
+        agent.init_critic_from(&ckpt_dir(dir).join("model.safetensors"))?;
+    }
+    Ok((agent, env, set))
+}
+
+/// Load a trained DQN agent from its folder.
+pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
+    let cfg = DqnTrainConfig::load(&dir.join("config.toml"))?;
+    let (mut agent, _, set) = agent_for(&DqnTrainConfig {
+        init_critic: None,
+        ..cfg.clone()
+    })?;
+    agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
+    Ok((agent, cfg, set))
+}
+
+/// Train one DQN agent into `dir`; with `resume`, continue bit-for-bit from its checkpoint.
+pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<DqnSummary> {
+    train_until(cfg, dir, resume, progress, None)
+}
+
+/// [`train`], but stop at the first checkpoint at or after agent step `stop_after` (a time
+/// slice of a longer run, e.g. a batch job's wall-clock limit); `resume` continues it.
+pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
+    let d = &cfg.dqn;
+    if d.n_step == 0 || d.train_freq == 0 || d.target_update_interval == 0 {
+        bail!("dqn.n_step, dqn.train_freq and dqn.target_update_interval must be at least 1");
+    }
+    let (mut agent, mut env, set) = agent_for(cfg)?;
+    let obs_dim = env.observation_size();
+    let n_act = set.env_actions.len();
+    // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
+    let mut replay = ReplayBuffer::new(obs_dim, 2, d.buffer_size);
+    let mut st = DqnState {
+        step: 0,
+        episode: 0,
+        rng: rng(cfg.seed, 3),
+        csv_rows: 0,
+        last_loss: None,
+    };
+    let csv_path = dir.join("train.csv");
+    let ck = ckpt_dir(dir);
+    if resume && ck.join("state.json").exists() {
+        let saved = DqnTrainConfig::load(&dir.join("config.toml"))?;
+        if saved != *cfg {
+            bail!("{}: config differs from the run being resumed", dir.join("config.toml").display());
+        }
+        agent.load(&ck.join("model.safetensors"), true)?;
+        replay = ReplayBuffer::load(&ck.join("replay.safetensors"), obs_dim, 2)?;
+        let text = read_to_string(&ck.join("state.json"))?;
+        st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
+        let log = read_to_string(&csv_path)?;
+        let kept: Vec<&str> = log.lines().take(1 + st.csv_rows as usize).collect();
+        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
+    } else {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
+        write_atomic(&dir.join("actions.json"), serde_json::to_string_pretty(&set.names)?.as_bytes())?;
+        write_atomic(&csv_path, format!("{CSV_HEADER}\n").as_bytes())?;
+    }
+    let mut csv = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&csv_path)
+        .with_context(|| format!("opening {}", csv_path.display()))?;
+    let bar = progress_bar(cfg.total_steps, st.step, progress);
+    let t0 = Instant::now();
+    let step0 = st.step;
+    let mut last_ckpt = st.step;
+    let mut recent: Vec<f64> = Vec::new();
+    let mut loss = st.last_loss.unwrap_or(f32::NAN);
+    let decay_steps = (d.exploration_fraction * cfg.total_steps as f64).max(1.0);
+    let epsilon = |step: u64| {
+        let f = (step as f64 / decay_steps).min(1.0);
+        d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps)
+    };
+    let gamma = d.gamma as f32;
+
+    while st.step < cfg.total_steps {
+        let mut obs = env.reset(Some(episode_seed(cfg.seed, st.episode)));
+        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
+        let mut window: VecDeque<(Vec<f32>, usize, f32)> = VecDeque::new();
+        let mut eps: f64;
+        let s = loop {
+            // 1. act: uniform before learning starts, then epsilon-greedy on Q over the set.
+            eps = epsilon(st.step);
+            let a = if st.step < d.learning_starts || st.rng.random::<f64>() < eps {
+                st.rng.random_range(0..n_act)
+            } else {
+                agent.act(&obs)?
+            };
+            let s = env.step(&set.env_actions[a])?;
+            ep_ret += s.reward;
+            ep_len += 1;
+            st.step += 1;
+            // 2. n-step transitions; only true terminations stop the bootstrap.
+            window.push_back((obs, a, (s.reward * d.reward_scale) as f32));
+            let done = s.terminated || s.truncated || st.step >= cfg.total_steps;
+            while window.len() >= d.n_step || (done && !window.is_empty()) {
+                let k = window.len().min(d.n_step);
+                let ret = window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
+                let (o0, a0, _) = window.pop_front().expect("non-empty");
+                replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated);
+                if !done {
+                    break;
+                }
+            }
+            obs = s.observation.clone();
+            // 3. learn, and move the target.
+            if st.step > d.learning_starts && st.step.is_multiple_of(d.train_freq) && replay.len() >= d.batch_size {
+                for _ in 0..d.gradient_steps {
+                    let batch = replay.sample(d.batch_size, &mut st.rng);
+                    loss = agent.update(&batch)?;
+                }
+            }
+            if st.step.is_multiple_of(d.target_update_interval) {
+                agent.sync_target()?;
+            }
+            if done {
+                break s;
+            }
+        };
+        st.episode += 1;
+        let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        writeln!(
+            csv,
+            "{},{},{:.6},{},{},{},{},{:.1},{},{:.4}",
+            st.step,
+            st.episode,
+            ep_ret,
+            ep_len,
+            u8::from(s.terminated),
+            u8::from(!s.terminated),
+            s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
+            sps,
+            loss,
+            eps
+        )?;
+        st.csv_rows += 1;
+        recent.push(ep_ret);
+        if recent.len() > 10 {
+            recent.remove(0);
+        }
+        let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
+        bar.set_position(st.step);
+        bar.set_message(format!("return {mean_recent:.1} qf_loss {loss:.3} eps {eps:.2}"));
+        if !progress_visible(progress) && progress && st.episode.is_multiple_of(20) {
+            eprintln!(
+                "[{}] step {} episode {} charts/episodic_return {:.2} charts/epsilon {:.3} SPS {:.0}",
+                dir.display(),
+                st.step,
+                st.episode,
+                mean_recent,
+                eps,
+                sps
+            );
+        }
+        if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
+            csv.flush()?;
+            std::fs::create_dir_all(&ck)?;
+            agent.save(&ck.join("model.safetensors"))?;
+            replay.save(&ck.join("replay.safetensors"))?;
+            st.last_loss = loss.is_finite().then_some(loss);
+            write_atomic(&ck.join("state.json"), serde_json::to_string(&st)?.as_bytes())?;
+            last_ckpt = st.step;
+            if stop_after.is_some_and(|s| st.step >= s) {
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    Ok(DqnSummary {
+        steps: st.step,
+        episodes: st.episode,
+        recent_return: if recent.is_empty() {
+            f64::NAN
+        } else {
+            recent.iter().sum::<f64>() / recent.len() as f64
+        },
+        sps: (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+        actions: n_act,
+    })
+}
+
+/// Train several seeds, one per core, into `out/seed_{s}`.
+pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, DqnSummary)>> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut results = Vec::new();
+    for chunk in seeds.chunks(cores.max(1)) {
+        let outs: Vec<Result<(u64, DqnSummary)>> = std::thread::scope(|s| {
+            let hs: Vec<_> = chunk
+                .iter()
+                .map(|&seed| {
+                    let c = DqnTrainConfig { seed, ..cfg.clone() };
+                    let dir = out.join(format!("seed_{seed}"));
+                    s.spawn(move || train(&c, &dir, resume, progress).map(|r| (seed, r)))
+                })
+                .collect();
+            hs.into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
+                .collect()
+        });
+        for r in outs {
+            results.push(r?);
+        }
+    }
+    Ok(results)
+}
+
+/// Evaluate a trained DQN agent (greedy) with the common protocol.
+pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    let (agent, cfg, set) = load_agent(dir)?;
+    let mut env = build_env(&cfg)?;
+    evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
+}

@@ -191,6 +191,57 @@ impl Mlp {
         })
     }
 
+    /// The first layer split by input rows: `(W[..k], W[k..], b)` with shapes `[k, h]`,
+    /// `[in - k, h]`, `[1, h]`. A critic `Q(s, a)` evaluated for many actions per state uses it
+    /// to compute `a W_a + b` once per action instead of once per (state, action) row.
+    pub fn first_layer_split(&self, k: usize) -> Result<(Tensor, Tensor, Tensor)> {
+        if k > self.in_dim {
+            bail!("cannot split a {}-input layer at {k}", self.in_dim);
+        }
+        let w = self.layers[0].w.as_tensor();
+        Ok((
+            w.narrow(0, 0, k)?,
+            w.narrow(0, k, self.in_dim - k)?,
+            self.layers[0].b.as_tensor().clone(),
+        ))
+    }
+
+    /// The rest of a forward pass from the first layer's pre-activation `[rows, h]` (see
+    /// [`Self::first_layer_split`]); parameters detached.
+    pub fn forward_from_first(&self, pre: &Tensor) -> Result<Tensor> {
+        let n = self.layers.len();
+        let mut h = pre.clone();
+        let ones = Tensor::ones((pre.dim(0)?, 1), DType::F32, pre.device())?;
+        for (i, l) in self.layers.iter().enumerate() {
+            if i > 0 {
+                h = (h.matmul(&l.w.as_tensor().detach())? + ones.matmul(&l.b.as_tensor().detach())?)?;
+            }
+            if i + 1 < n {
+                if self.cfg.layer_norm {
+                    let ln = &self.norms[i];
+                    h = layer_norm(&h, &ln.gamma.as_tensor().detach(), &ln.beta.as_tensor().detach())?;
+                }
+                h = activate(&h, self.cfg.activation)?;
+            }
+        }
+        Ok(match &self.cfg.head {
+            Head::Linear => h,
+            Head::Sigmoid => candle_nn::ops::sigmoid(&h)?,
+            Head::Tanh { .. } => {
+                let (mid, half) = self.head_scale.as_ref().expect("tanh head has its scale");
+                h.tanh()?.broadcast_mul(half)?.broadcast_add(mid)?
+            }
+        })
+    }
+
+    /// Every linear layer's weights `[in, out]` (row-major) and bias `[out]`, copied out.
+    pub fn layer_params(&self) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
+        self.layers
+            .iter()
+            .map(|l| Ok((flat(l.w.as_tensor())?, flat(l.b.as_tensor())?)))
+            .collect()
+    }
+
     /// Convenience: forward one input row, return the output row.
     pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>> {
         let t = Tensor::from_slice(x, (1, x.len()), &Device::Cpu)?;

@@ -1,0 +1,282 @@
+//! The DQN stage: Q over a library (split vs naive), DQN on CartPole, n-step/double targets,
+//! resume, init from a DDPG critic, critic-guided exploration and ACE.
+use candle_core::{Device, Tensor};
+use musclepat::dqn::{DqnAgent, DqnConfig, LibraryQ};
+use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
+use musclepat::util::rng;
+use rand::Rng;
+
+fn critic(obs: usize, act: usize, ln: bool) -> Mlp {
+    let cfg = MlpConfig {
+        hidden: vec![64, 64],
+        activation: Activation::Relu,
+        layer_norm: ln,
+        head: Head::Linear,
+        final_init: 0.3,
+    };
+    Mlp::new(obs + act, 1, &cfg, &mut rng(1, 0)).unwrap()
+}
+
+#[test]
+fn split_first_layer_q_equals_naive_concatenation() {
+    for ln in [false, true] {
+        let c = critic(41, 18, ln);
+        let mut r = rng(2, 0);
+        let pats: Vec<Vec<f32>> = (0..214)
+            .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+            .collect();
+        let lq = LibraryQ::new(&c, 41, &pats).unwrap();
+        let obs: Vec<f32> = (0..64 * 41).map(|_| r.random_range(-1.0..1.0)).collect();
+        let x = Tensor::from_vec(obs, (64, 41), &Device::Cpu).unwrap();
+        let a = lq.q(&c, &x).unwrap().to_vec2::<f32>().unwrap();
+        let b = lq.q_naive(&c, &x).unwrap().to_vec2::<f32>().unwrap();
+        // The fused path (plain ReLU critic) and its fallback (layer norm) agree too.
+        let fused = lq.q_rows(&c, &x.flatten_all().unwrap().to_vec1::<f32>().unwrap(), 64).unwrap();
+        for (i, v) in fused.iter().enumerate() {
+            let want = b[i / 214][i % 214];
+            assert!((v - want).abs() < 1e-4 * (1.0 + want.abs()), "fused {v} vs naive {want}");
+        }
+        for (ra, rb) in a.iter().zip(&b) {
+            for (u, v) in ra.iter().zip(rb) {
+                assert!((u - v).abs() < 1e-4 * (1.0 + v.abs()), "split {u} vs naive {v}");
+            }
+        }
+        // One row by hand: Q(s, p_7) from a plain forward pass.
+        let mut row: Vec<f32> = x.get(3).unwrap().to_vec1().unwrap();
+        row.extend(&pats[7]);
+        let q = c.forward_row(&row).unwrap()[0];
+        assert!((q - a[3][7]).abs() < 1e-4);
+        let (best, qs) = lq.best(&c, &x.get(3).unwrap().to_vec1::<f32>().unwrap()).unwrap();
+        assert_eq!(qs.len(), 214);
+        assert!(qs.iter().all(|&v| v <= qs[best]));
+    }
+}
+
+#[test]
+fn library_q_rejects_mismatched_shapes() {
+    let c = critic(41, 18, false);
+    let err = LibraryQ::new(&c, 41, &[vec![1.0; 9]]).unwrap_err().to_string();
+    assert!(err.contains("9 entries") && err.contains("59 inputs"), "{err}");
+    assert!(LibraryQ::new(&c, 41, &[]).is_err());
+    assert!(LibraryQ::new(&c, 41, &[vec![1.0; 18], vec![1.0; 17]]).is_err());
+}
+
+#[test]
+fn double_dqn_target_learns_a_two_armed_bandit() {
+    // One state, two actions with rewards 1 and 0, episodes of one step (terminated): Q must
+    // approach (1, 0) and the greedy action be 0.
+    let cfg = DqnConfig {
+        lr: 1e-2,
+        ..Default::default()
+    };
+    let mut agent = DqnAgent::new(1, &[vec![1.0, 0.0], vec![0.0, 1.0]], &cfg, &mut rng(0, 0)).unwrap();
+    let b = musclepat::ddpg::replay::Batch {
+        obs: vec![1.0; 32],
+        act: (0..32).flat_map(|i| [(i % 2) as f32, 1.0]).collect(),
+        rew: (0..32).map(|i| if i % 2 == 0 { 1.0 } else { 0.0 }).collect(),
+        next_obs: vec![1.0; 32],
+        done: vec![1.0; 32],
+        n: 32,
+    };
+    for _ in 0..300 {
+        agent.update(&b).unwrap();
+    }
+    let (best, q) = agent.lib.best(&agent.q, &[1.0]).unwrap();
+    assert_eq!(best, 0);
+    assert!((q[0] - 1.0).abs() < 0.05 && q[1].abs() < 0.05, "{q:?}");
+}
+
+fn cartpole(seed: u64, steps: u64) -> musclepat::dqn::DqnTrainConfig {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/dqn-cartpole.toml");
+    let mut c = musclepat::dqn::DqnTrainConfig::load(&p).unwrap();
+    c.seed = seed;
+    c.total_steps = steps;
+    c
+}
+
+/// CI-sized: 20k steps already balance far beyond a random policy (~22).
+#[test]
+fn dqn_learns_cartpole_at_small_scale() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    musclepat::dqn::train(&cartpole(1, 20_000), dir.path(), false, false).unwrap();
+    let s = musclepat::dqn::evaluate(dir.path(), 10).unwrap();
+    assert!(s.mean_return >= 100.0, "mean return {} after 20k steps", s.mean_return);
+    let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+    assert!(log.starts_with(musclepat::dqn::CSV_HEADER));
+}
+
+/// The check (about 30 s): the rl-zoo-sized run solves CartPole-v1, mean >= 475.
+/// `cargo test --release --test dqn -- --ignored`
+#[test]
+#[ignore]
+fn dqn_solves_cartpole() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    musclepat::dqn::train(&cartpole(1, 50_000), dir.path(), false, false).unwrap();
+    let s = musclepat::dqn::evaluate(dir.path(), 100).unwrap();
+    assert!(s.mean_return >= 475.0, "mean return {}", s.mean_return);
+}
+
+#[test]
+fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
+    musclepat::init_threads();
+    let mut cfg = cartpole(4, 3000);
+    cfg.checkpoint_every = 1000;
+    cfg.dqn.n_step = 3;
+    cfg.dqn.train_freq = 4;
+    cfg.dqn.gradient_steps = 1;
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    musclepat::dqn::train(&cfg, a.path(), false, false).unwrap();
+    // b: stopped at its first checkpoint after 1500 steps (epsilon decays over the whole run,
+    // so the run is cut short rather than shortened), then resumed.
+    let cut = musclepat::dqn::train_until(&cfg, b.path(), false, false, Some(1500)).unwrap();
+    assert!(cut.steps >= 1500 && cut.steps < 3000, "stopped at {}", cut.steps);
+    musclepat::dqn::train(&cfg, b.path(), true, false).unwrap();
+    for f in ["checkpoint/model.safetensors", "checkpoint/replay.safetensors"] {
+        assert!(
+            std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),
+            "{f} differs after resume"
+        );
+    }
+    // The log too, but for the wall-clock column (sps).
+    let rows = |d: &std::path::Path| {
+        std::fs::read_to_string(d.join("train.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| *i != 7)
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(rows(a.path()), rows(b.path()));
+    // A config change is refused on resume.
+    let mut other = cfg.clone();
+    other.dqn.lr = 0.5;
+    let err = musclepat::dqn::train(&other, b.path(), true, false).unwrap_err().to_string();
+    assert!(err.contains("config differs"), "{err}");
+}
+
+/// The runner end to end at toy scale: DDPG agents -> library -> DQN from a DDPG critic,
+/// critic-guided exploration, ACE; and the errors a user meets.
+#[test]
+fn runner_library_stages_at_toy_scale() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let run = root.path().join("ddpg");
+    let mut t = musclepat::ddpg::TrainConfig {
+        env: "runner".into(),
+        total_steps: 400,
+        checkpoint_every: 200,
+        ..Default::default()
+    };
+    t.ddpg.learning_starts = 100;
+    t.ddpg.action_repeat = 2;
+    musclepat::ddpg::train_many(&t, &[0, 1], &run, false, false).unwrap();
+    let h = musclepat::harvest::harvest_runs(
+        &[run.clone()],
+        &musclepat::harvest::HarvestConfig {
+            episodes: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let lib_path = root.path().join("lib.json");
+    h.library.save(&lib_path).unwrap();
+
+    // DQN over the library, critic from seed 0's DDPG critic.
+    let mut d = musclepat::dqn::DqnTrainConfig {
+        env: "runner".into(),
+        total_steps: 300,
+        checkpoint_every: 300,
+        library: Some(lib_path.clone()),
+        init_critic: Some(run.join("seed_0")),
+        ..Default::default()
+    };
+    d.dqn.action_repeat = 2;
+    d.dqn.learning_starts = 50;
+    let (agent, _, set) = musclepat::dqn::agent_for(&d).unwrap();
+    assert_eq!(set.env_actions.len(), h.library.len());
+    let (ddpg_agent, _) = musclepat::ddpg::train::load_agent(&run.join("seed_0")).unwrap();
+    let obs = vec![0.1f32; 41];
+    let q_ddpg = ddpg_agent.q(&obs, &set.env_actions[0]).unwrap();
+    let q_dqn = agent.lib.best(&agent.q, &obs).unwrap().1[0];
+    assert!(
+        (q_ddpg - q_dqn).abs() < 1e-5,
+        "critic not initialised from DDPG: {q_ddpg} vs {q_dqn}"
+    );
+    let dqn_dir = root.path().join("dqn");
+    let s = musclepat::dqn::train(&d, &dqn_dir, false, false).unwrap();
+    assert_eq!(s.steps, 300);
+    let e = musclepat::dqn::evaluate(&dqn_dir, 2).unwrap();
+    assert!(e.mean_distance.is_some());
+    // A critic of another shape is refused, naming the run.
+    let mut wide = d.clone();
+    wide.dqn.hidden = vec![32];
+    let err = musclepat::dqn::agent_for(&wide).err().unwrap().to_string();
+    assert!(err.contains("seed_0") && err.contains("[64, 64]"), "{err}");
+    // A library of the wrong width is refused, naming the file.
+    let narrow = root.path().join("narrow.json");
+    musclepat::harvest::PatternLibrary::new((0..4).map(|i| format!("m{i}")).collect(), 0.5)
+        .unwrap()
+        .save(&narrow)
+        .unwrap();
+    let err = format!(
+        "{:#}",
+        musclepat::dqn::agent_for(&musclepat::dqn::DqnTrainConfig {
+            library: Some(narrow),
+            init_critic: None,
+            ..d.clone()
+        })
+        .err()
+        .unwrap()
+    );
+    assert!(err.contains("narrow.json") && err.contains("4 muscles"), "{err}");
+
+    // Scenario A: continue both agents 200 steps, exploring with the library.
+    let ex = musclepat::ddpg::ExploreConfig {
+        library: Some(lib_path.clone()),
+        prob: 1.0,
+        prob_final: 1.0,
+        ..Default::default()
+    };
+    let out = root.path().join("explore");
+    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, false).unwrap();
+    assert_eq!(res.len(), 2);
+    for (dir, r) in &res {
+        assert_eq!(r.steps, 600, "{}", dir.display());
+        assert_eq!(r.library_actions, 200, "every step explored with the library");
+        let cfg = musclepat::ddpg::TrainConfig::load(&dir.join("config.toml")).unwrap();
+        assert_eq!(cfg.explore.from_step, 400);
+    }
+    assert!(
+        run.join("seed_0/checkpoint/state.json").exists(),
+        "the source run is left as it was"
+    );
+
+    // ACE: A1C0 is the plain actor; A2C2 with the library picks among 2 + |library|.
+    let plain = musclepat::ddpg::evaluate(&run.join("seed_0"), 2).unwrap();
+    let cfg = |actors, critics, library: Option<std::path::PathBuf>| musclepat::dqn::ace::AceConfig {
+        actors,
+        critics,
+        library,
+        top: None,
+        expansion: musclepat::harvest::Expansion::None,
+        episodes: 2,
+    };
+    let (a1c0, counts) = musclepat::dqn::ace::evaluate_ace(&[run.clone()], &cfg(1, 0, None)).unwrap();
+    assert_eq!(a1c0.mean_return, plain.mean_return);
+    assert_eq!(counts.pattern, 0);
+    let (_, counts) = musclepat::dqn::ace::evaluate_ace(&[run.clone()], &cfg(2, 2, Some(lib_path))).unwrap();
+    assert!(counts.actor + counts.pattern > 0 && counts.mean == 0);
+    assert!(
+        musclepat::dqn::ace::evaluate_ace(&[run], &cfg(3, 1, None)).is_err(),
+        "only 2 agents"
+    );
+}
