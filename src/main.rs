@@ -44,6 +44,107 @@ enum Cmd {
     Ace(AceArgs),
     /// Continue trained DDPG agents, exploring with the library pattern of highest Q.
     Explore(ExploreArgs),
+    /// Draw a figure (PNG or SVG by the output's extension).
+    #[command(subcommand)]
+    Plot(PlotCmd),
+}
+
+#[derive(Args)]
+struct EpisodeArgs {
+    /// Agent folder (or a run folder: its first agent).
+    #[arg(long)]
+    run: PathBuf,
+    /// Episode seed (offset from the evaluation seeds).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Subcommand)]
+enum PlotCmd {
+    /// Pattern frequencies with cumulative share, and the log-log rank-frequency fit.
+    Pareto {
+        /// Library file.
+        #[arg(long)]
+        library: PathBuf,
+        /// Fold mirrors.
+        #[arg(long, conflicts_with = "legs")]
+        fold: bool,
+        /// Per-leg patterns.
+        #[arg(long)]
+        legs: bool,
+        /// Output file.
+        #[arg(long, default_value = "plots/pareto.png")]
+        out: PathBuf,
+    },
+    /// Max/min Q over the library and Q of the actor's proposal along an episode.
+    Qrange {
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// Library file.
+        #[arg(long)]
+        library: PathBuf,
+        /// Output file.
+        #[arg(long, default_value = "plots/qrange.png")]
+        out: PathBuf,
+    },
+    /// Muscle-activation raster of an episode.
+    Raster {
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// Show outputs binarized at 0.5.
+        #[arg(long)]
+        binary: bool,
+        /// Add a strip of pattern ranks in this library.
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// At most this many decisions.
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Output file.
+        #[arg(long, default_value = "plots/raster.png")]
+        out: PathBuf,
+    },
+    /// Return and distance vs env steps (mean and band across seeds) of one or more runs.
+    Curves {
+        /// Run folders.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Output file.
+        #[arg(long, default_value = "plots/curves.png")]
+        out: PathBuf,
+    },
+    /// The pattern table as Markdown and CSV.
+    Table {
+        /// Library file.
+        #[arg(long)]
+        library: PathBuf,
+        /// Fold mirrors.
+        #[arg(long, conflicts_with = "legs")]
+        fold: bool,
+        /// Per-leg patterns.
+        #[arg(long)]
+        legs: bool,
+        /// Only the K most frequent rows.
+        #[arg(long)]
+        top: Option<usize>,
+        /// Output (.md; the .csv is written beside it).
+        #[arg(long, default_value = "plots/patterns.md")]
+        out: PathBuf,
+    },
+    /// Stick-figure filmstrip of an episode, and an animated GIF.
+    Gait {
+        #[command(flatten)]
+        episode: EpisodeArgs,
+        /// Frames in the strip.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Output strip.
+        #[arg(long, default_value = "plots/gait.png")]
+        out: PathBuf,
+        /// Also write an animated GIF here.
+        #[arg(long)]
+        gif: Option<PathBuf>,
+    },
 }
 
 #[derive(Args)]
@@ -263,6 +364,9 @@ struct EvalArgs {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
+    /// DQN runs: the best weights kept by validation (`best/`) instead of the final ones.
+    #[arg(long)]
+    best: bool,
 }
 
 #[derive(Subcommand)]
@@ -341,7 +445,11 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     let mut all = Vec::new();
     for d in &dirs {
         let (kind, s) = if dqn::is_dqn_run(d)? {
-            ("dqn", dqn::evaluate(d, a.episodes)?)
+            if a.best {
+                ("dqn-best", dqn::evaluate_best(d, a.episodes)?)
+            } else {
+                ("dqn", dqn::evaluate(d, a.episodes)?)
+            }
         } else {
             ("ddpg", ddpg::evaluate(d, a.episodes)?)
         };
@@ -638,6 +746,78 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
     Ok(())
 }
 
+fn first_agent(run: &std::path::Path) -> Result<PathBuf> {
+    Ok(agent_dirs(run)?.remove(0))
+}
+
+fn view_of(fold: bool, legs: bool) -> View {
+    if fold {
+        View::Folded
+    } else if legs {
+        View::Legs
+    } else {
+        View::Raw
+    }
+}
+
+fn cmd_plot(c: PlotCmd) -> Result<()> {
+    use musclepat::figures;
+    let out = match c {
+        PlotCmd::Pareto { library, fold, legs, out } => {
+            figures::pareto::plot(&PatternLibrary::load(&library)?, view_of(fold, legs), &out)?;
+            out
+        }
+        PlotCmd::Qrange { episode, library, out } => {
+            let lib = PatternLibrary::load(&library)?;
+            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, Some(&lib), false)?;
+            figures::qrange::plot(&t, &out)?;
+            out
+        }
+        PlotCmd::Raster {
+            episode,
+            binary,
+            library,
+            steps,
+            out,
+        } => {
+            let lib = library.as_ref().map(|l| PatternLibrary::load(l)).transpose()?;
+            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, None, false)?;
+            let opts = figures::raster::RasterOptions {
+                binary: binary.then_some(0.5),
+                max_steps: steps,
+            };
+            figures::raster::plot(&t, lib.as_ref(), &opts, &out)?;
+            out
+        }
+        PlotCmd::Curves { runs, out } => {
+            figures::curves::plot(&runs, &out)?;
+            out
+        }
+        PlotCmd::Table {
+            library,
+            fold,
+            legs,
+            top,
+            out,
+        } => {
+            let (md, csv) = figures::table::write(&PatternLibrary::load(&library)?, view_of(fold, legs), top, &out)?;
+            println!("wrote {}", csv.display());
+            md
+        }
+        PlotCmd::Gait { episode, frames, out, gif } => {
+            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, None, true)?;
+            figures::gait::strip(&t, frames, &out)?;
+            if let Some(g) = gif {
+                figures::gait::gif(&t, 2, &g)?;
+                println!("wrote {}", g.display());
+            }
+            out
+        }
+    };
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
 fn cmd_ace(a: AceArgs) -> Result<()> {
     let cfg = dqn::ace::AceConfig {
         actors: a.actors,
@@ -697,5 +877,6 @@ fn main() -> Result<()> {
         Cmd::Dqn(a) => cmd_dqn(a),
         Cmd::Ace(a) => cmd_ace(a),
         Cmd::Explore(a) => cmd_explore(a),
+        Cmd::Plot(c) => cmd_plot(c),
     }
 }

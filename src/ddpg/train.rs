@@ -347,15 +347,29 @@ pub struct EvalStats {
 /// Fresh evaluation seeds, disjoint from training episode seeds.
 pub const EVAL_SEED_BASE: u64 = 1 << 40;
 
-/// Run `episodes` deterministic episodes of `policy` on `env`.
-pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, mut policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {
+/// Validation seeds (model selection during training), disjoint from training, evaluation
+/// and harvest seeds.
+pub const VALIDATION_SEED_BASE: u64 = 1 << 39;
+
+/// Run `episodes` deterministic episodes of `policy` on `env` (evaluation seeds).
+pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {
+    evaluate_policy_from(env, episodes, EVAL_SEED_BASE, policy)
+}
+
+/// [`evaluate_policy`] on seeds `seed_base + episode`.
+pub fn evaluate_policy_from(
+    env: &mut dyn Env,
+    episodes: usize,
+    seed_base: u64,
+    mut policy: impl FnMut(&[f32]) -> Result<Vec<f32>>,
+) -> Result<EvalStats> {
     if episodes == 0 {
         bail!("evaluation needs at least one episode");
     }
     let (mut rets, mut dists, mut falls, mut steps) = (Vec::new(), Vec::new(), 0, 0u64);
     let t0 = Instant::now();
     for e in 0..episodes {
-        let mut obs = env.reset(Some(EVAL_SEED_BASE + e as u64));
+        let mut obs = env.reset(Some(seed_base + e as u64));
         let mut ret = 0.0;
         loop {
             let a = policy(&obs)?;

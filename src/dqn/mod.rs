@@ -18,7 +18,9 @@ pub use agent::DqnAgent;
 pub use q_library::LibraryQ;
 
 use crate::ddpg::replay::ReplayBuffer;
-use crate::ddpg::train::{EvalStats, ckpt_dir, episode_seed, evaluate_policy, progress_bar, progress_visible};
+use crate::ddpg::train::{
+    EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar, progress_visible,
+};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, make};
 use crate::harvest::{Expansion, PatternLibrary};
@@ -134,6 +136,11 @@ pub struct DqnTrainConfig {
     pub expansion: Expansion,
     /// Initialise the critic from this DDPG agent folder (its `checkpoint/model.safetensors`).
     pub init_critic: Option<PathBuf>,
+    /// Every this many agent steps (at the next episode end), evaluate the greedy policy on
+    /// validation seeds and keep the best weights in `best/` (SB3's EvalCallback); 0: off.
+    pub eval_every: u64,
+    /// Validation episodes per evaluation.
+    pub eval_episodes: usize,
     /// Hyper-parameters.
     pub dqn: DqnConfig,
 }
@@ -150,6 +157,8 @@ impl Default for DqnTrainConfig {
             top: None,
             expansion: Expansion::None,
             init_critic: None,
+            eval_every: 0,
+            eval_episodes: 5,
             dqn: DqnConfig::default(),
         }
     }
@@ -224,6 +233,10 @@ struct DqnState {
     rng: Rng,
     csv_rows: u64,
     last_loss: Option<f32>,
+    #[serde(default)]
+    last_eval: u64,
+    #[serde(default)]
+    best_score: Option<f64>,
 }
 
 /// Summary of a DQN run.
@@ -307,6 +320,8 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         rng: rng(cfg.seed, 3),
         csv_rows: 0,
         last_loss: None,
+        last_eval: 0,
+        best_score: None,
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
@@ -424,6 +439,26 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
                 sps
             );
         }
+        if cfg.eval_every > 0 && st.step / cfg.eval_every > st.last_eval {
+            st.last_eval = st.step / cfg.eval_every;
+            let mut venv = build_env(cfg)?;
+            let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| {
+                Ok(set.env_actions[agent.act(o)?].clone())
+            })?;
+            let score = v.mean_distance.unwrap_or(v.mean_return);
+            if st.best_score.is_none_or(|b| score > b) {
+                st.best_score = Some(score);
+                let best = dir.join("best");
+                std::fs::create_dir_all(&best)?;
+                agent.save(&best.join("model.safetensors"))?;
+                write_atomic(
+                    &best.join("score.json"),
+                    serde_json::json!({"step": st.step, "score": score, "episodes": v.episodes})
+                        .to_string()
+                        .as_bytes(),
+                )?;
+            }
+        }
         if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
             csv.flush()?;
             std::fs::create_dir_all(&ck)?;
@@ -476,9 +511,22 @@ pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool,
     Ok(results)
 }
 
-/// Evaluate a trained DQN agent (greedy) with the common protocol.
+/// Evaluate a trained DQN agent (greedy, final weights) with the common protocol.
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
     let (agent, cfg, set) = load_agent(dir)?;
+    let mut env = build_env(&cfg)?;
+    evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
+}
+
+/// Evaluate the best weights kept by validation (`best/`), on the evaluation seeds (which
+/// validation never saw).
+pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    let best = dir.join("best/model.safetensors");
+    if !best.exists() {
+        bail!("{}: no best weights (train with eval_every > 0)", dir.display());
+    }
+    let (mut agent, cfg, set) = load_agent(dir)?;
+    agent.load(&best, false)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }

@@ -687,7 +687,7 @@ impl RunEnv {
     /// pelvis, torso and head origins.
     pub fn skeleton(&self) -> Skeleton {
         let m = self.model;
-        let (b, _) = self.read();
+        let (b, j) = self.read();
         let leg = |s: usize| {
             [
                 b[FEMUR[s]].pos,
@@ -697,7 +697,18 @@ impl RunEnv {
                 Self::body_point(&b[FOOT[s]], [m.toe[0], m.toe[1]]),
             ]
         };
+        let muscles = (0..N_MUSCLES)
+            .map(|i| {
+                let fr = LegFrames::new(m, j.q[i / 9]);
+                muscles::path_points(&m.muscles[i], &fr)
+                    .into_iter()
+                    .map(|p| Self::body_point(&b[PELVIS], p))
+                    .collect()
+            })
+            .collect();
         Skeleton {
+            muscles,
+            obstacles: self.obstacles.iter().map(|o| [o.x, o.y, o.r]).collect(),
             pelvis: b[PELVIS].pos,
             torso: Self::body_point(&b[PELVIS], m.torso_origin),
             head: Self::body_point(&b[PELVIS], m.head_origin),
@@ -708,8 +719,12 @@ impl RunEnv {
 }
 
 /// Stick-figure geometry of the current state (world metres).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Skeleton {
+    /// Each muscle's path points (world), in action order.
+    pub muscles: Vec<Vec<[f64; 2]>>,
+    /// Obstacles `[x, y, r]`.
+    pub obstacles: Vec<[f64; 3]>,
     /// Pelvis origin.
     pub pelvis: [f64; 2],
     /// Torso origin.

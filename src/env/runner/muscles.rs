@@ -100,6 +100,27 @@ impl LegFrames {
     }
 }
 
+/// The active path points of a muscle in the pelvis frame (for drawing).
+pub fn path_points(mus: &MuscleDef, legs: &LegFrames) -> Vec<V2> {
+    let q = legs.q;
+    let mut out = Vec::new();
+    for pt in &mus.points {
+        let local = match &pt.kind {
+            PointKind::Fixed => [pt.loc[0], pt.loc[1]],
+            PointKind::Conditional { coord, lo, hi } => {
+                let v = q[*coord as usize];
+                if v < *lo || v > *hi {
+                    continue;
+                }
+                [pt.loc[0], pt.loc[1]]
+            }
+            PointKind::Moving { x, y } => [x.eval(q[LegCoord::Knee as usize]).0, y.eval(q[LegCoord::Knee as usize]).0],
+        };
+        out.push(legs.point(pt.seg, local));
+    }
+    out
+}
+
 /// Musculotendon length and `dL/dq` (`q` = hip, knee, ankle of the muscle's leg).
 pub fn path_length(mus: &MuscleDef, legs: &LegFrames) -> (f64, [f64; 3]) {
     let q = legs.q;
