@@ -10,6 +10,7 @@ pub mod env;
 pub mod figures;
 pub mod harvest;
 pub mod nn;
+pub mod pipeline;
 pub mod util;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.

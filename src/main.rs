@@ -47,6 +47,15 @@ enum Cmd {
     /// Draw a figure (PNG or SVG by the output's extension).
     #[command(subcommand)]
     Plot(PlotCmd),
+    /// The whole study: DDPG -> harvest -> exploration -> DQN -> evaluation -> figures -> report.
+    Pipeline {
+        /// quick (under 15 minutes on 2 cores) or paper (hours).
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        /// Run folder (default: runs/<preset>-pipeline).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Args)]
@@ -878,5 +887,12 @@ fn main() -> Result<()> {
         Cmd::Ace(a) => cmd_ace(a),
         Cmd::Explore(a) => cmd_explore(a),
         Cmd::Plot(c) => cmd_plot(c),
+        Cmd::Pipeline { preset, out } => {
+            let cfg = musclepat::pipeline::PipelineConfig::preset(&preset, &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets"))?;
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{preset}-pipeline")));
+            let report = musclepat::pipeline::run(&cfg, &out, true)?;
+            println!("wrote {}", report.display());
+            Ok(())
+        }
     }
 }

@@ -180,7 +180,7 @@ fn runner_library_stages_at_toy_scale() {
     t.ddpg.action_repeat = 2;
     musclepat::ddpg::train_many(&t, &[0, 1], &run, false, false).unwrap();
     let h = musclepat::harvest::harvest_runs(
-        &[run.clone()],
+        std::slice::from_ref(&run),
         &musclepat::harvest::HarvestConfig {
             episodes: 2,
             ..Default::default()
@@ -270,10 +270,10 @@ fn runner_library_stages_at_toy_scale() {
         expansion: musclepat::harvest::Expansion::None,
         episodes: 2,
     };
-    let (a1c0, counts) = musclepat::dqn::ace::evaluate_ace(&[run.clone()], &cfg(1, 0, None)).unwrap();
+    let (a1c0, counts) = musclepat::dqn::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(1, 0, None)).unwrap();
     assert_eq!(a1c0.mean_return, plain.mean_return);
     assert_eq!(counts.pattern, 0);
-    let (_, counts) = musclepat::dqn::ace::evaluate_ace(&[run.clone()], &cfg(2, 2, Some(lib_path))).unwrap();
+    let (_, counts) = musclepat::dqn::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(2, 2, Some(lib_path))).unwrap();
     assert!(counts.actor + counts.pattern > 0 && counts.mean == 0);
     assert!(
         musclepat::dqn::ace::evaluate_ace(&[run], &cfg(3, 1, None)).is_err(),

@@ -71,7 +71,7 @@ fn episode_figures_qrange_raster_gait_and_curves() {
     let dir = tempfile::tempdir().unwrap();
     let run = runner_run(dir.path());
     let h = harvest::harvest_runs(
-        &[run.clone()],
+        std::slice::from_ref(&run),
         &HarvestConfig {
             episodes: 2,
             ..Default::default()
@@ -112,7 +112,7 @@ fn episode_figures_qrange_raster_gait_and_curves() {
     assert_eq!(frames.into_frames().count(), t.frames.len().div_ceil(2));
 
     let c = dir.path().join("c.png");
-    figures::curves::plot(&[run.clone()], &c).unwrap();
+    figures::curves::plot(std::slice::from_ref(&run), &c).unwrap();
     assert!(ink(&c, 1400, 520) > 0.01, "return and distance panels");
     // Without a library there is no Q range; a run without a log is an error.
     let plain = figures::episode::trace(&agent, 0, None, false).unwrap();

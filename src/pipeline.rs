@@ -1,0 +1,355 @@
+//! The whole study in one resumable command: DDPG agents -> harvest -> critic-guided
+//! exploration (and plain continuation as its baseline) -> DQN over the library -> evaluation
+//! of every agent with one protocol -> figures -> `report.md`.
+//!
+//! Each stage is a plain subcommand underneath (`train`, `harvest`, `explore`, `dqn`, `eval`,
+//! `ace`, `plot`) and leaves `stages/<stage>.json` when it finishes; a re-run skips finished
+//! stages and resumes the unfinished one from its checkpoints.
+
+use crate::ddpg::train::agent_dirs;
+use crate::ddpg::{EvalStats, ExploreConfig, TrainConfig};
+use crate::dqn::DqnTrainConfig;
+use crate::harvest::{HarvestConfig, PatternLibrary, View};
+use crate::util::{read_to_string, write_atomic};
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a pipeline run does (saved as `pipeline.toml` in its folder).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// DDPG training config (a preset's contents).
+    pub train: TrainConfig,
+    /// DDPG seeds (one agent each).
+    pub seeds: Vec<u64>,
+    /// Harvest episodes per agent.
+    pub harvest_episodes: usize,
+    /// Extra agent steps of critic-guided exploration (and of the plain-continuation baseline).
+    pub explore_steps: u64,
+    /// Library-action probability at the start of exploration (annealed to a fifth of it).
+    pub explore_prob: f64,
+    /// DQN over the library: its config (library and critic are filled in by the pipeline).
+    pub dqn: DqnTrainConfig,
+    /// DQN seeds.
+    pub dqn_seeds: Vec<u64>,
+    /// Evaluation episodes per agent.
+    pub eval_episodes: usize,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self {
+            train: TrainConfig::default(),
+            seeds: vec![0, 1],
+            harvest_episodes: 10,
+            explore_steps: 20_000,
+            explore_prob: 0.5,
+            dqn: DqnTrainConfig::default(),
+            dqn_seeds: vec![0],
+            eval_episodes: 10,
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// The named preset: `quick` (the README's main command, under 15 minutes on 2 cores) or
+    /// `paper` (hours), built on `presets/<name>.toml` for the DDPG stage.
+    pub fn preset(name: &str, presets: &Path) -> Result<Self> {
+        let train = TrainConfig::load(&presets.join(format!("{name}.toml"))).with_context(|| format!("pipeline preset {name:?}"))?;
+        let mut dqn = DqnTrainConfig {
+            env: "runner".into(),
+            runner: train.runner.clone(),
+            checkpoint_every: 10_000,
+            eval_every: 5_000,
+            ..Default::default()
+        };
+        // The DQN critic has the DDPG critic's shape, so it can start from it.
+        dqn.dqn.hidden = train.ddpg.critic_hidden.clone();
+        dqn.dqn.activation = train.ddpg.activation;
+        dqn.dqn.layer_norm = train.ddpg.layer_norm;
+        dqn.dqn.action_repeat = train.ddpg.action_repeat;
+        dqn.dqn.reward_scale = train.ddpg.reward_scale;
+        dqn.dqn.lr = 1e-4;
+        dqn.dqn.learning_starts = 1000;
+        dqn.dqn.target_update_interval = 1000;
+        dqn.dqn.exploration_fraction = 0.3;
+        Ok(match name {
+            "quick" => Self {
+                train,
+                seeds: vec![0, 1],
+                harvest_episodes: 10,
+                explore_steps: 20_000,
+                dqn: DqnTrainConfig {
+                    total_steps: 20_000,
+                    ..dqn
+                },
+                dqn_seeds: vec![0, 1],
+                eval_episodes: 10,
+                ..Default::default()
+            },
+            "paper" => Self {
+                train,
+                seeds: vec![0, 1, 2, 3],
+                harvest_episodes: 50,
+                explore_steps: 200_000,
+                dqn: DqnTrainConfig {
+                    total_steps: 300_000,
+                    ..dqn
+                },
+                dqn_seeds: vec![0, 1],
+                eval_episodes: 100,
+                ..Default::default()
+            },
+            other => bail!("unknown pipeline preset {other:?} (quick or paper)"),
+        })
+    }
+}
+
+/// One evaluated agent in the report.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AgentRow {
+    /// Stage and agent (e.g. `ddpg/seed_0`).
+    pub name: String,
+    /// Kind: ddpg, explore, continue, dqn, ace.
+    pub kind: String,
+    /// The protocol's numbers.
+    pub stats: EvalStats,
+}
+
+fn done(out: &Path, stage: &str) -> PathBuf {
+    out.join("stages").join(format!("{stage}.json"))
+}
+
+fn finish(out: &Path, stage: &str, summary: serde_json::Value, t0: Instant) -> Result<()> {
+    let v = serde_json::json!({"seconds": t0.elapsed().as_secs_f64(), "summary": summary});
+    write_atomic(&done(out, stage), serde_json::to_string_pretty(&v)?.as_bytes())?;
+    eprintln!("[pipeline] stage {stage} done in {:.0} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Run (or resume) the pipeline into `out`.
+pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> {
+    std::fs::create_dir_all(out.join("stages")).with_context(|| format!("creating {}", out.display()))?;
+    let saved = out.join("pipeline.toml");
+    if saved.exists() {
+        let old: PipelineConfig =
+            toml::from_str(&read_to_string(&saved)?).with_context(|| format!("{}: invalid pipeline config", saved.display()))?;
+        if old != *cfg {
+            bail!(
+                "{}: a different pipeline ran here (use the same preset, or a new --out)",
+                saved.display()
+            );
+        }
+    } else {
+        write_atomic(&saved, toml::to_string_pretty(cfg)?.as_bytes())?;
+    }
+    let ddpg_dir = out.join("ddpg");
+    let lib_path = out.join("patterns.json");
+    let explore_dir = out.join("explore");
+    let continue_dir = out.join("continue");
+    let dqn_dir = out.join("dqn");
+
+    if !done(out, "ddpg").exists() {
+        let t0 = Instant::now();
+        let r = crate::ddpg::train_many(&cfg.train, &cfg.seeds, &ddpg_dir, true, progress)?;
+        finish(out, "ddpg", serde_json::to_value(&r)?, t0)?;
+    }
+    if !done(out, "harvest").exists() {
+        let t0 = Instant::now();
+        let h = crate::harvest::harvest_runs(
+            std::slice::from_ref(&ddpg_dir),
+            &HarvestConfig {
+                episodes: cfg.harvest_episodes,
+                ..Default::default()
+            },
+        )?;
+        h.library.save(&lib_path)?;
+        let mut v = serde_json::to_value(h.library.stats())?;
+        v["actor_s"] = h.actor_s.into();
+        v["env_s"] = h.env_s.into();
+        v["count_s"] = h.count_s.into();
+        finish(out, "harvest", v, t0)?;
+    }
+    if !done(out, "explore").exists() {
+        let t0 = Instant::now();
+        let ex = ExploreConfig {
+            library: Some(lib_path.clone()),
+            prob: cfg.explore_prob,
+            prob_final: cfg.explore_prob / 5.0,
+            anneal_steps: cfg.explore_steps,
+            ..Default::default()
+        };
+        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, progress)?;
+        let b = crate::ddpg::explore(&ddpg_dir, &continue_dir, cfg.explore_steps, &ExploreConfig::default(), progress)?;
+        finish(out, "explore", serde_json::json!({"explore": a, "continue": b}), t0)?;
+    }
+    if !done(out, "dqn").exists() {
+        let t0 = Instant::now();
+        let d = DqnTrainConfig {
+            library: Some(lib_path.clone()),
+            init_critic: Some(agent_dirs(&ddpg_dir)?.remove(0)),
+            ..cfg.dqn.clone()
+        };
+        let r = crate::dqn::train_many(&d, &cfg.dqn_seeds, &dqn_dir, true, progress)?;
+        finish(out, "dqn", serde_json::to_value(&r)?, t0)?;
+    }
+    if !done(out, "eval").exists() {
+        let t0 = Instant::now();
+        let mut rows = Vec::new();
+        for (kind, dir) in [("ddpg", &ddpg_dir), ("explore", &explore_dir), ("continue", &continue_dir)] {
+            for a in agent_dirs(dir)? {
+                rows.push(AgentRow {
+                    name: format!("{kind}/{}", a.file_name().unwrap_or_default().to_string_lossy()),
+                    kind: kind.into(),
+                    stats: crate::ddpg::evaluate(&a, cfg.eval_episodes)?,
+                });
+            }
+        }
+        for a in agent_dirs(&dqn_dir)? {
+            let stats = if a.join("best/model.safetensors").exists() {
+                crate::dqn::evaluate_best(&a, cfg.eval_episodes)?
+            } else {
+                crate::dqn::evaluate(&a, cfg.eval_episodes)?
+            };
+            rows.push(AgentRow {
+                name: format!("dqn/{}", a.file_name().unwrap_or_default().to_string_lossy()),
+                kind: "dqn".into(),
+                stats,
+            });
+        }
+        let n = cfg.seeds.len();
+        for (actors, critics, lib) in [(n, 0, false), (n, n, false), (n, n, true), (1, 1, true)] {
+            let ace = crate::dqn::ace::AceConfig {
+                actors,
+                critics,
+                library: lib.then(|| lib_path.clone()),
+                top: None,
+                expansion: crate::harvest::Expansion::None,
+                episodes: cfg.eval_episodes,
+            };
+            let (stats, _) = crate::dqn::ace::evaluate_ace(std::slice::from_ref(&ddpg_dir), &ace)?;
+            rows.push(AgentRow {
+                name: format!("A{actors}C{critics}{}", if lib { "+library" } else { "" }),
+                kind: "ace".into(),
+                stats,
+            });
+        }
+        write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
+        finish(out, "eval", serde_json::json!({"agents": rows.len()}), t0)?;
+    }
+    if !done(out, "figures").exists() {
+        let t0 = Instant::now();
+        let plots = out.join("plots");
+        let lib = PatternLibrary::load(&lib_path)?;
+        for (view, name) in [(View::Raw, "pareto"), (View::Folded, "pareto_folded"), (View::Legs, "pareto_legs")] {
+            crate::figures::pareto::plot(&lib, view, &plots.join(format!("{name}.png")))?;
+        }
+        crate::figures::table::write(&lib, View::Raw, Some(20), &plots.join("patterns.md"))?;
+        let best = best_agent(&out.join("eval.json"), "ddpg")?;
+        let first = out.join(&best);
+        let t = crate::figures::episode::trace(&first, 0, Some(&lib), true)?;
+        crate::figures::qrange::plot(&t, &plots.join("qrange.png"))?;
+        crate::figures::raster::plot(&t, Some(&lib), &Default::default(), &plots.join("raster.png"))?;
+        crate::figures::gait::strip(&t, 8, &plots.join("gait.png"))?;
+        crate::figures::gait::gif(&t, 2, &plots.join("gait.gif"))?;
+        crate::figures::curves::plot(
+            &[ddpg_dir.clone(), explore_dir.clone(), continue_dir.clone()],
+            &plots.join("curves.png"),
+        )?;
+        crate::figures::curves::plot(std::slice::from_ref(&dqn_dir), &plots.join("curves_dqn.png"))?;
+        finish(out, "figures", serde_json::json!({"traced": best}), t0)?;
+    }
+    let report = out.join("report.md");
+    write_atomic(&report, render_report(cfg, out)?.as_bytes())?;
+    Ok(report)
+}
+
+fn best_agent(eval: &Path, kind: &str) -> Result<String> {
+    let rows: Vec<AgentRow> = serde_json::from_str(&read_to_string(eval)?)?;
+    rows.iter()
+        .filter(|r| r.kind == kind)
+        .max_by(|a, b| {
+            a.stats
+                .mean_distance
+                .unwrap_or(a.stats.mean_return)
+                .total_cmp(&b.stats.mean_distance.unwrap_or(b.stats.mean_return))
+        })
+        .map(|r| r.name.clone())
+        .with_context(|| format!("{}: no {kind} agent", eval.display()))
+}
+
+fn stage_seconds(out: &Path, stage: &str) -> f64 {
+    read_to_string(&done(out, stage))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["seconds"].as_f64())
+        .unwrap_or(f64::NAN)
+}
+
+fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
+    let rows: Vec<AgentRow> = serde_json::from_str(&read_to_string(&out.join("eval.json"))?)?;
+    let lib = PatternLibrary::load(&out.join("patterns.json"))?;
+    let st = lib.stats();
+    let mut s = String::from("# musclepat pipeline report\n\n");
+    s += &format!(
+        "Runner difficulty {}, {} DDPG agents x {} agent steps (action repeat {}), harvest {} episodes per agent, exploration and continuation {} steps, DQN {} steps x {} seeds, evaluation {} episodes per agent on fresh seeds.\n\n",
+        cfg.train.runner.difficulty,
+        cfg.seeds.len(),
+        cfg.train.total_steps,
+        cfg.train.ddpg.action_repeat,
+        cfg.harvest_episodes,
+        cfg.explore_steps,
+        cfg.dqn.total_steps,
+        cfg.dqn_seeds.len(),
+        cfg.eval_episodes
+    );
+    s += "| stage | seconds |\n|---|---:|\n";
+    for stage in ["ddpg", "harvest", "explore", "dqn", "eval", "figures"] {
+        s += &format!("| {stage} | {:.0} |\n", stage_seconds(out, stage));
+    }
+    s += "\n## Agents (true 2017 reward; distance = pelvis x travelled in 10 s)\n\n| agent | kind | mean distance (m) | max distance (m) | falls | mean return | steps/s |\n|---|---|---:|---:|---:|---:|---:|\n";
+    for r in &rows {
+        s += &format!(
+            "| {} | {} | {:.2} | {:.2} | {}/{} | {:.2} | {:.0} |\n",
+            r.name,
+            r.kind,
+            r.stats.mean_distance.unwrap_or(f64::NAN),
+            r.stats.max_distance.unwrap_or(f64::NAN),
+            r.stats.falls,
+            r.stats.episodes,
+            r.stats.mean_return,
+            r.stats.steps_per_s
+        );
+    }
+    s += "\nDQN agents are evaluated with the weights their validation kept (`best/`). `A{k}C{m}`: k actors' proposals (and the library's patterns, `+library`) scored by the mean of m critics; C0 averages the actors.\n";
+    s += &format!(
+        "\n## Pattern library\n\n{} steps harvested; {} unique patterns of 2^18 ({} folded with mirrors, {} per leg), {} singletons, the top 8 cover {:.1}% of steps; rank-frequency exponent {}; {:.1}% of the raw actor outputs lie within 0.05 of 0 or 1.\n\n",
+        st.total_steps,
+        st.unique,
+        st.folded_unique,
+        st.legs_unique,
+        st.singletons,
+        100.0 * st.top8_share,
+        st.pareto_exponent
+            .map(|e| format!("{e:.2} (R² {:.2})", st.pareto_r_squared.unwrap_or(f64::NAN)))
+            .unwrap_or("n/a".into()),
+        100.0 * st.saturation.unwrap_or(f64::NAN)
+    );
+    s += &read_to_string(&out.join("plots/patterns.md"))?;
+    s += "\n## Figures\n\n";
+    for (f, cap) in [
+        ("pareto.png", "Pattern frequencies and rank-frequency fit"),
+        ("pareto_folded.png", "Mirrors folded"),
+        ("pareto_legs.png", "Per-leg patterns"),
+        ("qrange.png", "Q-value range over the library along an episode"),
+        ("raster.png", "Muscle activations along the same episode"),
+        ("gait.png", "Gait filmstrip (animated: plots/gait.gif)"),
+        ("curves.png", "Learning curves: DDPG, then exploration vs plain continuation"),
+        ("curves_dqn.png", "DQN over the library"),
+    ] {
+        s += &format!("**{cap}**\n\n![{cap}](plots/{f})\n\n");
+    }
+    Ok(s)
+}

@@ -1,0 +1,69 @@
+//! The pipeline at toy scale: every stage runs, the report embeds every figure, and a re-run
+//! continues from the last finished stage instead of starting over.
+use musclepat::pipeline::{PipelineConfig, run};
+
+fn toy() -> PipelineConfig {
+    let presets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut c = PipelineConfig::preset("quick", &presets).unwrap();
+    c.train.total_steps = 300;
+    c.train.checkpoint_every = 100;
+    c.train.ddpg.learning_starts = 100;
+    c.harvest_episodes = 2;
+    c.explore_steps = 100;
+    c.dqn.total_steps = 200;
+    c.dqn.eval_every = 100;
+    c.dqn.dqn.learning_starts = 50;
+    c.dqn_seeds = vec![0];
+    c.eval_episodes = 2;
+    c
+}
+
+#[test]
+fn toy_pipeline_runs_every_stage_and_resumes() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let cfg = toy();
+    let report = run(&cfg, &out, false).unwrap();
+    let text = std::fs::read_to_string(&report).unwrap();
+    for f in [
+        "pareto.png",
+        "pareto_folded.png",
+        "pareto_legs.png",
+        "qrange.png",
+        "raster.png",
+        "gait.png",
+        "curves.png",
+        "curves_dqn.png",
+    ] {
+        assert!(text.contains(&format!("plots/{f}")), "report lacks {f}");
+        assert!(out.join("plots").join(f).exists(), "{f} missing");
+    }
+    assert!(out.join("plots/gait.gif").exists() && out.join("plots/patterns.csv").exists());
+    for agent in [
+        "ddpg/seed_0",
+        "explore/seed_1",
+        "continue/seed_0",
+        "dqn/seed_0",
+        "A2C2+library",
+        "A1C1+library",
+    ] {
+        assert!(text.contains(&format!("| {agent} |")), "report lacks {agent}:\n{text}");
+    }
+    // Killed before the figures: a re-run redoes only them.
+    let model = out.join("ddpg/seed_0/checkpoint/model.safetensors");
+    let before = std::fs::metadata(&model).unwrap().modified().unwrap();
+    std::fs::remove_file(out.join("stages/figures.json")).unwrap();
+    std::fs::remove_dir_all(out.join("plots")).unwrap();
+    run(&cfg, &out, false).unwrap();
+    assert!(out.join("plots/pareto.png").exists());
+    assert_eq!(
+        std::fs::metadata(&model).unwrap().modified().unwrap(),
+        before,
+        "DDPG was not retrained"
+    );
+    // Another pipeline in the same folder is refused.
+    let mut other = cfg.clone();
+    other.seeds = vec![5];
+    assert!(run(&other, &out, false).unwrap_err().to_string().contains("different pipeline"));
+}
