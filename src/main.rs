@@ -459,6 +459,11 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             } else {
                 ("dqn", dqn::evaluate(d, a.episodes)?)
             }
+        } else if a.best {
+            bail!(
+                "{}: --best applies to DQN runs (DDPG runs keep only their final weights)",
+                d.display()
+            );
         } else {
             ("ddpg", ddpg::evaluate(d, a.episodes)?)
         };
