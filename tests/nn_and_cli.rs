@@ -183,3 +183,70 @@ fn harvest_and_patterns_commands() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("lib.json"), "{err}");
 }
+
+/// The DQN, plot and pipeline commands parse and run (CartPole, the shipped library).
+#[test]
+fn dqn_plot_and_pipeline_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("cp");
+    let out = bin()
+        .args([
+            "dqn",
+            "--env",
+            "cartpole",
+            "--steps",
+            "1500",
+            "--set",
+            "dqn.learning_starts=200",
+            "--out",
+        ])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("seed 0: 1500 steps"));
+    let out = bin()
+        .args(["eval", "--episodes", "2", "--json", "--run"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["agent"], "dqn");
+    assert_eq!(v["unit"], "return");
+    assert!(v["value"].as_f64().unwrap() > 0.0);
+    let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json");
+    let png = dir.path().join("p.png");
+    let st = bin()
+        .args(["plot", "pareto", "--fold", "--library"])
+        .arg(&paper)
+        .arg("--out")
+        .arg(&png)
+        .status()
+        .unwrap();
+    assert!(st.success() && png.exists());
+    let md = dir.path().join("t.md");
+    let st = bin()
+        .args(["plot", "table", "--library"])
+        .arg(&paper)
+        .arg("--out")
+        .arg(&md)
+        .status()
+        .unwrap();
+    assert!(st.success() && md.exists() && dir.path().join("t.csv").exists());
+    let curves = dir.path().join("c.svg");
+    let st = bin().args(["plot", "curves"]).arg(&run).arg("--out").arg(&curves).status().unwrap();
+    assert!(st.success() && curves.exists());
+    // A continuous env needs a library; an unknown pipeline preset is an error.
+    let out = bin()
+        .args(["dqn", "--env", "runner", "--steps", "10", "--out"])
+        .arg(dir.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--library"));
+    let out = bin()
+        .args(["pipeline", "--preset", "nope", "--out"])
+        .arg(dir.path().join("y"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nope"));
+}
