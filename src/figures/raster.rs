@@ -54,7 +54,8 @@ where
         .margin(12)
         .x_label_area_size(if lib.is_some() { 10 } else { 45 })
         .y_label_area_size(110)
-        .build_cartesian_2d(0f64..n as f64, (0..m).into_segmented())?;
+        // `(0..m - 1).into_segmented()` has exactly m rows (its last segment closes the range).
+        .build_cartesian_2d(0f64..n as f64, (0..m - 1).into_segmented())?;
     let names = t.names.clone();
     c.configure_mesh()
         .disable_mesh()
