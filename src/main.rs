@@ -783,7 +783,8 @@ fn cmd_plot(c: PlotCmd) -> Result<()> {
         }
         PlotCmd::Qrange { episode, library, out } => {
             let lib = PatternLibrary::load(&library)?;
-            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, Some(&lib), false)?;
+            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, Some(&lib), false)
+                .with_context(|| format!("library {}", library.display()))?;
             figures::qrange::plot(&t, &out)?;
             out
         }
