@@ -84,3 +84,24 @@ pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &
     }
     v.try_into().with_context(|| "overrides give an invalid config")
 }
+
+/// Run `job` on every item, at most one per core at a time (independent agents: one thread
+/// each, candle single-threaded inside), returning the results in item order; the first error
+/// (or a panicked thread) is returned after its batch finishes.
+pub fn per_core<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> Result<R> + Sync) -> Result<Vec<R>> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
+    let mut results = Vec::with_capacity(items.len());
+    for chunk in items.chunks(cores) {
+        let outs: Vec<Result<R>> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunk.iter().map(|item| s.spawn(|| job(item))).collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker thread panicked"))))
+                .collect()
+        });
+        for r in outs {
+            results.push(r?);
+        }
+    }
+    Ok(results)
+}

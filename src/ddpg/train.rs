@@ -299,28 +299,10 @@ pub(crate) fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::P
 
 /// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let mut results = Vec::new();
-    for chunk in seeds.chunks(cores.max(1)) {
-        let outs: Vec<Result<(u64, TrainSummary)>> = std::thread::scope(|s| {
-            let handles: Vec<_> = chunk
-                .iter()
-                .map(|&seed| {
-                    let c = TrainConfig { seed, ..cfg.clone() };
-                    let dir = out.join(format!("seed_{seed}"));
-                    s.spawn(move || train(&c, &dir, resume, progress).map(|r| (seed, r)))
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
-                .collect()
-        });
-        for r in outs {
-            results.push(r?);
-        }
-    }
-    Ok(results)
+    crate::util::per_core(seeds, |&seed| {
+        let c = TrainConfig { seed, ..cfg.clone() };
+        train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
+    })
 }
 
 /// Evaluation of a deterministic policy on fresh seeds.
@@ -469,26 +451,8 @@ pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfi
         }
         jobs.push(dst);
     }
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let mut results = Vec::new();
-    for chunk in jobs.chunks(cores.max(1)) {
-        let outs: Vec<Result<(PathBuf, TrainSummary)>> = std::thread::scope(|s| {
-            let hs: Vec<_> = chunk
-                .iter()
-                .map(|dir| {
-                    s.spawn(move || {
-                        let cfg = TrainConfig::load(&dir.join("config.toml"))?;
-                        train(&cfg, dir, true, progress).map(|r| (dir.clone(), r))
-                    })
-                })
-                .collect();
-            hs.into_iter()
-                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
-                .collect()
-        });
-        for r in outs {
-            results.push(r?);
-        }
-    }
-    Ok(results)
+    crate::util::per_core(&jobs, |dir| {
+        let cfg = TrainConfig::load(&dir.join("config.toml"))?;
+        train(&cfg, dir, true, progress).map(|r| (dir.clone(), r))
+    })
 }

@@ -488,27 +488,10 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
 
 /// Train several seeds, one per core, into `out/seed_{s}`.
 pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, DqnSummary)>> {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let mut results = Vec::new();
-    for chunk in seeds.chunks(cores.max(1)) {
-        let outs: Vec<Result<(u64, DqnSummary)>> = std::thread::scope(|s| {
-            let hs: Vec<_> = chunk
-                .iter()
-                .map(|&seed| {
-                    let c = DqnTrainConfig { seed, ..cfg.clone() };
-                    let dir = out.join(format!("seed_{seed}"));
-                    s.spawn(move || train(&c, &dir, resume, progress).map(|r| (seed, r)))
-                })
-                .collect();
-            hs.into_iter()
-                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("training thread panicked"))))
-                .collect()
-        });
-        for r in outs {
-            results.push(r?);
-        }
-    }
-    Ok(results)
+    crate::util::per_core(seeds, |&seed| {
+        let c = DqnTrainConfig { seed, ..cfg.clone() };
+        train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
+    })
 }
 
 /// Evaluate a trained DQN agent (greedy, final weights) with the common protocol.
