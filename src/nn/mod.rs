@@ -165,14 +165,22 @@ impl Mlp {
     }
 
     fn forward_impl(&self, x: &Tensor, detach: bool) -> Result<Tensor> {
+        self.layers_from(x, false, detach)
+    }
+
+    /// The layers, then the head, from `h`: the input, or (`after_first`) the first layer's
+    /// pre-activation.
+    fn layers_from(&self, h: &Tensor, after_first: bool, detach: bool) -> Result<Tensor> {
         let t = |v: &Var| if detach { v.as_tensor().detach() } else { v.as_tensor().clone() };
         let n = self.layers.len();
-        let mut h = x.clone();
+        let mut h = h.clone();
         // Bias through a matmul with a ones column: its backward is one more matmul instead of
         // broadcast_add's reduction, ~17% of an update at batch 256 (measured-here notes).
-        let ones = Tensor::ones((x.dim(0)?, 1), DType::F32, x.device())?;
+        let ones = Tensor::ones((h.dim(0)?, 1), DType::F32, h.device())?;
         for (i, l) in self.layers.iter().enumerate() {
-            h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
+            if i > 0 || !after_first {
+                h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
+            }
             if i + 1 < n {
                 if self.cfg.layer_norm {
                     let ln = &self.norms[i];
@@ -209,29 +217,7 @@ impl Mlp {
     /// The rest of a forward pass from the first layer's pre-activation `[rows, h]` (see
     /// [`Self::first_layer_split`]); parameters detached.
     pub fn forward_from_first(&self, pre: &Tensor) -> Result<Tensor> {
-        let n = self.layers.len();
-        let mut h = pre.clone();
-        let ones = Tensor::ones((pre.dim(0)?, 1), DType::F32, pre.device())?;
-        for (i, l) in self.layers.iter().enumerate() {
-            if i > 0 {
-                h = (h.matmul(&l.w.as_tensor().detach())? + ones.matmul(&l.b.as_tensor().detach())?)?;
-            }
-            if i + 1 < n {
-                if self.cfg.layer_norm {
-                    let ln = &self.norms[i];
-                    h = layer_norm(&h, &ln.gamma.as_tensor().detach(), &ln.beta.as_tensor().detach())?;
-                }
-                h = activate(&h, self.cfg.activation)?;
-            }
-        }
-        Ok(match &self.cfg.head {
-            Head::Linear => h,
-            Head::Sigmoid => candle_nn::ops::sigmoid(&h)?,
-            Head::Tanh { .. } => {
-                let (mid, half) = self.head_scale.as_ref().expect("tanh head has its scale");
-                h.tanh()?.broadcast_mul(half)?.broadcast_add(mid)?
-            }
-        })
+        self.layers_from(pre, true, true)
     }
 
     /// Every linear layer's weights `[in, out]` (row-major) and bias `[out]`, copied out.
