@@ -201,30 +201,8 @@ struct DqnArgs {
     /// Initialise the critic from a DDPG agent folder.
     #[arg(long)]
     init_critic: Option<PathBuf>,
-    /// Comma-separated seeds, one agent each.
-    #[arg(long, default_value = "0", value_delimiter = ',')]
-    seeds: Vec<u64>,
-    /// Agent steps per agent.
-    #[arg(long)]
-    steps: Option<u64>,
-    /// Run folder.
-    #[arg(long)]
-    out: PathBuf,
-    /// TOML config (a `DqnTrainConfig`).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Named preset from `presets/` (default for cartpole: dqn-cartpole).
-    #[arg(long)]
-    preset: Option<String>,
-    /// Overrides, e.g. `--set dqn.lr=1e-3`.
-    #[arg(long = "set")]
-    sets: Vec<String>,
-    /// Continue from the last checkpoints.
-    #[arg(long)]
-    resume: bool,
-    /// Runner difficulty.
-    #[arg(long)]
-    difficulty: Option<u32>,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 #[derive(Args)]
@@ -336,6 +314,13 @@ struct TrainArgs {
     /// Environment: pendulum, cartpole or runner.
     #[arg(long)]
     env: Option<String>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// What `train` and `dqn` share: seeds, length, folder, config and overrides.
+#[derive(Args)]
+struct RunArgs {
     /// Comma-separated seeds, one agent each.
     #[arg(long, default_value = "0", value_delimiter = ',')]
     seeds: Vec<u64>,
@@ -345,13 +330,14 @@ struct TrainArgs {
     /// Run folder.
     #[arg(long)]
     out: PathBuf,
-    /// TOML config file (a `TrainConfig`).
+    /// TOML config file (`train`: a `TrainConfig`; `dqn`: a `DqnTrainConfig`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Named preset from `presets/` (e.g. pendulum).
+    /// Named preset from `presets/` (e.g. pendulum, quick; `dqn --env cartpole` defaults to
+    /// dqn-cartpole).
     #[arg(long)]
     preset: Option<String>,
-    /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` (repeatable).
+    /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` or `--set dqn.lr=1e-3` (repeatable).
     #[arg(long = "set")]
     sets: Vec<String>,
     /// Continue from the last checkpoint of each agent.
@@ -423,7 +409,7 @@ fn preset_path(name: &str) -> Result<PathBuf> {
 }
 
 fn cmd_train(a: TrainArgs) -> Result<()> {
-    let mut cfg = match (&a.config, &a.preset) {
+    let mut cfg = match (&a.run.config, &a.run.preset) {
         (Some(p), _) => TrainConfig::load(p)?,
         (None, Some(name)) => TrainConfig::load(&preset_path(name)?)?,
         (None, None) => TrainConfig::default(),
@@ -432,14 +418,14 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         env::make(&e, &RunnerConfig::default())?; // validate the name early
         cfg.env = e;
     }
-    if let Some(s) = a.steps {
+    if let Some(s) = a.run.steps {
         cfg.total_steps = s;
     }
-    if let Some(d) = a.difficulty {
+    if let Some(d) = a.run.difficulty {
         cfg.runner.difficulty = d;
     }
-    let cfg = cfg.with_overrides(&a.sets)?;
-    let res = ddpg::train_many(&cfg, &a.seeds, &a.out, a.resume, true)?;
+    let cfg = cfg.with_overrides(&a.run.sets)?;
+    let res = ddpg::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
     for (seed, r) in res {
         println!(
             "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",
@@ -696,10 +682,11 @@ impl From<TableFormat> for harvest::table::Format {
 
 fn cmd_dqn(a: DqnArgs) -> Result<()> {
     let preset = a
+        .run
         .preset
         .clone()
-        .or_else(|| (a.env.as_deref() == Some("cartpole") && a.config.is_none()).then(|| "dqn-cartpole".to_string()));
-    let mut cfg = match (&a.config, &preset) {
+        .or_else(|| (a.env.as_deref() == Some("cartpole") && a.run.config.is_none()).then(|| "dqn-cartpole".to_string()));
+    let mut cfg = match (&a.run.config, &preset) {
         (Some(p), _) => DqnTrainConfig::load(p)?,
         (None, Some(name)) => DqnTrainConfig::load(&preset_path(name)?)?,
         (None, None) => DqnTrainConfig::default(),
@@ -720,14 +707,14 @@ fn cmd_dqn(a: DqnArgs) -> Result<()> {
     if let Some(c) = a.init_critic {
         cfg.init_critic = Some(c);
     }
-    if let Some(s) = a.steps {
+    if let Some(s) = a.run.steps {
         cfg.total_steps = s;
     }
-    if let Some(d) = a.difficulty {
+    if let Some(d) = a.run.difficulty {
         cfg.runner.difficulty = d;
     }
-    let cfg = cfg.with_overrides(&a.sets)?;
-    for (seed, r) in dqn::train_many(&cfg, &a.seeds, &a.out, a.resume, true)? {
+    let cfg = cfg.with_overrides(&a.run.sets)?;
+    for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(
             "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
             r.steps, r.episodes, r.actions, r.recent_return, r.sps
