@@ -9,18 +9,7 @@ fn names() -> Vec<String> {
 }
 
 fn source(id: &str) -> Source {
-    Source {
-        id: id.into(),
-        kind: "actions".into(),
-        path: id.into(),
-        checkpoint: None,
-        seed: None,
-        env: None,
-        difficulty: None,
-        action_repeat: None,
-        episodes: 0,
-        steps: 0,
-    }
+    Source::new(id, "actions", id)
 }
 
 /// Outputs that binarize to `p`, saturated except for muscle 17 (0.3 or 0.7).

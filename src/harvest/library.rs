@@ -46,6 +46,24 @@ pub struct Source {
     pub steps: u64,
 }
 
+impl Source {
+    /// A source with no run details yet (fill in the optional fields as known).
+    pub fn new(id: impl Into<String>, kind: impl Into<String>, path: impl Into<String>) -> Self {
+        Self {
+            id: id.into(),
+            kind: kind.into(),
+            path: path.into(),
+            checkpoint: None,
+            seed: None,
+            env: None,
+            difficulty: None,
+            action_repeat: None,
+            episodes: 0,
+            steps: 0,
+        }
+    }
+}
+
 /// Steps of one pattern from one source, and the episodes it occurred in.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -145,16 +145,12 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
     let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of {}", job.dir.display(), tcfg.env))?;
     let id = format!("run:{}", job.dir.display());
     lib.add_source(Source {
-        id: id.clone(),
-        kind: "run".into(),
-        path: job.dir.display().to_string(),
         checkpoint: Some(job.dir.join("checkpoint/model.safetensors").display().to_string()),
         seed: Some(tcfg.seed),
         env: Some(tcfg.env.clone()),
         difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
         action_repeat: Some(tcfg.ddpg.action_repeat),
-        episodes: 0,
-        steps: 0,
+        ..Source::new(id.clone(), "run", job.dir.display().to_string())
     })?;
     let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
     for e in job.episodes.clone() {
@@ -205,18 +201,7 @@ pub fn harvest_actions(files: &[PathBuf], threshold: f32) -> Result<PatternLibra
             ),
         };
         let id = format!("actions:{}", f.display());
-        lib.add_source(Source {
-            id: id.clone(),
-            kind: "actions".into(),
-            path: f.display().to_string(),
-            checkpoint: None,
-            seed: None,
-            env: None,
-            difficulty: None,
-            action_repeat: None,
-            episodes: 0,
-            steps: 0,
-        })?;
+        lib.add_source(Source::new(id.clone(), "actions", f.display().to_string()))?;
         for (i, r) in rows.iter().enumerate() {
             if r.len() != lib.width() {
                 bail!("{}: row {} has {} numbers, expected {}", f.display(), i + 1, r.len(), lib.width());
@@ -257,16 +242,12 @@ pub fn paper_top8() -> Result<PatternLibrary> {
         &rows,
         1000,
         Source {
-            id: "paper:melnik2017-table".into(),
-            kind: "paper".into(),
-            path: "Learning to Run challenge solutions (NIPS 2017), Melnik, Schilling & Ritter, Table 'Patterns of muscles activation and occurrence frequencies'".into(),
-            checkpoint: None,
-            seed: None,
             env: Some("runner".into()),
-            difficulty: None,
-            action_repeat: None,
-            episodes: 0,
-            steps: 0,
+            ..Source::new(
+                "paper:melnik2017-table",
+                "paper",
+                "Learning to Run challenge solutions (NIPS 2017), Melnik, Schilling & Ritter, Table 'Patterns of muscles activation and occurrence frequencies'",
+            )
         },
         "The 8 most frequent of the 214 patterns the paper found, with its printed frequencies (0.1% resolution) as counts per 1000 steps; the other 206 patterns (69% of steps) are not listed.",
     )
