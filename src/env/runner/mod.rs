@@ -131,6 +131,9 @@ pub struct RunEnv {
     activation: [f64; N_MUSCLES],
     fibre: [f64; N_MUSCLES],
     work: f64,
+    /// Torques held over the last substep and its length: their work is booked when the next
+    /// read of the joints (next substep, or the end of the step) sees the new speeds.
+    pending_work: Option<([[f64; 3]; 2], f64)>,
     excitation: [f64; N_MUSCLES],
     strength: [f64; N_MUSCLES],
     obstacles: Vec<Obstacle>,
@@ -197,6 +200,7 @@ impl RunEnv {
             activation: [0.05; N_MUSCLES],
             fibre: [0.1; N_MUSCLES],
             work: 0.0,
+            pending_work: None,
             excitation: [0.0; N_MUSCLES],
             strength: [1.0; N_MUSCLES],
             obstacles: Vec::new(),
@@ -251,6 +255,7 @@ impl RunEnv {
     /// Rebuild the rapier world in the pose given by pelvis `[tilt, x, y]` and leg angles.
     fn build_world(&mut self, pelvis: [f64; 3], legs: [[f64; 3]; 2]) {
         let m = self.model;
+        self.pending_work = None;
         let mut w = PhysicsWorld::new();
         w.gravity = Vector::new(0.0, -GRAVITY as f32);
         w.integration_parameters.dt = (CONTROL_DT / self.cfg.substeps.max(1) as f64) as f32;
@@ -456,6 +461,7 @@ impl RunEnv {
         let m = self.model;
         let t0 = self.timing.as_ref().map(|_| Instant::now());
         let (_, j) = self.read();
+        self.settle_work(&j.qd);
         let dt = CONTROL_DT / self.cfg.substeps.max(1) as f64;
         let mut tau = [[0.0f64; 3]; 2];
         for s in 0..2 {
@@ -515,12 +521,18 @@ impl RunEnv {
             t.muscles_s += (t1 - t0).as_secs_f64();
             t.physics_s += t1.elapsed().as_secs_f64();
         }
-        // The torques are held over the substep and rapier moves the joints with their new
-        // speeds, so the muscles' work is exactly tau * qd_new * dt.
-        let qd = self.read().1.qd;
-        for s in 0..2 {
-            for c in 0..3 {
-                self.work += tau[s][c] * qd[s][c] * dt;
+        self.pending_work = Some((tau, dt));
+    }
+
+    /// Book the last substep's muscle work. The torques are held over the substep and rapier
+    /// moves the joints with their new speeds, so the work is exactly `tau * qd_new * dt`; the
+    /// new speeds come from the read the next substep (or the step's end) makes anyway.
+    fn settle_work(&mut self, qd: &[[f64; 3]; 2]) {
+        if let Some((tau, dt)) = self.pending_work.take() {
+            for s in 0..2 {
+                for c in 0..3 {
+                    self.work += tau[s][c] * qd[s][c] * dt;
+                }
             }
         }
     }
@@ -831,6 +843,7 @@ impl RunEnv {
     fn finish_step(&mut self) -> Result<Step> {
         self.steps += 1;
         let (b, j) = self.read();
+        self.settle_work(&j.qd);
         let mut info = Info::default();
         if !self.state_ok(&b) {
             self.blowups += 1;
