@@ -2,9 +2,13 @@
 //! agent on one thread and two agents on two threads. Prints the PyTorch 2.15 reference measured
 //! on this machine type (shared/bench/torch_ddpg_update.py) beside each number.
 //!
+//! Then the `quick` runner preset's update (obs 49 features, [64, 64] with layer norm and ELU,
+//! batch 64 plus its mirror image) with the fused layer-norm op beside the tensor-primitive
+//! reference it replaced.
+//!
 //! `cargo bench --bench ddpg_update [-- --json]`
 use musclepat::ddpg::{Agent, DdpgConfig, ReplayBuffer};
-use musclepat::env::ActionSpace;
+use musclepat::env::{ActionSpace, Env, MirrorMap, RunEnv, RunnerConfig};
 use musclepat::util::rng;
 use rand::Rng;
 use std::time::Instant;
@@ -12,17 +16,16 @@ use std::time::Instant;
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-fn agent_and_buffer(seed: u64) -> (Agent, ReplayBuffer) {
-    let cfg = DdpgConfig::default();
+fn agent_and_buffer(seed: u64, cfg: &DdpgConfig, obs: usize) -> (Agent, ReplayBuffer) {
     let space = ActionSpace::Box {
         low: vec![0.0; 18],
         high: vec![1.0; 18],
     };
     let mut r = rng(seed, 0);
-    let agent = Agent::new(41, &space, &cfg, &mut r).unwrap();
-    let mut buf = ReplayBuffer::new(41, 18, 10_000);
+    let agent = Agent::new(obs, &space, cfg, &mut r).unwrap();
+    let mut buf = ReplayBuffer::new(obs, 18, 10_000);
     for _ in 0..10_000 {
-        let o: Vec<f32> = (0..41).map(|_| r.random()).collect();
+        let o: Vec<f32> = (0..obs).map(|_| r.random()).collect();
         let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
         buf.push(&o, &a, r.random(), &o, false);
     }
@@ -31,16 +34,20 @@ fn agent_and_buffer(seed: u64) -> (Agent, ReplayBuffer) {
 
 /// Updates per second of one agent over `secs` seconds.
 fn run(batch: usize, secs: f64, seed: u64) -> f64 {
-    let (mut agent, buf) = agent_and_buffer(seed);
+    run_with(&DdpgConfig::default(), 41, None, batch, secs, seed)
+}
+
+fn run_with(cfg: &DdpgConfig, obs: usize, mirror: Option<&MirrorMap>, batch: usize, secs: f64, seed: u64) -> f64 {
+    let (mut agent, buf) = agent_and_buffer(seed, cfg, obs);
     let mut r = rng(seed, 1);
     for _ in 0..50 {
-        agent.update(&buf.sample(batch, &mut r), None).unwrap();
+        agent.update(&buf.sample(batch, &mut r), mirror).unwrap();
     }
     let t0 = Instant::now();
     let mut n = 0u64;
     while t0.elapsed().as_secs_f64() < secs {
         for _ in 0..20 {
-            agent.update(&buf.sample(batch, &mut r), None).unwrap();
+            agent.update(&buf.sample(batch, &mut r), mirror).unwrap();
         }
         n += 20;
     }
@@ -76,5 +83,37 @@ fn main() {
                 two / one
             );
         }
+    }
+    // The quick runner preset's shapes and stabilisers.
+    let preset = musclepat::ddpg::TrainConfig::load(std::path::Path::new("presets/quick.toml")).unwrap();
+    let env = RunEnv::new(RunnerConfig {
+        observation: musclepat::env::runner::ObservationConfig {
+            features: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    });
+    let mirror = env.mirror().unwrap();
+    let obs = env.observation_size();
+    let cfg = DdpgConfig {
+        layer_norm: true,
+        activation: musclepat::nn::Activation::Elu,
+        ..preset.ddpg
+    };
+    let fused = run_with(&cfg, obs, Some(&mirror), cfg.batch_size, secs, 0);
+    musclepat::nn::set_reference_layer_norm(true);
+    let reference = run_with(&cfg, obs, Some(&mirror), cfg.batch_size, secs, 0);
+    musclepat::nn::set_reference_layer_norm(false);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"name": "ddpg_update_quick_preset", "value": fused, "unit": "updates/s", "batch": cfg.batch_size, "reflection": true, "layer_norm": "fused", "reference_value": reference, "ratio_vs_reference": fused / reference})
+        );
+    } else {
+        println!(
+            "quick preset (obs {obs}, layer norm + ELU, batch {} + mirror): fused {fused:.0} updates/s, tensor-primitive layer norm {reference:.0} ({:.2}x)",
+            cfg.batch_size,
+            fused / reference
+        );
     }
 }

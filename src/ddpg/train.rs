@@ -15,7 +15,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Column names of `train.csv` (stable: scripts and `plot curves` read them).
-pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,actor_loss";
+/// `return` is the env's true reward; `shaped_return` adds the reward shaping the agent
+/// learned from (equal without shaping).
+pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,actor_loss,shaped_return";
 
 /// Everything besides weights and replay that a bit-for-bit resume needs.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -159,7 +161,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         } else {
             None
         };
-        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
+        let (mut ep_ret, mut ep_shaped, mut ep_len) = (0.0f64, 0.0f64, 0u64);
         let s = loop {
             // 1. act: uniform before learning starts, then the policy plus exploration.
             let library_turn = match &mut explore_q {
@@ -192,9 +194,13 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
                 .collect();
             // 2. step and store; only true terminations stop the bootstrap.
             let s = env.step(&action)?;
-            replay.push(&obs, &action, (s.reward * d.reward_scale) as f32, &s.observation, s.terminated);
+            // The agent learns from the shaped reward; the log and every evaluation report the
+            // true one.
+            let learned = s.reward + s.info.shaping;
+            replay.push(&obs, &action, (learned * d.reward_scale) as f32, &s.observation, s.terminated);
             obs = s.observation.clone();
             ep_ret += s.reward;
+            ep_shaped += learned;
             ep_len += 1;
             st.step += 1;
             // 3. learn.
@@ -223,7 +229,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
         writeln!(
             csv,
-            "{},{},{:.6},{},{},{},{},{:.1},{},{}",
+            "{},{},{:.6},{},{},{},{},{:.1},{},{},{:.6}",
             st.step,
             st.episode,
             ep_ret,
@@ -233,7 +239,8 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
             s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
             sps,
             losses.qf_loss,
-            losses.actor_loss
+            losses.actor_loss,
+            ep_shaped
         )?;
         st.csv_rows += 1;
         recent.push(ep_ret);

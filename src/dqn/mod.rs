@@ -378,7 +378,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
             ep_len += 1;
             st.step += 1;
             // 2. n-step transitions; only true terminations stop the bootstrap.
-            window.push_back((obs, a, (s.reward * d.reward_scale) as f32));
+            window.push_back((obs, a, ((s.reward + s.info.shaping) * d.reward_scale) as f32));
             let done = s.terminated || s.truncated || st.step >= cfg.total_steps;
             while window.len() >= d.n_step || (done && !window.is_empty()) {
                 let k = window.len().min(d.n_step);

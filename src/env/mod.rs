@@ -48,6 +48,9 @@ pub struct Info {
     pub distance: Option<f64>,
     /// The episode ended by the fall rule (pelvis below its threshold).
     pub fell: bool,
+    /// Reward shaping of this step, apart from `reward` (0 where the env has none): learners
+    /// add it to the reward they store; every reported return is the true reward alone.
+    pub shaping: f64,
 }
 
 /// One environment transition.

@@ -39,9 +39,10 @@ impl Env for ActionRepeat {
             if s.terminated || s.truncated {
                 break;
             }
-            let r = s.reward;
+            let (r, sh) = (s.reward, s.info.shaping);
             s = self.inner.step(action)?;
             s.reward += r;
+            s.info.shaping += sh;
         }
         Ok(s)
     }

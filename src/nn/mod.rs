@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 mod adam;
+mod fused;
 pub use adam::{Adam, AdamConfig};
+pub use fused::{LN_EPS, set_reference_layer_norm};
 
 /// Hidden-layer nonlinearity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -182,11 +184,17 @@ impl Mlp {
                 h = (h.matmul(&t(&l.w))? + ones.matmul(&t(&l.b))?)?;
             }
             if i + 1 < n {
-                if self.cfg.layer_norm {
+                h = if self.cfg.layer_norm {
+                    // One fused op instead of ~14 primitives each way (see `fused`).
                     let ln = &self.norms[i];
-                    h = layer_norm(&h, &t(&ln.gamma), &t(&ln.beta))?;
-                }
-                h = activate(&h, self.cfg.activation)?;
+                    if fused::reference_layer_norm() {
+                        activate(&fused::layer_norm_primitives(&h, &t(&ln.gamma), &t(&ln.beta))?, self.cfg.activation)?
+                    } else {
+                        h.apply_op3(&t(&ln.gamma), &t(&ln.beta), fused::LayerNormAct(self.cfg.activation))?
+                    }
+                } else {
+                    activate(&h, self.cfg.activation)?
+                };
             }
         }
         Ok(match &self.cfg.head {
@@ -311,30 +319,11 @@ pub fn flat(t: &Tensor) -> Result<Vec<f32>> {
     Ok(t.flatten_all()?.to_vec1::<f32>()?)
 }
 
-fn layer_norm(x: &Tensor, gamma: &Tensor, beta: &Tensor) -> Result<Tensor> {
-    let mean = x.mean_keepdim(1)?;
-    let xc = x.broadcast_sub(&mean)?;
-    let var = xc.sqr()?.mean_keepdim(1)?;
-    let xn = xc.broadcast_div(&(var + 1e-5)?.sqrt()?)?;
-    Ok(xn.broadcast_mul(gamma)?.broadcast_add(beta)?)
-}
-
-fn activate(x: &Tensor, a: Activation) -> Result<Tensor> {
+pub(crate) fn activate(x: &Tensor, a: Activation) -> Result<Tensor> {
     Ok(match a {
         Activation::Relu => x.relu()?,
         Activation::Tanh => x.tanh()?,
-        Activation::Elu => elu(x)?,
-        Activation::Selu => (elu_alpha(x, 1.673_263_2)? * 1.050_701)?,
+        Activation::Elu => x.elu(1.0)?,
+        Activation::Selu => (x.elu(1.673_263_2)? * 1.050_701)?,
     })
-}
-
-// elu(x) = x for x > 0, alpha (e^x - 1) otherwise, written with differentiable primitives.
-fn elu_alpha(x: &Tensor, alpha: f64) -> Result<Tensor> {
-    let pos = x.relu()?;
-    let neg = ((x.minimum(0.0)?.exp()? - 1.0)? * alpha)?;
-    Ok((pos + neg)?)
-}
-
-fn elu(x: &Tensor) -> Result<Tensor> {
-    elu_alpha(x, 1.0)
 }

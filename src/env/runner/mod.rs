@@ -25,6 +25,7 @@
 // Index loops over legs (0..2) and joints (0..3) mirror the model's equations.
 #![allow(clippy::needless_range_loop)]
 
+pub mod features;
 pub mod model;
 pub mod muscles;
 pub mod spline;
@@ -32,6 +33,7 @@ pub mod spline;
 use super::{ActionSpace, Env, Info, MirrorMap, Step, check_action};
 use crate::util::{Rng, rng};
 use anyhow::Result;
+pub use features::{ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 use muscles::{LegFrames, activation_step, equilibrium_fibre_length, fibre_step, path_length};
 use rand::Rng as _;
@@ -74,6 +76,10 @@ pub struct RunnerConfig {
     /// finer simulation, where 1 pass made the contacts jitter (median |qd| 1.15 vs 0.64 rad/s)
     /// and cost 20% more.
     pub stabilization_iterations: usize,
+    /// What the agent observes: the 2017 observation (default) or normalised features.
+    pub observation: ObservationConfig,
+    /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
+    pub shaping: Shaping,
 }
 
 impl Default for RunnerConfig {
@@ -84,6 +90,8 @@ impl Default for RunnerConfig {
             substeps: 2,
             solver_iterations: 1,
             stabilization_iterations: 0,
+            observation: ObservationConfig::default(),
+            shaping: Shaping::default(),
         }
     }
 }
@@ -144,6 +152,7 @@ pub struct RunEnv {
     blowups: u64,
     dead: bool,
     timing: Option<Timing>,
+    history: features::History,
 }
 
 /// Where a runner's time went (see [`RunEnv::set_timing`]).
@@ -211,6 +220,7 @@ impl RunEnv {
             blowups: 0,
             dead: false,
             timing: None,
+            history: features::History::default(),
         };
         env.build_world(model.default_pelvis, [[0.0; 3]; 2]);
         env
@@ -591,7 +601,53 @@ impl RunEnv {
         s2.sqrt()
     }
 
-    fn observe(&self, b: &[BodyState; 7], j: &Joints) -> Vec<f32> {
+    /// The agent's observation: the 2017 values, or the feature frames.
+    fn observe(&mut self, b: &[BodyState; 7], j: &Joints) -> Vec<f32> {
+        if !self.cfg.observation.features {
+            return self.observe_2017(b, j);
+        }
+        let m = self.model;
+        let p = &b[PELVIS];
+        let pv = Self::point_vel(p, p.pos);
+        let (mut com, mut mt) = ([0.0; 4], 0.0);
+        for (i, s) in b.iter().enumerate() {
+            let mass = self.body_def(i).mass;
+            for (c, v) in com.iter_mut().zip([s.com[0], s.com[1], s.vel[0], s.vel[1]]) {
+                *c += mass * v;
+            }
+            mt += mass;
+        }
+        let px = p.pos[0];
+        let point = |s: usize, local: [f64; 2]| {
+            let f = &b[FOOT[s]];
+            let w = Self::body_point(f, local);
+            (w, Self::point_vel(f, w))
+        };
+        let toes = [point(0, m.toes_origin), point(1, m.toes_origin)];
+        let talus = [
+            (b[FOOT[0]].pos, Self::point_vel(&b[FOOT[0]], b[FOOT[0]].pos)),
+            (b[FOOT[1]].pos, Self::point_vel(&b[FOOT[1]], b[FOOT[1]].pos)),
+        ];
+        let input = features::FrameInput {
+            pelvis: [p.angle, px, p.pos[1], p.angvel, pv[0], pv[1]],
+            q: j.q,
+            qd: j.qd,
+            com: com.map(|c| c / mt),
+            head: Self::body_point(p, m.head_origin),
+            torso: Self::body_point(p, m.torso_origin),
+            toes: [toes[0].0, toes[1].0],
+            talus: [talus[0].0, talus[1].0],
+            toes_vel: [toes[0].1, toes[1].1],
+            talus_vel: [talus[0].1, talus[1].1],
+            psoas: [self.strength[3], self.strength[12]],
+            next: self.obstacles.iter().find(|ob| ob.x + ob.r >= px).map(|o| [o.x, o.y, o.r]),
+            prev: self.obstacles.iter().rev().find(|ob| ob.x + ob.r < px).map(|o| [o.x, o.y, o.r]),
+        };
+        let frame = features::frame(&input);
+        self.history.observe(&self.cfg.observation, frame)
+    }
+
+    fn observe_2017(&self, b: &[BodyState; 7], j: &Joints) -> Vec<f32> {
         let m = self.model;
         let p = &b[PELVIS];
         let pv = Self::point_vel(p, p.pos);
@@ -777,7 +833,12 @@ impl Env for RunEnv {
         "runner"
     }
     fn observation_size(&self) -> usize {
-        OBS_SIZE
+        let o = &self.cfg.observation;
+        if o.features {
+            features::FRAME_SIZE * (1 + o.history)
+        } else {
+            OBS_SIZE
+        }
     }
     fn action_space(&self) -> ActionSpace {
         ActionSpace::Box {
@@ -800,6 +861,7 @@ impl Env for RunEnv {
         self.work = 0.0;
         self.steps = 0;
         self.dead = false;
+        self.history.clear();
         let (b, j) = self.read();
         self.start_x = b[PELVIS].pos[0];
         self.last_x = self.start_x;
@@ -825,7 +887,11 @@ impl Env for RunEnv {
         step
     }
     fn observation_names(&self) -> Vec<String> {
-        observation_names()
+        if self.cfg.observation.features {
+            features::observation_names(&self.cfg.observation)
+        } else {
+            observation_names()
+        }
     }
     fn action_names(&self) -> Vec<String> {
         muscle_names()
@@ -834,7 +900,18 @@ impl Env for RunEnv {
         MAX_STEPS
     }
     fn mirror(&self) -> Option<MirrorMap> {
-        Some(runner_mirror())
+        let o = &self.cfg.observation;
+        if !o.features {
+            return Some(runner_mirror());
+        }
+        let frame = features::frame_mirror();
+        let n = features::FRAME_SIZE;
+        let obs_perm: Vec<usize> = (0..=o.history).flat_map(|h| frame.iter().map(move |&j| h * n + j)).collect();
+        Some(MirrorMap {
+            obs_sign: vec![1.0; obs_perm.len()],
+            obs_perm,
+            act_perm: (0..N_MUSCLES).map(|i| (i + 9) % N_MUSCLES).collect(),
+        })
     }
 }
 
@@ -850,7 +927,7 @@ impl RunEnv {
             self.dead = true;
             info.blew_up = true;
             info.distance = Some(self.last_x - self.start_x);
-            let obs = vec![0.0; OBS_SIZE];
+            let obs = vec![0.0; self.observation_size()];
             return Ok(Step {
                 observation: obs,
                 reward: 0.0,
@@ -867,6 +944,8 @@ impl RunEnv {
         let truncated = !fell && self.steps >= MAX_STEPS;
         self.dead = fell || truncated;
         info.fell = fell;
+        let vx = Self::point_vel(&b[PELVIS], b[PELVIS].pos)[0];
+        info.shaping = self.cfg.shaping.bonus(CONTROL_DT, vx, [j.q[0][1], j.q[1][1]], fell);
         info.distance = Some(x - self.start_x);
         Ok(Step {
             observation: obs,
