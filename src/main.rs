@@ -389,13 +389,42 @@ enum EnvCmd {
         /// Also write the actions taken (one row per step, as `harvest --from-actions` reads).
         #[arg(long)]
         actions_out: Option<PathBuf>,
+        #[command(flatten)]
+        obs: ObsArgs,
     },
     /// Name the observation and action entries.
     Info {
         /// Environment name.
         #[arg(long)]
         env: String,
+        #[command(flatten)]
+        obs: ObsArgs,
     },
+}
+
+/// The runner's observation settings (`[runner.observation]` in a training config).
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct ObsArgs {
+    /// Runner: the normalised feature observation instead of the 2017 41 values.
+    #[arg(long)]
+    features: bool,
+    /// Runner features: past frames stacked (4 control steps apart).
+    #[arg(long, default_value_t = 0)]
+    history: usize,
+}
+
+impl ObsArgs {
+    fn runner(self, difficulty: u32) -> RunnerConfig {
+        RunnerConfig {
+            difficulty,
+            observation: musclepat::env::runner::ObservationConfig {
+                features: self.features,
+                history: self.history,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+    }
 }
 
 fn preset_path(name: &str) -> Result<PathBuf> {
@@ -487,8 +516,8 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
 
 fn cmd_env(c: EnvCmd) -> Result<()> {
     match c {
-        EnvCmd::Info { env: name } => {
-            let e = env::make(&name, &RunnerConfig::default())?;
+        EnvCmd::Info { env: name, obs } => {
+            let e = env::make(&name, &obs.runner(0))?;
             println!("env {} observation {} entries:", e.name(), e.observation_size());
             for (i, n) in e.observation_names().iter().enumerate() {
                 println!("  obs[{i}] {n}");
@@ -506,14 +535,9 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             steps,
             out,
             actions_out,
+            obs: obs_args,
         } => {
-            let mut e = env::make(
-                &name,
-                &RunnerConfig {
-                    difficulty,
-                    ..Default::default()
-                },
-            )?;
+            let mut e = env::make(&name, &obs_args.runner(difficulty))?;
             let space = e.action_space();
             let rows = match &actions {
                 Some(p) => read_number_rows(p)?,
@@ -865,7 +889,10 @@ fn eval_line(s: &ddpg::EvalStats) -> String {
             ))
             .unwrap_or_default(),
         s.steps_per_s
-    )
+    ) + &s
+        .saturation
+        .map(|f| format!(", saturated outputs {:.1}%", 100.0 * f))
+        .unwrap_or_default()
 }
 
 fn main() -> Result<()> {

@@ -77,7 +77,20 @@ impl PipelineConfig {
         dqn.dqn.exploration_fraction = 0.3;
         Ok(match name {
             "quick" => Self {
-                train,
+                // The quick preset's 600k decisions take ~10 minutes per agent; the whole
+                // pipeline must fit in 15 with the build, so its DDPG stage stops at 450k (the
+                // noise schedule shortened to match).
+                train: TrainConfig {
+                    total_steps: 450_000,
+                    ddpg: crate::ddpg::DdpgConfig {
+                        noise: crate::ddpg::NoiseConfig {
+                            anneal_steps: 300_000,
+                            ..train.ddpg.noise.clone()
+                        },
+                        ..train.ddpg.clone()
+                    },
+                    ..train
+                },
                 seeds: vec![0, 1],
                 harvest_episodes: 10,
                 explore_steps: 20_000,

@@ -26,6 +26,57 @@ fn learns_pendulum_at_small_scale() {
     let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
     assert!(log.starts_with(ddpg::train::CSV_HEADER));
     assert_eq!(log.lines().count(), 1 + 40);
+    let sat = s.saturation.expect("DDPG evaluation reports saturation");
+    assert!((0.0..=1.0).contains(&sat), "saturation {sat}");
+}
+
+fn quick_preset() -> TrainConfig {
+    TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml")).unwrap()
+}
+
+/// The runner's learning aids reach the learner: features size the networks, the shaping is
+/// learned from and logged apart from the true return (1 per second alive, nothing else here).
+#[test]
+fn runner_shaping_is_learned_from_and_logged_apart() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = quick_preset();
+    cfg.total_steps = 1500;
+    cfg.ddpg.learning_starts = 500;
+    cfg.runner.shaping = musclepat::env::runner::Shaping {
+        alive: 1.0,
+        ..Default::default()
+    };
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let (agent, _) = ddpg::train::load_agent(dir.path()).unwrap();
+    assert_eq!(agent.actor.in_dim(), musclepat::env::runner::features::FRAME_SIZE);
+    let mut rd = csv::Reader::from_path(dir.path().join("train.csv")).unwrap();
+    let mut rows = 0;
+    for r in rd.deserialize::<std::collections::HashMap<String, String>>() {
+        let r = r.unwrap();
+        let f = |k: &str| r[k].parse::<f64>().unwrap();
+        let (len, diff) = (f("length"), f("shaped_return") - f("return"));
+        // 0.01 per env step alive; the last repeat of 4 may stop early at a fall.
+        assert!(
+            diff >= 0.01 * (4.0 * (len - 1.0) + 1.0) - 1e-4 && diff <= 0.04 * len + 1e-4,
+            "len {len}, shaping {diff}"
+        );
+        rows += 1;
+    }
+    assert!(rows > 5);
+}
+
+/// The `quick` preset learns a gait: at least 3 m in 10 s (~10 minutes on one core).
+/// `cargo test --release -- --ignored quick_preset_learns_a_gait`
+#[test]
+#[ignore]
+fn quick_preset_learns_a_gait() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    ddpg::train(&quick_preset(), dir.path(), false, false).unwrap();
+    let s = ddpg::evaluate(dir.path(), 10).unwrap();
+    let d = s.mean_distance.unwrap();
+    assert!(d >= 3.0, "quick preset: mean distance {d:.2} m");
 }
 
 #[test]

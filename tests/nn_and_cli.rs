@@ -71,6 +71,16 @@ fn env_info_and_rollout_work_for_every_env() {
         text.contains("obs[2] pelvis_ty") && text.contains("act[0] hamstrings_r") && text.contains("act[17] tib_ant_l"),
         "{text}"
     );
+    let out = bin()
+        .args(["env", "info", "--env", "runner", "--features", "--history", "1"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("observation 98 entries") && text.contains("obs[1] pelvis_y") && text.contains("obs[97] prev_obstacle_r_t-4"),
+        "{text}"
+    );
     let dir = tempfile::tempdir().unwrap();
     let acts = dir.path().join("a.csv");
     std::fs::write(&acts, "torque\n0.5\n-1\n2\n").unwrap();

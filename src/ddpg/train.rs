@@ -331,6 +331,10 @@ pub struct EvalStats {
     pub falls: usize,
     /// Env steps per second during evaluation.
     pub steps_per_s: f64,
+    /// Fraction of the policy's action entries within 0.05 of their bounds (DDPG actors; the
+    /// paper's observation that trained outputs become 0 or 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturation: Option<f64>,
 }
 
 /// Fresh evaluation seeds, disjoint from training episode seeds.
@@ -396,6 +400,7 @@ pub fn evaluate_policy_from(
         max_distance: xd,
         falls,
         steps_per_s: steps as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+        saturation: None,
     })
 }
 
@@ -403,7 +408,19 @@ pub fn evaluate_policy_from(
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
     let (agent, cfg) = load_agent(dir)?;
     let mut env = build_env(&cfg)?;
-    evaluate_policy(&mut env, episodes, |o| agent.act(o))
+    let (mut near, mut total) = (0u64, 0u64);
+    let (low, high) = (agent.low.clone(), agent.high.clone());
+    let mut stats = evaluate_policy(&mut env, episodes, |o| {
+        let a = agent.act(o)?;
+        for ((v, l), h) in a.iter().zip(&low).zip(&high) {
+            let band = 0.05 * (h - l);
+            near += u64::from(v - l <= band || h - v <= band);
+        }
+        total += a.len() as u64;
+        Ok(a)
+    })?;
+    stats.saturation = Some(near as f64 / total.max(1) as f64);
+    Ok(stats)
 }
 
 /// Agent folders under a run: the folder itself if it holds `config.toml`, else its children.
