@@ -359,7 +359,8 @@ struct EvalArgs {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
-    /// DQN runs: the best weights kept by validation (`best/`) instead of the final ones.
+    /// The best weights validation kept (`best/`, runs trained with `eval_every > 0`) instead
+    /// of the final ones.
     #[arg(long)]
     best: bool,
 }
@@ -475,10 +476,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
                 ("dqn", dqn::evaluate(d, a.episodes)?)
             }
         } else if a.best {
-            bail!(
-                "{}: --best applies to DQN runs (DDPG runs keep only their final weights)",
-                d.display()
-            );
+            ("ddpg-best", ddpg::evaluate_best(d, a.episodes)?)
         } else {
             ("ddpg", ddpg::evaluate(d, a.episodes)?)
         };

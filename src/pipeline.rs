@@ -169,10 +169,23 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         let r = crate::ddpg::train_many(&cfg.train, &cfg.seeds, &ddpg_dir, true, progress)?;
         finish(out, "ddpg", serde_json::to_value(&r)?, t0)?;
     }
+    // With validation on (`eval_every > 0`), the library and the DQN critic come from the
+    // weights validation kept: long DDPG runs on the runner can collapse after their peak.
+    // Exploration continues the final checkpoints (only they carry replay and optimizer state).
+    let ddpg_agents: Vec<PathBuf> = agent_dirs(&ddpg_dir)?
+        .into_iter()
+        .map(|a| {
+            if cfg.train.eval_every > 0 && a.join("best/config.toml").exists() {
+                a.join("best")
+            } else {
+                a
+            }
+        })
+        .collect();
     if !done(out, "harvest").exists() {
         let t0 = Instant::now();
         let h = crate::harvest::harvest_runs(
-            std::slice::from_ref(&ddpg_dir),
+            &ddpg_agents,
             &HarvestConfig {
                 episodes: cfg.harvest_episodes,
                 ..Default::default()
@@ -202,7 +215,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         let t0 = Instant::now();
         let d = DqnTrainConfig {
             library: Some(lib_path.clone()),
-            init_critic: Some(agent_dirs(&ddpg_dir)?.remove(0)),
+            init_critic: Some(ddpg_agents[0].clone()),
             ..cfg.dqn.clone()
         };
         let r = crate::dqn::train_many(&d, &cfg.dqn_seeds, &dqn_dir, true, progress)?;
@@ -213,11 +226,19 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         let mut rows = Vec::new();
         for (kind, dir) in [("ddpg", &ddpg_dir), ("explore", &explore_dir), ("continue", &continue_dir)] {
             for a in agent_dirs(dir)? {
+                let name = format!("{kind}/{}", a.file_name().unwrap_or_default().to_string_lossy());
                 rows.push(AgentRow {
-                    name: format!("{kind}/{}", a.file_name().unwrap_or_default().to_string_lossy()),
+                    name: name.clone(),
                     kind: kind.into(),
                     stats: crate::ddpg::evaluate(&a, cfg.eval_episodes)?,
                 });
+                if a.join("best/config.toml").exists() {
+                    rows.push(AgentRow {
+                        name: format!("{name}/best"),
+                        kind: format!("{kind}-best"),
+                        stats: crate::ddpg::evaluate_best(&a, cfg.eval_episodes)?,
+                    });
+                }
             }
         }
         for a in agent_dirs(&dqn_dir)? {
@@ -279,10 +300,13 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     Ok(report)
 }
 
+/// The best-evaluated agent of a kind (its validation-kept `best/` weights included), as a
+/// folder relative to the pipeline's.
 fn best_agent(eval: &Path, kind: &str) -> Result<String> {
     let rows: Vec<AgentRow> = serde_json::from_str(&read_to_string(eval)?)?;
+    let kept = format!("{kind}-best");
     rows.iter()
-        .filter(|r| r.kind == kind)
+        .filter(|r| r.kind == kind || r.kind == kept)
         .max_by(|a, b| {
             a.stats
                 .mean_distance

@@ -30,6 +30,37 @@ fn learns_pendulum_at_small_scale() {
     assert!((0.0..=1.0).contains(&sat), "saturation {sat}");
 }
 
+/// Validation keeps the best weights as an agent folder of their own, and its score is the
+/// best row of `validation.csv`.
+#[test]
+fn validation_keeps_the_best_weights() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = small(2, 6000);
+    cfg.eval_every = 1500;
+    cfg.eval_episodes = 2;
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let log = std::fs::read_to_string(dir.path().join("validation.csv")).unwrap();
+    let rows: Vec<(u64, f64)> = log
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[1].parse().unwrap())
+        })
+        .collect();
+    assert_eq!(rows.len(), 4, "{log}");
+    let best = rows.iter().map(|r| r.1).fold(f64::MIN, f64::max);
+    let score: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("best/score.json")).unwrap()).unwrap();
+    assert!((score["score"].as_f64().unwrap() - best).abs() < 1e-4, "{score} vs {best}");
+    // best/ is an agent folder: evaluate it directly, or through evaluate_best.
+    let a = ddpg::evaluate(&dir.path().join("best"), 2).unwrap();
+    let b = ddpg::evaluate_best(dir.path(), 2).unwrap();
+    assert_eq!(a.mean_return, b.mean_return);
+    let err = ddpg::evaluate_best(&dir.path().join("best"), 1).unwrap_err().to_string();
+    assert!(err.contains("no best weights"), "{err}");
+}
+
 fn quick_preset() -> TrainConfig {
     TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml")).unwrap()
 }

@@ -8,6 +8,9 @@ fn toy() -> PipelineConfig {
     c.train.total_steps = 300;
     c.train.checkpoint_every = 100;
     c.train.ddpg.learning_starts = 100;
+    // Validation on: the library and the DQN critic come from the kept best weights.
+    c.train.eval_every = 150;
+    c.train.eval_episodes = 1;
     c.harvest_episodes = 2;
     c.explore_steps = 100;
     c.dqn.total_steps = 200;
@@ -40,8 +43,11 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
         assert!(out.join("plots").join(f).exists(), "{f} missing");
     }
     assert!(out.join("plots/gait.gif").exists() && out.join("plots/patterns.csv").exists());
+    let lib = std::fs::read_to_string(out.join("patterns.json")).unwrap();
+    assert!(lib.contains("seed_0/best"), "the library was not harvested from the best weights");
     for agent in [
         "ddpg/seed_0",
+        "ddpg/seed_1/best",
         "explore/seed_1",
         "continue/seed_0",
         "dqn/seed_0",

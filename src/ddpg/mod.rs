@@ -12,7 +12,7 @@ pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind};
 pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
-pub use train::{EvalStats, evaluate, explore, train, train_many};
+pub use train::{EvalStats, evaluate, evaluate_best, explore, train, train_many};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
@@ -116,6 +116,12 @@ pub struct TrainConfig {
     pub total_steps: u64,
     /// Checkpoint at the first episode end after every this many agent steps.
     pub checkpoint_every: u64,
+    /// Every this many agent steps (at the next episode end), evaluate the deterministic actor
+    /// on validation seeds and keep the best weights in `best/`, itself an agent folder (SB3's
+    /// EvalCallback; DDPG on the runner can collapse after its peak); 0: off.
+    pub eval_every: u64,
+    /// Validation episodes per evaluation.
+    pub eval_episodes: usize,
     /// DDPG settings.
     pub ddpg: DdpgConfig,
     /// Critic-guided exploration over a pattern library (scenario A; off without a library).
@@ -177,6 +183,8 @@ impl Default for TrainConfig {
             seed: 0,
             total_steps: 20_000,
             checkpoint_every: 5_000,
+            eval_every: 0,
+            eval_episodes: 5,
             ddpg: DdpgConfig::default(),
             explore: ExploreConfig::default(),
         }

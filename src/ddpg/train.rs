@@ -29,6 +29,11 @@ struct TrainState {
     csv_rows: u64,
     #[serde(default)]
     library_actions: u64,
+    /// Validation rounds done and the best score so far.
+    #[serde(default)]
+    last_eval: u64,
+    #[serde(default)]
+    best_score: Option<f64>,
 }
 
 /// Summary of a finished training run.
@@ -98,6 +103,8 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         },
         csv_rows: 0,
         library_actions: 0,
+        last_eval: 0,
+        best_score: None,
     };
     // Scenario A: the library's patterns, valued by this agent's own critic.
     let mut explore_q = match &cfg.explore.library {
@@ -260,6 +267,16 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
                 sps
             );
         }
+        if cfg.eval_every > 0 && st.step / cfg.eval_every > st.last_eval {
+            st.last_eval = st.step / cfg.eval_every;
+            let mut venv = build_env(cfg)?;
+            let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| agent.act(o))?;
+            record_validation(dir, st.step, &v, &mut st.best_score, |best| {
+                // `best/` is an agent folder: every tool takes `--run .../best`.
+                agent.save(&ckpt_dir(best).join("model.safetensors"))?;
+                write_atomic(&best.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())
+            })?;
+        }
         if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
             csv.flush()?;
             checkpoint(&ck, &agent, &replay, &st)?;
@@ -280,6 +297,51 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         sps,
         library_actions: st.library_actions,
     })
+}
+
+/// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`)
+/// and, when it beats the best score so far (mean distance where the env reports one, else mean
+/// return), update `best`, save the weights with `save(dir/best)` and then `best/score.json`.
+pub(crate) fn record_validation(
+    dir: &Path,
+    step: u64,
+    v: &EvalStats,
+    best: &mut Option<f64>,
+    save: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let path = dir.join("validation.csv");
+    let mut text = if path.exists() {
+        read_to_string(&path)?
+    } else {
+        "step,mean_return,mean_distance,falls,episodes\n".to_string()
+    };
+    // A resumed run validates again at the steps after its checkpoint: keep one row per step.
+    let keep: Vec<&str> = text
+        .lines()
+        .filter(|l| l.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_none_or(|s| s < step))
+        .collect();
+    text = keep.join("\n") + "\n";
+    text += &format!(
+        "{step},{:.6},{},{},{}\n",
+        v.mean_return,
+        v.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
+        v.falls,
+        v.episodes
+    );
+    write_atomic(&path, text.as_bytes())?;
+    let score = v.mean_distance.unwrap_or(v.mean_return);
+    if best.is_some_and(|b| score <= b) {
+        return Ok(());
+    }
+    *best = Some(score);
+    save(&dir.join("best"))?;
+    // The score last: it names weights that are already on disk.
+    write_atomic(
+        &dir.join("best").join("score.json"),
+        serde_json::json!({"step": step, "score": score, "episodes": v.episodes})
+            .to_string()
+            .as_bytes(),
+    )
 }
 
 fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
@@ -407,7 +469,21 @@ pub fn evaluate_policy_from(
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
     let (agent, cfg) = load_agent(dir)?;
-    let mut env = build_env(&cfg)?;
+    evaluate_agent(&agent, &cfg, episodes)
+}
+
+/// Evaluate the best weights validation kept (`dir/best`), on the evaluation seeds (which
+/// validation never saw).
+pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    let best = dir.join("best");
+    if !ckpt_dir(&best).join("model.safetensors").exists() {
+        bail!("{}: no best weights (train with eval_every > 0)", dir.display());
+    }
+    evaluate(&best, episodes)
+}
+
+fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<EvalStats> {
+    let mut env = build_env(cfg)?;
     let (mut near, mut total) = (0u64, 0u64);
     let (low, high) = (agent.low.clone(), agent.high.clone());
     let mut stats = evaluate_policy(&mut env, episodes, |o| {

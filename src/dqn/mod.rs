@@ -445,19 +445,9 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
             let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| {
                 Ok(set.env_actions[agent.act(o)?].clone())
             })?;
-            let score = v.mean_distance.unwrap_or(v.mean_return);
-            if st.best_score.is_none_or(|b| score > b) {
-                st.best_score = Some(score);
-                let best = dir.join("best");
-                std::fs::create_dir_all(&best)?;
-                agent.save(&best.join("model.safetensors"))?;
-                write_atomic(
-                    &best.join("score.json"),
-                    serde_json::json!({"step": st.step, "score": score, "episodes": v.episodes})
-                        .to_string()
-                        .as_bytes(),
-                )?;
-            }
+            crate::ddpg::train::record_validation(dir, st.step, &v, &mut st.best_score, |best| {
+                agent.save(&best.join("model.safetensors"))
+            })?;
         }
         if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
             csv.flush()?;
