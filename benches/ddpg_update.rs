@@ -6,6 +6,9 @@
 //! batch 64 plus its mirror image) with the fused layer-norm op beside the tensor-primitive
 //! reference it replaced.
 //!
+//! Last, whole training on the runner (the `quick` preset: env steps, actions and updates) for
+//! one agent alone and two at once, one per core: what "training uses both cores" delivers.
+//!
 //! `cargo bench --bench ddpg_update [-- --json]`
 use musclepat::ddpg::{Agent, DdpgConfig, ReplayBuffer};
 use musclepat::env::{ActionSpace, Env, MirrorMap, RunEnv, RunnerConfig};
@@ -98,7 +101,7 @@ fn main() {
     let cfg = DdpgConfig {
         layer_norm: true,
         activation: musclepat::nn::Activation::Elu,
-        ..preset.ddpg
+        ..preset.ddpg.clone()
     };
     let fused = run_with(&cfg, obs, Some(&mirror), cfg.batch_size, secs, 0);
     musclepat::nn::set_reference_layer_norm(true);
@@ -114,6 +117,37 @@ fn main() {
             "quick preset (obs {obs}, layer norm + ELU, batch {} + mirror): fused {fused:.0} updates/s, tensor-primitive layer norm {reference:.0} ({:.2}x)",
             cfg.batch_size,
             fused / reference
+        );
+    }
+    // Whole training, the quick preset as shipped: one agent alone, then two at once.
+    let train = |seed: u64| {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = musclepat::ddpg::TrainConfig {
+            seed,
+            total_steps: 6000,
+            checkpoint_every: u64::MAX,
+            ddpg: DdpgConfig {
+                learning_starts: 1000,
+                ..preset.ddpg.clone()
+            },
+            ..preset.clone()
+        };
+        musclepat::ddpg::train(&cfg, dir.path(), false, false).unwrap().sps
+    };
+    let alone = train(0);
+    let both: f64 = std::thread::scope(|s| {
+        let h: Vec<_> = (0..2).map(|i| s.spawn(move || train(i + 1))).collect();
+        h.into_iter().map(|h| h.join().unwrap()).sum()
+    });
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"name": "train_quick_preset_2agents", "value": both, "unit": "agent steps/s", "one_agent": alone, "scaling_vs_1agent": both / alone})
+        );
+    } else {
+        println!(
+            "quick preset training (6k decisions, 5k updates): 1 agent {alone:.0} steps/s, 2 agents {both:.0} steps/s total ({:.2}x)",
+            both / alone
         );
     }
 }

@@ -97,7 +97,8 @@ fn runner_shaping_is_learned_from_and_logged_apart() {
     assert!(rows > 5);
 }
 
-/// The `quick` preset learns a gait: at least 3 m in 10 s (~10 minutes on one core).
+/// The `quick` preset learns a gait: its validation-kept weights run at least 3 m in 10 s
+/// (~10 minutes on one core).
 /// `cargo test --release -- --ignored quick_preset_learns_a_gait`
 #[test]
 #[ignore]
@@ -105,7 +106,7 @@ fn quick_preset_learns_a_gait() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
     ddpg::train(&quick_preset(), dir.path(), false, false).unwrap();
-    let s = ddpg::evaluate(dir.path(), 10).unwrap();
+    let s = ddpg::evaluate_best(dir.path(), 10).unwrap();
     let d = s.mean_distance.unwrap();
     assert!(d >= 3.0, "quick preset: mean distance {d:.2} m");
 }
