@@ -485,10 +485,9 @@ pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
 fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<EvalStats> {
     let mut env = build_env(cfg)?;
     let (mut near, mut total) = (0u64, 0u64);
-    let (low, high) = (agent.low.clone(), agent.high.clone());
     let mut stats = evaluate_policy(&mut env, episodes, |o| {
         let a = agent.act(o)?;
-        for ((v, l), h) in a.iter().zip(&low).zip(&high) {
+        for ((v, l), h) in a.iter().zip(&agent.low).zip(&agent.high) {
             let band = 0.05 * (h - l);
             near += u64::from(v - l <= band || h - v <= band);
         }

@@ -609,14 +609,6 @@ impl RunEnv {
         let m = self.model;
         let p = &b[PELVIS];
         let pv = Self::point_vel(p, p.pos);
-        let (mut com, mut mt) = ([0.0; 4], 0.0);
-        for (i, s) in b.iter().enumerate() {
-            let mass = self.body_def(i).mass;
-            for (c, v) in com.iter_mut().zip([s.com[0], s.com[1], s.vel[0], s.vel[1]]) {
-                *c += mass * v;
-            }
-            mt += mass;
-        }
         let px = p.pos[0];
         let point = |s: usize, local: [f64; 2]| {
             let f = &b[FOOT[s]];
@@ -624,15 +616,13 @@ impl RunEnv {
             (w, Self::point_vel(f, w))
         };
         let toes = [point(0, m.toes_origin), point(1, m.toes_origin)];
-        let talus = [
-            (b[FOOT[0]].pos, Self::point_vel(&b[FOOT[0]], b[FOOT[0]].pos)),
-            (b[FOOT[1]].pos, Self::point_vel(&b[FOOT[1]], b[FOOT[1]].pos)),
-        ];
+        // The talus is the foot body's origin.
+        let talus = [point(0, [0.0; 2]), point(1, [0.0; 2])];
         let input = features::FrameInput {
             pelvis: [p.angle, px, p.pos[1], p.angvel, pv[0], pv[1]],
             q: j.q,
             qd: j.qd,
-            com: com.map(|c| c / mt),
+            com: self.centre_of_mass(b),
             head: Self::body_point(p, m.head_origin),
             torso: Self::body_point(p, m.torso_origin),
             toes: [toes[0].0, toes[1].0],
@@ -647,6 +637,19 @@ impl RunEnv {
         self.history.observe(&self.cfg.observation, frame)
     }
 
+    /// Whole-body centre of mass and its velocity: `[x, y, vx, vy]`.
+    fn centre_of_mass(&self, b: &[BodyState; 7]) -> [f64; 4] {
+        let (mut c, mut mt) = ([0.0; 4], 0.0);
+        for (i, s) in b.iter().enumerate() {
+            let mass = self.body_def(i).mass;
+            for (c, v) in c.iter_mut().zip([s.com[0], s.com[1], s.vel[0], s.vel[1]]) {
+                *c += mass * v;
+            }
+            mt += mass;
+        }
+        c.map(|v| v / mt)
+    }
+
     fn observe_2017(&self, b: &[BodyState; 7], j: &Joints) -> Vec<f32> {
         let m = self.model;
         let p = &b[PELVIS];
@@ -659,16 +662,7 @@ impl RunEnv {
         for s in 0..2 {
             o.extend(j.qd[s]);
         }
-        let (mut cx, mut cy, mut vx, mut vy, mut mt) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for (i, s) in b.iter().enumerate() {
-            let mass = self.body_def(i).mass;
-            cx += mass * s.com[0];
-            cy += mass * s.com[1];
-            vx += mass * s.vel[0];
-            vy += mass * s.vel[1];
-            mt += mass;
-        }
-        o.extend([cx / mt, cy / mt, vx / mt, vy / mt]);
+        o.extend(self.centre_of_mass(b));
         let head = Self::body_point(p, m.head_origin);
         let torso = Self::body_point(p, m.torso_origin);
         o.extend(head);
