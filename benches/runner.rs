@@ -3,10 +3,11 @@
 //! as they end. Prints the measured rate beside the reference figures measured on this machine
 //! type (`shared/notes/measured-here.md`: the original OpenSim `RunEnv`, MuJoCo, MyoSuite) and
 //! the time split between muscles and rapier. Also runs other substep settings, with the
-//! spread of joint speeds as a measure of how far each is from a converged simulation.
+//! spread of joint speeds as a measure of how far each is from a converged simulation, and the
+//! opt-in Newton fibre solver beside the default regula falsi (`ratio_vs_default`).
 //!
 //! `cargo bench --bench runner [-- --json]`
-use musclepat::env::{Env, RunEnv, RunnerConfig};
+use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
 
@@ -93,6 +94,13 @@ fn main() {
     // spread (p99, max of |qd| over the timed steps) shows how far each is from converged.
     let variants = [
         ("default", base.clone()),
+        (
+            "newton_fibre",
+            RunnerConfig {
+                fibre_solver: FibreSolver::Newton,
+                ..base.clone()
+            },
+        ),
         ("substeps1", with(1, 1)),
         ("substeps4", with(4, 1)),
         ("substeps16_reference", with(16, 2)),

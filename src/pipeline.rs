@@ -103,7 +103,15 @@ impl PipelineConfig {
                 ..Default::default()
             },
             "paper" => Self {
-                train,
+                // Four agents, two at a time. Each stops at 2.5M decisions (~31 minutes at
+                // ~1,330 agent steps/s with two running) rather than the preset's 6.5M, so the
+                // study takes ~1.5 hours: validation keeps each agent's best weights, and the
+                // preset's single-agent runs peaked at 1.15M (difficulty 0) and 2.15-3.1M
+                // (difficulty 2) before collapsing.
+                train: TrainConfig {
+                    total_steps: 2_500_000,
+                    ..train
+                },
                 seeds: vec![0, 1, 2, 3],
                 harvest_episodes: 50,
                 explore_steps: 200_000,

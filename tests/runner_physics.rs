@@ -2,7 +2,7 @@
 //! directions, mirror symmetry, determinism and blow-up handling.
 use musclepat::env::runner::model::Model;
 use musclepat::env::runner::muscles::{LegFrames, path_length};
-use musclepat::env::{Env, RunEnv, RunnerConfig};
+use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
 use rand::Rng;
 
 fn runner(difficulty: u32) -> RunEnv {
@@ -62,7 +62,47 @@ fn energy_gain_is_bounded_by_muscle_work() {
 /// 150-300 rad/s and 1-2% of episodes blew up; two substeps keep every joint physiological.
 #[test]
 fn random_excitations_never_blow_up_and_joint_speeds_stay_physiological() {
-    let mut env = runner(2);
+    random_excitations_stay_sound(FibreSolver::RegulaFalsi);
+}
+
+#[test]
+fn newton_fibre_solver_is_as_sound_and_tracks_the_default() {
+    random_excitations_stay_sound(FibreSolver::Newton);
+    // Both solve the same equation to 1e-7 lopt: over the first 0.3 s of a random gait (before
+    // chaos amplifies the difference) positions and angles agree to ~6e-6 and speeds, which the
+    // rigid contact and limit solve in rapier's f32 passes on sharply, to ~1.3e-3.
+    let mut envs = [FibreSolver::RegulaFalsi, FibreSolver::Newton].map(|fibre_solver| {
+        RunEnv::new(RunnerConfig {
+            difficulty: 2,
+            fibre_solver,
+            ..Default::default()
+        })
+    });
+    let [a, b] = &mut envs;
+    let (oa, ob) = (a.reset(Some(5)), b.reset(Some(5)));
+    assert_eq!(oa, ob);
+    let mut rng = musclepat::util::rng(5, 0);
+    for t in 0..30 {
+        let act: Vec<f32> = (0..18).map(|_| rng.random::<f32>()).collect();
+        let (sa, sb) = (a.step(&act).unwrap(), b.step(&act).unwrap());
+        let diff = |idx: &[usize]| {
+            idx.iter()
+                .map(|&i| (sa.observation[i] - sb.observation[i]).abs())
+                .fold(0.0f32, f32::max)
+        };
+        let positions: Vec<usize> = (0..3).chain(6..12).chain(18..20).collect();
+        let (p, all) = (diff(&positions), diff(&(0..41).collect::<Vec<_>>()));
+        assert!(p < 1e-4, "step {t}: positions and angles differ by {p}");
+        assert!(all < 1e-2, "step {t}: observations (speeds) differ by {all}");
+    }
+}
+
+fn random_excitations_stay_sound(fibre_solver: FibreSolver) {
+    let mut env = RunEnv::new(RunnerConfig {
+        difficulty: 2,
+        fibre_solver,
+        ..Default::default()
+    });
     let mut rng = musclepat::util::rng(11, 0);
     env.reset(Some(11));
     let (mut episodes, mut steps) = (0, 0);

@@ -35,7 +35,8 @@ use crate::util::{Rng, rng};
 use anyhow::Result;
 pub use features::{ObservationConfig, Shaping};
 use model::{LimitDef, Model};
-use muscles::{LegFrames, activation_step, equilibrium_fibre_length, fibre_step, path_length};
+pub use muscles::FibreSolver;
+use muscles::{LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_regula_falsi, path_length};
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use rapier2d::prelude::*;
@@ -76,6 +77,9 @@ pub struct RunnerConfig {
     /// finer simulation, where 1 pass made the contacts jitter (median |qd| 1.15 vs 0.64 rad/s)
     /// and cost 20% more.
     pub stabilization_iterations: usize,
+    /// How each fibre's implicit-Euler step is solved: `regula_falsi` (default) or `newton`
+    /// (~1.2x faster, the same root to 1e-7 lopt; see [`FibreSolver`] for why it is opt-in).
+    pub fibre_solver: FibreSolver,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
@@ -90,6 +94,7 @@ impl Default for RunnerConfig {
             substeps: 2,
             solver_iterations: 1,
             stabilization_iterations: 0,
+            fibre_solver: FibreSolver::RegulaFalsi,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
         }
@@ -138,6 +143,8 @@ pub struct RunEnv {
     joints: [[MultibodyJointHandle; 3]; 2],
     activation: [f64; N_MUSCLES],
     fibre: [f64; N_MUSCLES],
+    /// Fibre lengthening speeds of the last substep: the warm start of the next fibre solve.
+    fibre_speed: [f64; N_MUSCLES],
     work: f64,
     /// Torques held over the last substep and its length: their work is booked when the next
     /// read of the joints (next substep, or the end of the step) sees the new speeds.
@@ -208,6 +215,7 @@ impl RunEnv {
             joints: [[MultibodyJointHandle::invalid(); 3]; 2],
             activation: [0.05; N_MUSCLES],
             fibre: [0.1; N_MUSCLES],
+            fibre_speed: [0.0; N_MUSCLES],
             work: 0.0,
             pending_work: None,
             excitation: [0.0; N_MUSCLES],
@@ -362,6 +370,7 @@ impl RunEnv {
                 let i = s * 9 + k;
                 let (l, _) = path_length(&m.muscles[i], &fr);
                 self.fibre[i] = equilibrium_fibre_length(&m.muscles[i], self.activation[i], l);
+                self.fibre_speed[i] = 0.0;
             }
         }
     }
@@ -487,8 +496,12 @@ impl RunEnv {
                 let mus = &m.muscles[i];
                 let (l, dl) = path_length(mus, &fr);
                 self.activation[i] = activation_step(mus, self.activation[i], self.excitation[i], dt);
-                let (lm, ft) = fibre_step(mus, self.activation[i], self.fibre[i], l, dt);
-                self.fibre[i] = lm;
+                let (a, lm0) = (self.activation[i], self.fibre[i]);
+                let (lm, ft) = match self.cfg.fibre_solver {
+                    FibreSolver::RegulaFalsi => fibre_step_regula_falsi(mus, a, lm0, l, dt),
+                    FibreSolver::Newton => fibre_step_newton(mus, a, lm0, self.fibre_speed[i], l, dt),
+                };
+                (self.fibre[i], self.fibre_speed[i]) = (lm, (lm - lm0) / dt);
                 let t = ft * self.strength[i];
                 for c in 0..3 {
                     tau[s][c] -= t * dl[c]; // generalized force T * r, r = -dL/dq

@@ -6,6 +6,7 @@
 //! what OpenSim applies, moving and conditional path points included, with no finite differences.
 
 use super::model::{LegCoord, Model, MuscleDef, PointKind, Seg};
+use serde::{Deserialize, Serialize};
 
 type V2 = [f64; 2];
 
@@ -172,38 +173,47 @@ pub fn activation_step(m: &MuscleDef, a: f64, u: f64, dt: f64) -> f64 {
 
 /// Thelen-2003 tendon force-length (normalised by the maximum isometric force), strain `e`.
 pub fn tendon_curve(e0: f64, strain: f64) -> f64 {
+    tendon_curve_and_slope(e0, strain).0
+}
+
+/// The tendon curve and its slope with respect to strain.
+fn tendon_curve_and_slope(e0: f64, strain: f64) -> (f64, f64) {
     const KTOE: f64 = 3.0;
     const FTOE: f64 = 0.33;
     let etoe = 99.0 * e0 * KTOE.exp() / (166.0 * KTOE.exp() - 67.0);
     let klin = (1.0 - FTOE) / (e0 - etoe);
     if strain <= 0.0 {
-        0.0
+        (0.0, 0.0)
     } else if strain <= etoe {
-        FTOE / (KTOE.exp() - 1.0) * ((KTOE * strain / etoe).exp() - 1.0)
+        let e = (KTOE * strain / etoe).exp();
+        let c = FTOE / (KTOE.exp() - 1.0);
+        (c * (e - 1.0), c * e * KTOE / etoe)
     } else {
-        klin * (strain - etoe) + FTOE
+        (klin * (strain - etoe) + FTOE, klin)
     }
 }
 
 /// Thelen's force-velocity relation inverted: normalised fibre velocity (optimal lengths per
 /// second, lengthening positive) for a force-velocity multiplier `fv`, with linear extrapolation
 /// below 0 and above `0.95 Flen` (as OpenSim's `fv_linear_extrap_threshold`), where the
-/// inverse is singular.
-pub fn inverse_force_velocity(m: &MuscleDef, activation: f64, fv: f64) -> f64 {
+/// inverse is singular. Returns the velocity and its slope `d v / d fv`.
+pub fn inverse_force_velocity(m: &MuscleDef, activation: f64, fv: f64) -> (f64, f64) {
     let k = (0.25 + 0.75 * activation) * m.vmax;
     let c2 = 2.0 + 2.0 / m.af;
     let short = |f: f64| k * (f - 1.0) / (1.0 + f / m.af);
     let long = |f: f64| k * (m.flen - 1.0) * (1.0 - f) / ((f - m.flen) * c2);
+    let long_slope = |f: f64| k * (m.flen - 1.0).powi(2) / ((f - m.flen).powi(2) * c2);
     let hi = 0.95 * m.flen;
     if fv < 0.0 {
-        short(0.0) + k * (1.0 + 1.0 / m.af) * fv
+        let slope = k * (1.0 + 1.0 / m.af);
+        (short(0.0) + slope * fv, slope)
     } else if fv <= 1.0 {
-        short(fv)
+        (short(fv), k * (1.0 + 1.0 / m.af) / (1.0 + fv / m.af).powi(2))
     } else if fv <= hi {
-        long(fv)
+        (long(fv), long_slope(fv))
     } else {
-        let slope = k * (m.flen - 1.0).powi(2) / ((hi - m.flen).powi(2) * c2);
-        long(hi) + slope * (fv - hi)
+        let slope = long_slope(hi);
+        (long(hi) + slope * (fv - hi), slope)
     }
 }
 
@@ -219,12 +229,42 @@ fn fibre_geometry(m: &MuscleDef, lm: f64, lmt: f64) -> (f64, f64, f64) {
 
 /// Fibre lengthening speed (m/s) from force balance at fibre length `lm`.
 pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 {
-    let (lm, cos_a, ft) = fibre_geometry(m, lm, lmt);
+    fibre_velocity_and_slope(m, activation, lm, lmt).0
+}
+
+/// Fibre lengthening speed (m/s) from force balance at fibre length `l`, and its exact
+/// derivative with respect to `l` (1/s), for the Newton solve in [`fibre_step`]. Every factor
+/// is differentiated where it is smooth (pennation, tendon strain, active and passive
+/// force-length, the inverted force-velocity curve); a clamp contributes a zero derivative.
+pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> (f64, f64) {
+    let h = m.lopt * m.alpha0.sin();
+    let floor = h * 1.0001;
+    let (lm, dlm) = if l > floor { (l, 1.0) } else { (floor, 0.0) };
+    let c = (1.0 - (h / lm).powi(2)).sqrt();
+    let c_min = m.max_pennation.cos();
+    let (cos_a, dcos) = if c > c_min { (c, h * h / (lm * lm * lm * c)) } else { (c_min, 0.0) };
+    // Tendon length lt = lmt - lm cos(alpha): a longer fibre slackens the tendon.
+    let dlt = -(cos_a + lm * dcos);
+    let (ft, dft_de) = tendon_curve_and_slope(m.e0t, (lmt - lm * cos_a - m.lts) / m.lts);
+    let dft = dft_de * dlt / m.lts;
     let ln = lm / m.lopt;
-    let fl = (-(ln - 1.0).powi(2) / m.gamma).exp().max(0.05);
-    let fpe = passive(m, ln);
-    let fv = (ft / cos_a - fpe) / (activation * fl);
-    inverse_force_velocity(m, activation, fv) * m.lopt
+    let e = (-(ln - 1.0).powi(2) / m.gamma).exp();
+    let (fl, dfl) = if e > 0.05 {
+        (e, -2.0 * e * (ln - 1.0) / (m.gamma * m.lopt))
+    } else {
+        (0.05, 0.0)
+    };
+    let (fpe, dfpe) = if ln > 1.0 {
+        let x = (m.kpe * (ln - 1.0) / m.e0m).exp();
+        ((x - 1.0) * m.inv_exp_kpe_m1, x * m.inv_exp_kpe_m1 * m.kpe / (m.e0m * m.lopt))
+    } else {
+        (0.0, 0.0)
+    };
+    let den = activation * fl;
+    let fv = (ft / cos_a - fpe) / den;
+    let dfv = (dft / cos_a - ft * dcos / (cos_a * cos_a) - dfpe) / den - fv * dfl / fl;
+    let (v, dv_dfv) = inverse_force_velocity(m, activation, fv);
+    (v * m.lopt, dv_dfv * dfv * m.lopt * dlm)
 }
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
@@ -235,15 +275,32 @@ fn passive(m: &MuscleDef, ln: f64) -> f64 {
     }
 }
 
+/// How the runner solves each fibre's implicit-Euler step (`[runner] fibre_solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FibreSolver {
+    /// Illinois regula falsi ([`fibre_step_regula_falsi`]): the default, on which every
+    /// trained agent and reported result in this repository ran.
+    #[default]
+    RegulaFalsi,
+    /// Newton with the exact derivative ([`fibre_step_newton`]): ~1.2x the runner's speed and
+    /// the same root to 1e-7 lopt. Not the default because a learned gait is chaotic: at
+    /// difficulty 0 (one deterministic episode) that 10 nm difference turned two kept agents'
+    /// 15.4 m and 15.9 m runs into falls at 8.3 m and 13.0 m; at difficulty 2 the 100-episode
+    /// mean stayed within noise (8.27 -> 9.17 m). Switch when the results are regenerated.
+    Newton,
+}
+
 /// Advance the fibre length over `dt` by implicit Euler: the force-velocity damper in series
 /// with the tendon is stiff, explicit steps would blow up. The residual
 /// `g(l) = l - lm0 - dt * v(l)` rises monotonically with `l` (a shorter fibre stretches the
 /// tendon and lengthens), negative at `0.2 lopt` and positive at `3 lopt`, so the root is
 /// bracketed; the Illinois variant of regula falsi, started from the explicit-Euler guess,
-/// converges superlinearly and cannot leave the bracket. (Newton with a finite-difference
-/// derivative cost two evaluations per iteration; a plain secant diverged on the tendon's kinks.)
+/// converges superlinearly (~5.6 evaluations per solve on random gaits) and cannot leave the
+/// bracket; a plain secant diverged on the tendon's kinks. The runner's default
+/// ([`FibreSolver::RegulaFalsi`]); [`fibre_step_newton`] is faster.
 /// Returns the new fibre length and the tendon force (N, before strength scaling).
-pub fn fibre_step(m: &MuscleDef, activation: f64, lm0: f64, lmt: f64, dt: f64) -> (f64, f64) {
+pub fn fibre_step_regula_falsi(m: &MuscleDef, activation: f64, lm0: f64, lmt: f64, dt: f64) -> (f64, f64) {
     let (lo, hi) = (0.2 * m.lopt, 3.0 * m.lopt);
     // 1e-7 lopt (~10 nm): far below any physical effect; tighter costs ~20% of the runner's time.
     let tol = 1e-7 * m.lopt;
@@ -293,6 +350,50 @@ pub fn fibre_step(m: &MuscleDef, activation: f64, lm0: f64, lmt: f64, dt: f64) -
     (root, ft * m.fmax)
 }
 
+/// The implicit-Euler fibre step of [`fibre_step_regula_falsi`] by Newton with the exact
+/// derivative, started from the previous substep's fibre speed `v0`, takes ~2.9 evaluations
+/// on random gaits (the residual falls from ~1e-3 lopt to ~3e-6, then below the 1e-7 lopt
+/// tolerance). A step that would leave the bracket, which shrinks with every evaluation's sign,
+/// bisects instead, so the kinks of the tendon and force-velocity curves cannot make it
+/// diverge. The same root to the tolerance as the regula falsi (~5.6 evaluations without
+/// derivatives), at ~1.2x the runner's speed ([`FibreSolver::Newton`]).
+/// Returns the new fibre length and the tendon force (N, before strength scaling).
+pub fn fibre_step_newton(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt: f64, dt: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (0.2 * m.lopt, 3.0 * m.lopt);
+    // 1e-7 lopt (~10 nm): far below any physical effect.
+    let tol = 1e-7 * m.lopt;
+    let mut x = (lm0 + dt * v0).clamp(lo, hi);
+    for _ in 0..50 {
+        let (v, dv) = fibre_velocity_and_slope(m, activation, x, lmt);
+        let g = x - lm0 - dt * v;
+        if g.abs() <= tol {
+            break;
+        }
+        if g < 0.0 {
+            lo = x;
+        } else {
+            hi = x;
+        }
+        if hi - lo <= 1e-12 * m.lopt {
+            break;
+        }
+        let dg = 1.0 - dt * dv;
+        let newton = x - g / dg;
+        if dg > 0.0 && newton > lo && newton < hi {
+            x = newton;
+            // A Newton step this small leaves an error of about its square (times the
+            // curvature, ~1/lopt here): accept it without another evaluation.
+            if (g / dg).abs() <= tol {
+                break;
+            }
+        } else {
+            x = 0.5 * (lo + hi);
+        }
+    }
+    let (_, _, ft) = fibre_geometry(m, x, lmt);
+    (x, ft * m.fmax)
+}
+
 /// Fibre length in static equilibrium (zero fibre velocity) for a path length and activation.
 pub fn equilibrium_fibre_length(m: &MuscleDef, activation: f64, lmt: f64) -> f64 {
     // Bisection on the force imbalance, which falls as the fibre lengthens (tendon slackens).
@@ -308,4 +409,76 @@ pub fn equilibrium_fibre_length(m: &MuscleDef, activation: f64, lmt: f64) -> f64
         if imbalance(mid) > 0.0 { lo = mid } else { hi = mid }
     }
     0.5 * (lo + hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    /// States drawn over each muscle's working range: fibre 0.3-2 lopt, path lengths around the
+    /// tendon's slack length, activations 0.01-1.
+    fn states() -> Vec<(usize, f64, f64, f64)> {
+        let m = Model::get();
+        let mut rng = crate::util::rng(3, 0);
+        (0..4000)
+            .map(|k| {
+                let i = k % m.muscles.len();
+                let mus = &m.muscles[i];
+                let l = mus.lopt * rng.random_range(0.3..2.0);
+                let lmt = mus.lts * rng.random_range(0.95..1.08) + l * rng.random_range(0.8..1.0);
+                (i, rng.random_range(0.01..1.0), l, lmt)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fibre_velocity_slope_matches_central_differences() {
+        let m = Model::get();
+        let mut checked = 0;
+        for (i, a, l, lmt) in states() {
+            let mus = &m.muscles[i];
+            let h = 1e-7 * mus.lopt;
+            let (v, dv) = fibre_velocity_and_slope(mus, a, l, lmt);
+            assert_eq!(v, fibre_velocity(mus, a, l, lmt));
+            let (vp, vm) = (fibre_velocity(mus, a, l + h, lmt), fibre_velocity(mus, a, l - h, lmt));
+            let fd = (vp - vm) / (2.0 * h);
+            // A kink (tendon slack, force-velocity extrapolation, clamps) inside [l-h, l+h]
+            // makes the two one-sided slopes differ: skip those points.
+            let (right, left) = ((vp - v) / h, (v - vm) / h);
+            if (right - left).abs() > 1e-3 * (1.0 + fd.abs()) {
+                continue;
+            }
+            assert!(
+                (dv - fd).abs() <= 1e-4 * (1.0 + fd.abs()),
+                "{}: a {a} l {l} lmt {lmt}: slope {dv} vs {fd}",
+                mus.name
+            );
+            checked += 1;
+        }
+        assert!(checked > 3000, "only {checked} smooth points");
+    }
+
+    #[test]
+    fn newton_fibre_step_solves_implicit_euler_like_regula_falsi() {
+        let m = Model::get();
+        let dt = 0.005;
+        let mut rng = crate::util::rng(4, 0);
+        for (i, a, l0, lmt) in states() {
+            let mus = &m.muscles[i];
+            let v0 = rng.random_range(-3.0..3.0) * mus.lopt * mus.vmax;
+            let (l, ft) = fibre_step_newton(mus, a, l0, v0, lmt, dt);
+            let g = l - l0 - dt * fibre_velocity(mus, a, l, lmt);
+            // The root, or a bracket end when the root lies outside [0.2, 3] lopt.
+            let at_end = (l - 0.2 * mus.lopt).abs() < 1e-9 || (l - 3.0 * mus.lopt).abs() < 1e-9;
+            assert!(g.abs() <= 1e-7 * mus.lopt || at_end, "{}: residual {g}", mus.name);
+            assert!(ft.is_finite() && ft >= 0.0);
+            // The root depends neither on the warm start nor on the method.
+            let (l_cold, _) = fibre_step_newton(mus, a, l0, 0.0, lmt, dt);
+            let (l_rf, ft_rf) = fibre_step_regula_falsi(mus, a, l0, lmt, dt);
+            assert!((l - l_cold).abs() <= 1e-6 * mus.lopt, "{}: {l} vs {l_cold}", mus.name);
+            assert!((l - l_rf).abs() <= 1e-6 * mus.lopt, "{}: {l} vs {l_rf}", mus.name);
+            assert!((ft - ft_rf).abs() <= 1e-3 * (1.0 + ft_rf), "{}: {ft} vs {ft_rf}", mus.name);
+        }
+    }
 }
