@@ -44,13 +44,13 @@ fn run_with(cfg: &DdpgConfig, obs: usize, mirror: Option<&MirrorMap>, batch: usi
     let (mut agent, buf) = agent_and_buffer(seed, cfg, obs);
     let mut r = rng(seed, 1);
     for _ in 0..50 {
-        agent.update(&buf.sample(batch, &mut r), mirror).unwrap();
+        agent.update(&buf.sample(batch, &mut r), mirror, &mut r).unwrap();
     }
     let t0 = Instant::now();
     let mut n = 0u64;
     while t0.elapsed().as_secs_f64() < secs {
         for _ in 0..20 {
-            agent.update(&buf.sample(batch, &mut r), mirror).unwrap();
+            agent.update(&buf.sample(batch, &mut r), mirror, &mut r).unwrap();
         }
         n += 20;
     }

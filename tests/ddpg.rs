@@ -113,8 +113,40 @@ fn quick_preset_learns_a_gait() {
 
 #[test]
 fn same_seed_same_weights_and_resume_is_bit_for_bit() {
+    resume_is_bit_for_bit(small(3, 2400));
+}
+
+fn td3(mut cfg: TrainConfig) -> TrainConfig {
+    cfg.ddpg.twin_critics = true;
+    cfg.ddpg.target_noise = 0.2;
+    cfg.ddpg.policy_delay = 2;
+    cfg
+}
+
+/// TD3's switches (twin critics, target smoothing, policy delay) learn the swing-up, resume
+/// bit for bit (the second critic, its optimizer and the smoothing noise's RNG are in the
+/// checkpoint), and a DDPG checkpoint is not silently loaded into a TD3 agent.
+#[test]
+fn td3_learns_pendulum_and_resumes_bit_for_bit() {
     musclepat::init_threads();
-    let cfg = small(3, 2400);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = td3(small(1, 8000));
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let s = ddpg::evaluate(dir.path(), 5).unwrap();
+    assert!(s.mean_return > -400.0, "TD3 eval mean return {} after 8k steps", s.mean_return);
+    let plain = tempfile::tempdir().unwrap();
+    ddpg::train(&small(0, 300), plain.path(), false, false).unwrap();
+    let (mut agent, _) = ddpg::train::agent_for(&cfg).unwrap();
+    let err = agent
+        .load(&plain.path().join("checkpoint/model.safetensors"), true)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("critic2"), "{err}");
+    resume_is_bit_for_bit(td3(small(3, 2400)));
+}
+
+fn resume_is_bit_for_bit(cfg: TrainConfig) {
+    musclepat::init_threads();
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     ddpg::train(&cfg, a.path(), false, false).unwrap();

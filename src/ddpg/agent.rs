@@ -30,6 +30,8 @@ pub struct Agent {
     critic_target: Mlp,
     actor_opt: Adam,
     critic_opt: Adam,
+    /// TD3's second critic, its target and optimizer (`twin_critics`).
+    twin: Option<(Mlp, Mlp, Adam)>,
     cfg: DdpgConfig,
     obs_dim: usize,
     act_dim: usize,
@@ -89,13 +91,21 @@ impl Agent {
         actor_target.copy_from(&actor)?;
         critic_target.copy_from(&critic)?;
         let actor_opt = Adam::new(&actor.vars(), AdamConfig::with_lr(cfg.actor_lr));
-        let critic_opt = Adam::new(
-            &critic.vars(),
-            AdamConfig {
-                weight_decay: cfg.critic_weight_decay,
-                ..AdamConfig::with_lr(cfg.critic_lr)
-            },
-        );
+        let critic_adam = AdamConfig {
+            weight_decay: cfg.critic_weight_decay,
+            ..AdamConfig::with_lr(cfg.critic_lr)
+        };
+        let critic_opt = Adam::new(&critic.vars(), critic_adam);
+        // Drawn after the single-critic networks, so a DDPG run's initial weights do not change.
+        let twin = if cfg.twin_critics {
+            let c2 = Mlp::new(obs_dim + act_dim, 1, &ccfg, rng)?;
+            let t2 = Mlp::new(obs_dim + act_dim, 1, &ccfg, rng)?;
+            t2.copy_from(&c2)?;
+            let opt = Adam::new(&c2.vars(), critic_adam);
+            Some((c2, t2, opt))
+        } else {
+            None
+        };
         Ok(Self {
             actor,
             critic,
@@ -103,6 +113,7 @@ impl Agent {
             critic_target,
             actor_opt,
             critic_opt,
+            twin,
             cfg: cfg.clone(),
             obs_dim,
             act_dim,
@@ -145,8 +156,10 @@ impl Agent {
         Ok(p)
     }
 
-    /// One DDPG update on a minibatch (mirrored copy appended when `mirror` is given).
-    pub fn update(&mut self, batch: &Batch, mirror: Option<&MirrorMap>) -> Result<Losses> {
+    /// One DDPG (or, with `twin_critics` / `target_noise`, TD3) update on a minibatch (mirrored
+    /// copy appended when `mirror` is given). `rng` draws the target-smoothing noise, only
+    /// when it is on.
+    pub fn update(&mut self, batch: &Batch, mirror: Option<&MirrorMap>, rng: &mut Rng) -> Result<Losses> {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut b = batch.clone();
         if let Some(m) = mirror {
@@ -167,16 +180,31 @@ impl Agent {
         let notdone = t2(&b.done.iter().map(|d| 1.0 - d).collect::<Vec<_>>(), n, 1)?;
 
         // Target: r + gamma (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
-        let next_act = self.actor_target.forward_detached(&next)?;
-        let q_next = self.critic_target.forward_detached(&Tensor::cat(&[&next, &next_act], 1)?)?;
+        let mut next_act = self.actor_target.forward_detached(&next)?;
+        if self.cfg.target_noise > 0.0 {
+            next_act = self.smoothed(&next_act, rng)?;
+        }
+        let next_in = Tensor::cat(&[&next, &next_act], 1)?;
+        let mut q_next = self.critic_target.forward_detached(&next_in)?;
+        if let Some((_, t2, _)) = &self.twin {
+            q_next = q_next.minimum(&t2.forward_detached(&next_in)?)?;
+        }
         let target = (rew + (q_next * notdone)?.affine(self.cfg.gamma, 0.0)?)?.detach();
-        let q = self.critic.forward(&Tensor::cat(&[&obs, &act], 1)?)?;
-        let qf_loss = (q - target)?.sqr()?.mean_all()?;
+        let input = Tensor::cat(&[&obs, &act], 1)?;
+        let q = self.critic.forward(&input)?;
+        let qf_loss = (q - &target)?.sqr()?.mean_all()?;
         let grads = qf_loss.backward()?;
         self.critic_opt.step(&self.critic.vars(), &grads)?;
+        let mut qf = qf_loss.to_scalar::<f32>()?;
+        if let Some((c2, _, opt)) = &mut self.twin {
+            let loss2 = (c2.forward(&input)? - &target)?.sqr()?.mean_all()?;
+            opt.step(&c2.vars(), &loss2.backward()?)?;
+            // Logged as CleanRL's TD3 does: the mean of the two critics' losses.
+            qf = 0.5 * (qf + loss2.to_scalar::<f32>()?);
+        }
         self.updates += 1;
         let mut losses = Losses {
-            qf_loss: qf_loss.to_scalar()?,
+            qf_loss: qf,
             actor_loss: f32::NAN,
         };
 
@@ -191,8 +219,26 @@ impl Agent {
             let tau = self.cfg.tau as f32;
             self.actor_target.soft_update_from(&self.actor, tau)?;
             self.critic_target.soft_update_from(&self.critic, tau)?;
+            if let Some((c2, t2, _)) = &self.twin {
+                t2.soft_update_from(c2, tau)?;
+            }
         }
         Ok(losses)
+    }
+
+    /// TD3's target-policy smoothing: clipped Gaussian noise (in half-ranges of each action)
+    /// on the target actions, which are then clipped to the action box.
+    fn smoothed(&self, act: &Tensor, rng: &mut Rng) -> Result<Tensor> {
+        let (n, ad) = act.dims2()?;
+        let (std, clip) = (self.cfg.target_noise as f32, self.cfg.target_noise_clip as f32);
+        let normal = Normal::new(0.0f32, std)?;
+        let mut a = crate::nn::flat(act)?;
+        for (k, v) in a.iter_mut().enumerate() {
+            let (lo, hi) = (self.low[k % ad], self.high[k % ad]);
+            let half = 0.5 * (hi - lo);
+            *v = (*v + normal.sample(rng).clamp(-clip, clip) * half).clamp(lo, hi);
+        }
+        t2(&a, n, ad)
     }
 
     /// Save networks and optimizer state to one safetensors file (atomically).
@@ -207,6 +253,16 @@ impl Agent {
             .chain(self.critic_target.tensors("critic_target"))
         {
             m.insert(k, v);
+        }
+        if let Some((c2, t2, opt)) = &self.twin {
+            for (k, v) in c2
+                .tensors("critic2")
+                .into_iter()
+                .chain(t2.tensors("critic2_target"))
+                .chain(opt.tensors("critic2_opt")?)
+            {
+                m.insert(k, v);
+            }
         }
         for (k, v) in self
             .actor_opt
@@ -229,6 +285,13 @@ impl Agent {
         self.critic.load("critic", &m, &src)?;
         self.actor_target.load("actor_target", &m, &src)?;
         self.critic_target.load("critic_target", &m, &src)?;
+        if let Some((c2, t2, opt)) = &mut self.twin {
+            c2.load("critic2", &m, &src)?;
+            t2.load("critic2_target", &m, &src)?;
+            if with_optimizer {
+                opt.load("critic2_opt", &m, &src)?;
+            }
+        }
         if with_optimizer {
             self.actor_opt.load("actor_opt", &m, &src)?;
             self.critic_opt.load("critic_opt", &m, &src)?;

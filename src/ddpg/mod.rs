@@ -66,6 +66,16 @@ pub struct DdpgConfig {
     pub updates_per_step: usize,
     /// Actor and target updates every this many critic updates (TD3-style delay; 1 = DDPG).
     pub policy_delay: usize,
+    /// TD3's clipped double-Q: a second critic (with its own target and optimizer) and a
+    /// Bellman target from the smaller of the two target critics, against the single critic's
+    /// overestimation; the actor, exploration and the library's Q values use the first.
+    pub twin_critics: bool,
+    /// TD3's target-policy smoothing: Gaussian noise of this standard deviation, in units of
+    /// half of each action's range (TD3's `policy_noise` on a [-1, 1] box: 0.2), on the target
+    /// actor's action; 0 = off (DDPG).
+    pub target_noise: f64,
+    /// Clip of the smoothing noise, in the same units (TD3's `noise_clip`: 0.5).
+    pub target_noise_clip: f64,
     /// Exploration.
     pub noise: NoiseConfig,
     /// Repeat each action this many env steps (frame skip).
@@ -94,6 +104,9 @@ impl Default for DdpgConfig {
             learning_starts: 1000,
             updates_per_step: 1,
             policy_delay: 1,
+            twin_critics: false,
+            target_noise: 0.0,
+            target_noise_clip: 0.5,
             noise: NoiseConfig::default(),
             action_repeat: 1,
             reward_scale: 1.0,

@@ -214,7 +214,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
             if st.step > d.learning_starts && replay.len() >= d.batch_size {
                 for _ in 0..d.updates_per_step {
                     let batch = replay.sample(d.batch_size, &mut st.rng);
-                    losses = agent.update(&batch, mirror.as_ref())?;
+                    losses = agent.update(&batch, mirror.as_ref(), &mut st.rng)?;
                 }
             }
             // 4. adapt the parameter-noise scale to a target distance in action space.
