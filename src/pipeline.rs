@@ -115,8 +115,13 @@ impl PipelineConfig {
                 seeds: vec![0, 1, 2, 3],
                 harvest_episodes: 50,
                 explore_steps: 200_000,
+                // The DQN acts with the 214 most frequent patterns, the size of the paper's
+                // library: its update scores every pattern for each of the batch's next states
+                // (twice, Double DQN), so its cost grows with the library (~2,500 patterns here
+                // would make 300k steps take hours).
                 dqn: DqnTrainConfig {
-                    total_steps: 300_000,
+                    total_steps: 100_000,
+                    top: Some(214),
                     ..dqn
                 },
                 dqn_seeds: vec![0, 1],

@@ -215,3 +215,57 @@ fn malformed_config_and_overrides_are_clear_errors() {
         }
     );
 }
+
+/// Regression: the parameter-noise scale was adapted against the episode's perturbed copy of
+/// the actor, which ages as the actor learns; the learning counted as perturbation and the
+/// scale shrank at nearly every adaptation (to 1e-8 after 600k runner decisions). Measured
+/// against a fresh perturbation (`param_noise_probe = "fresh"`, the default) it settles where a
+/// perturbation moves the actions by the target distance.
+#[test]
+fn parameter_noise_settles_at_its_target_distance() {
+    use musclepat::ddpg::ParamNoiseProbe;
+    use rand::Rng;
+    musclepat::init_threads();
+    let mut scales = Vec::new();
+    for probe in [ParamNoiseProbe::Fresh, ParamNoiseProbe::Episode] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = small(2, 4000);
+        cfg.ddpg.noise.param_noise_prob = 1.0;
+        cfg.ddpg.noise.param_noise_adapt_every = 1;
+        cfg.ddpg.noise.param_noise_probe = probe;
+        ddpg::train(&cfg, dir.path(), false, false).unwrap();
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("checkpoint/state.json")).unwrap()).unwrap();
+        let std = state["param_noise"]["std"].as_f64().unwrap();
+        if probe == ParamNoiseProbe::Fresh {
+            // The distance a perturbation of that scale makes, on pendulum states, in half
+            // action ranges (pendulum: [-2, 2]), averaged over draws.
+            let (mut agent, _) = ddpg::train::agent_for(&cfg).unwrap();
+            agent.load(&dir.path().join("checkpoint/model.safetensors"), false).unwrap();
+            let mut rng = musclepat::util::rng(9, 0);
+            let states: Vec<[f32; 3]> = (0..256)
+                .map(|_| {
+                    let th: f32 = rng.random_range(-3.14..3.14);
+                    [th.cos(), th.sin(), rng.random_range(-8.0..8.0)]
+                })
+                .collect();
+            let mut d2 = 0.0;
+            for _ in 0..20 {
+                let p = agent.perturbed_actor(std, &mut rng).unwrap();
+                for s in &states {
+                    let (a, b) = (agent.actor.forward_row(s).unwrap()[0], p.forward_row(s).unwrap()[0]);
+                    d2 += f64::from((a - b) / 2.0).powi(2);
+                }
+            }
+            let distance = (d2 / (20.0 * 256.0)).sqrt();
+            let target = cfg.ddpg.noise.param_noise_target;
+            assert!(
+                (target / 2.5..target * 2.5).contains(&distance),
+                "scale {std:.3e} moves the actions by {distance:.3} (target {target})"
+            );
+        }
+        scales.push(std);
+    }
+    // 0.050 (fresh) vs 0.020 (episode) after these 4k steps; the gap grows with training.
+    assert!(scales[1] < scales[0] / 1.5, "the episode probe should shrink the scale: {scales:?}");
+}

@@ -9,7 +9,7 @@ pub mod replay;
 pub mod train;
 
 pub use agent::Agent;
-pub use noise::{NoiseConfig, NoiseKind};
+pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
 pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
 pub use train::{EvalStats, evaluate, evaluate_best, explore, train, train_many};

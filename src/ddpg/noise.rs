@@ -18,6 +18,22 @@ pub enum NoiseKind {
     Ou,
 }
 
+/// What the parameter-noise scale is adapted against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ParamNoiseProbe {
+    /// A fresh perturbation of the current actor at each adaptation (Plappert et al. 2017,
+    /// baselines' DDPG): the scale settles where a perturbation moves the actions by
+    /// `param_noise_target`.
+    #[default]
+    Fresh,
+    /// The episode's own perturbed copy, up to an episode of updates old (musclepat before
+    /// this switch existed). The actor's learning counts as perturbation, so the distance stays
+    /// above the target and the scale shrinks at every adaptation: to 1e-5..1e-8 after 600k
+    /// decisions, 1e-34 after 4.3M. In effect an annealing schedule of the parameter noise.
+    Episode,
+}
+
 /// Exploration settings. Action noise is scaled by half the action range.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -42,6 +58,8 @@ pub struct NoiseConfig {
     pub param_noise_target: f64,
     /// Adapt the parameter-noise scale every this many agent steps.
     pub param_noise_adapt_every: u64,
+    /// What the adaptation measures the distance to: `fresh` (default) or `episode`.
+    pub param_noise_probe: ParamNoiseProbe,
 }
 
 impl Default for NoiseConfig {
@@ -57,6 +75,7 @@ impl Default for NoiseConfig {
             param_noise_std: 0.1,
             param_noise_target: 0.2,
             param_noise_adapt_every: 50,
+            param_noise_probe: ParamNoiseProbe::Fresh,
         }
     }
 }

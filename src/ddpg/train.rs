@@ -2,7 +2,7 @@
 
 use super::TrainConfig;
 use super::agent::{Agent, Losses};
-use super::noise::{ActionNoise, ParamNoise};
+use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
 use super::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, make};
@@ -224,7 +224,18 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
             {
                 let b = replay.sample(d.batch_size, &mut st.rng);
                 let x = candle_core::Tensor::from_slice(&b.obs, (b.n, obs_dim), &candle_core::Device::Cpu)?;
-                let diff = (agent.actor.forward(&x)? - p.forward(&x)?)?.sqr()?.mean_all()?.to_scalar::<f32>()?;
+                let fresh;
+                let probe = match d.noise.param_noise_probe {
+                    ParamNoiseProbe::Fresh => {
+                        fresh = agent.perturbed_actor(st.param_noise.std, &mut st.rng)?;
+                        &fresh
+                    }
+                    ParamNoiseProbe::Episode => p,
+                };
+                let diff = (agent.actor.forward(&x)? - probe.forward(&x)?)?
+                    .sqr()?
+                    .mean_all()?
+                    .to_scalar::<f32>()?;
                 let scale = half.iter().sum::<f64>() / half.len() as f64;
                 st.param_noise.adapt(f64::from(diff).sqrt() / scale, d.noise.param_noise_target);
             }
