@@ -245,7 +245,7 @@ fn parameter_noise_settles_at_its_target_distance() {
             let mut rng = musclepat::util::rng(9, 0);
             let states: Vec<[f32; 3]> = (0..256)
                 .map(|_| {
-                    let th: f32 = rng.random_range(-3.14..3.14);
+                    let th: f32 = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
                     [th.cos(), th.sin(), rng.random_range(-8.0..8.0)]
                 })
                 .collect();
