@@ -216,11 +216,11 @@ fn malformed_config_and_overrides_are_clear_errors() {
     );
 }
 
-/// Regression: the parameter-noise scale was adapted against the episode's perturbed copy of
-/// the actor, which ages as the actor learns; the learning counted as perturbation and the
-/// scale shrank at nearly every adaptation (to 1e-8 after 600k runner decisions). Measured
-/// against a fresh perturbation (`param_noise_probe = "fresh"`, the default) it settles where a
-/// perturbation moves the actions by the target distance.
+/// The two parameter-noise probes: measured against a fresh perturbation of the current actor
+/// (`param_noise_probe = "fresh"`, Plappert et al.) the scale settles where a perturbation
+/// moves the actions by the target distance; against the episode's perturbed copy (the
+/// default), which ages as the actor learns, the learning counts as perturbation and the scale
+/// shrinks (to 1e-8 after 600k runner decisions).
 #[test]
 fn parameter_noise_settles_at_its_target_distance() {
     use musclepat::ddpg::ParamNoiseProbe;

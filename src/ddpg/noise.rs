@@ -22,16 +22,18 @@ pub enum NoiseKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ParamNoiseProbe {
+    /// The episode's own perturbed copy, up to an episode of updates old (the default, and
+    /// what every run in this repository used). The actor's learning counts as perturbation,
+    /// so the distance stays above the target and the scale shrinks at nearly every
+    /// adaptation: to 1e-5..1e-8 after 600k runner decisions, 1e-34 after 4.3M. In effect it
+    /// anneals the parameter noise away, and on the runner that worked far better than
+    /// `fresh` (quick preset, seeds 0/1: kept weights 15.4 / 13.7 m against 1.6 / 1.6 m).
+    #[default]
+    Episode,
     /// A fresh perturbation of the current actor at each adaptation (Plappert et al. 2017,
     /// baselines' DDPG): the scale settles where a perturbation moves the actions by
-    /// `param_noise_target`.
-    #[default]
+    /// `param_noise_target`, and the parameter noise stays that strong all run.
     Fresh,
-    /// The episode's own perturbed copy, up to an episode of updates old (musclepat before
-    /// this switch existed). The actor's learning counts as perturbation, so the distance stays
-    /// above the target and the scale shrinks at every adaptation: to 1e-5..1e-8 after 600k
-    /// decisions, 1e-34 after 4.3M. In effect an annealing schedule of the parameter noise.
-    Episode,
 }
 
 /// Exploration settings. Action noise is scaled by half the action range.
@@ -58,7 +60,7 @@ pub struct NoiseConfig {
     pub param_noise_target: f64,
     /// Adapt the parameter-noise scale every this many agent steps.
     pub param_noise_adapt_every: u64,
-    /// What the adaptation measures the distance to: `fresh` (default) or `episode`.
+    /// What the adaptation measures the distance to: `episode` (default) or `fresh`.
     pub param_noise_probe: ParamNoiseProbe,
 }
 
@@ -75,7 +77,7 @@ impl Default for NoiseConfig {
             param_noise_std: 0.1,
             param_noise_target: 0.2,
             param_noise_adapt_every: 50,
-            param_noise_probe: ParamNoiseProbe::Fresh,
+            param_noise_probe: ParamNoiseProbe::Episode,
         }
     }
 }
