@@ -73,3 +73,17 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
     other.seeds = vec![5];
     assert!(run(&other, &out, false).unwrap_err().to_string().contains("different pipeline"));
 }
+
+/// Both shipped pipeline presets build from `presets/`, with the sizes the README states.
+#[test]
+fn shipped_pipeline_presets_build() {
+    let presets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let quick = PipelineConfig::preset("quick", &presets).unwrap();
+    assert_eq!((quick.train.total_steps, quick.seeds.len()), (450_000, 2));
+    let paper = PipelineConfig::preset("paper", &presets).unwrap();
+    assert_eq!((paper.train.total_steps, paper.seeds.len()), (2_500_000, 4));
+    assert_eq!((paper.train.runner.difficulty, paper.train.eval_episodes), (2, 20));
+    assert_eq!((paper.dqn.total_steps, paper.dqn.top), (100_000, Some(214)));
+    let err = PipelineConfig::preset("huge", &presets).unwrap_err();
+    assert!(format!("{err:#}").contains("huge"), "{err:#}");
+}
