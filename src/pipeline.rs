@@ -103,8 +103,8 @@ impl PipelineConfig {
                 ..Default::default()
             },
             "paper" => Self {
-                // Four agents, two at a time. Each stops at 2.5M decisions (~31 minutes at
-                // ~1,330 agent steps/s with two running) rather than the preset's 6.5M, so the
+                // Four agents, two at a time. Each stops at 2.5M decisions (~34 minutes at
+                // ~1,250 agent steps/s with two running) rather than the preset's 6.5M, so the
                 // study takes ~1.5 hours: validation keeps each agent's best weights, and the
                 // preset's single-agent runs peaked at 1.15M (difficulty 0) and 2.15-3.1M
                 // (difficulty 2) before collapsing.
@@ -117,8 +117,8 @@ impl PipelineConfig {
                 explore_steps: 200_000,
                 // The DQN acts with the 214 most frequent patterns, the size of the paper's
                 // library: its update scores every pattern for each of the batch's next states
-                // (twice, Double DQN), so its cost grows with the library (~2,500 patterns here
-                // would make 300k steps take hours).
+                // (twice, Double DQN), so its cost grows with the library (the 7,055 patterns
+                // of the paper run would make 300k steps take hours).
                 dqn: DqnTrainConfig {
                     total_steps: 100_000,
                     top: Some(214),
