@@ -1,6 +1,6 @@
 //! DDPG (Lillicrap et al. 2015) with the 2017 seed teams' stabilisers, each a config switch.
 //!
-//! The algorithm reads top to bottom in [`train`]; every hyper-parameter is one documented field
+//! The algorithm reads top to bottom in [`train()`]; every hyper-parameter is one documented field
 //! of [`DdpgConfig`] or [`TrainConfig`].
 
 pub mod agent;

@@ -217,11 +217,22 @@ pub fn inverse_force_velocity(m: &MuscleDef, activation: f64, fv: f64) -> (f64, 
     }
 }
 
+/// Constant-thickness pennation: the fibre length (floored just above the muscle's thickness)
+/// and the pennation cosine (floored at the maximum pennation), each with its derivative with
+/// respect to the requested fibre length (zero where a floor holds).
+fn pennation(m: &MuscleDef, l: f64) -> (f64, f64, f64, f64) {
+    let h = m.lopt * m.alpha0.sin();
+    let floor = h * 1.0001;
+    let (lm, dlm) = if l > floor { (l, 1.0) } else { (floor, 0.0) };
+    let c = (1.0 - (h / lm).powi(2)).sqrt();
+    let c_min = m.max_pennation.cos();
+    let (cos_a, dcos) = if c > c_min { (c, h * h / (lm * lm * lm * c)) } else { (c_min, 0.0) };
+    (lm, dlm, cos_a, dcos)
+}
+
 /// A compliant-tendon Thelen muscle: tendon length and force for a fibre length.
 fn fibre_geometry(m: &MuscleDef, lm: f64, lmt: f64) -> (f64, f64, f64) {
-    let h = m.lopt * m.alpha0.sin();
-    let lm = lm.max(h * 1.0001);
-    let cos_a = (1.0 - (h / lm).powi(2)).sqrt().max(m.max_pennation.cos());
+    let (lm, _, cos_a, _) = pennation(m, lm);
     let lt = lmt - lm * cos_a;
     let ft = tendon_curve(m.e0t, (lt - m.lts) / m.lts);
     (lm, cos_a, ft)
@@ -233,16 +244,11 @@ pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 
 }
 
 /// Fibre lengthening speed (m/s) from force balance at fibre length `l`, and its exact
-/// derivative with respect to `l` (1/s), for the Newton solve in [`fibre_step`]. Every factor
-/// is differentiated where it is smooth (pennation, tendon strain, active and passive
+/// derivative with respect to `l` (1/s), for the Newton solve in [`fibre_step_newton`]. Every
+/// factor is differentiated where it is smooth (pennation, tendon strain, active and passive
 /// force-length, the inverted force-velocity curve); a clamp contributes a zero derivative.
 pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> (f64, f64) {
-    let h = m.lopt * m.alpha0.sin();
-    let floor = h * 1.0001;
-    let (lm, dlm) = if l > floor { (l, 1.0) } else { (floor, 0.0) };
-    let c = (1.0 - (h / lm).powi(2)).sqrt();
-    let c_min = m.max_pennation.cos();
-    let (cos_a, dcos) = if c > c_min { (c, h * h / (lm * lm * lm * c)) } else { (c_min, 0.0) };
+    let (lm, dlm, cos_a, dcos) = pennation(m, l);
     // Tendon length lt = lmt - lm cos(alpha): a longer fibre slackens the tendon.
     let dlt = -(cos_a + lm * dcos);
     let (ft, dft_de) = tendon_curve_and_slope(m.e0t, (lmt - lm * cos_a - m.lts) / m.lts);
@@ -254,12 +260,8 @@ pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64
     } else {
         (0.05, 0.0)
     };
-    let (fpe, dfpe) = if ln > 1.0 {
-        let x = (m.kpe * (ln - 1.0) / m.e0m).exp();
-        ((x - 1.0) * m.inv_exp_kpe_m1, x * m.inv_exp_kpe_m1 * m.kpe / (m.e0m * m.lopt))
-    } else {
-        (0.0, 0.0)
-    };
+    let (fpe, dfpe_dln) = passive_and_slope(m, ln);
+    let dfpe = dfpe_dln / m.lopt;
     let den = activation * fl;
     let fv = (ft / cos_a - fpe) / den;
     let dfv = (dft / cos_a - ft * dcos / (cos_a * cos_a) - dfpe) / den - fv * dfl / fl;
@@ -268,10 +270,16 @@ pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64
 }
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
+    passive_and_slope(m, ln).0
+}
+
+/// Passive force-length (normalised) and its slope with respect to the normalised length.
+fn passive_and_slope(m: &MuscleDef, ln: f64) -> (f64, f64) {
     if ln > 1.0 {
-        ((m.kpe * (ln - 1.0) / m.e0m).exp() - 1.0) * m.inv_exp_kpe_m1
+        let x = (m.kpe * (ln - 1.0) / m.e0m).exp();
+        ((x - 1.0) * m.inv_exp_kpe_m1, x * m.inv_exp_kpe_m1 * m.kpe / m.e0m)
     } else {
-        0.0
+        (0.0, 0.0)
     }
 }
 
