@@ -363,6 +363,9 @@ struct EvalArgs {
     /// of the final ones.
     #[arg(long)]
     best: bool,
+    /// DDPG: act with the Polyak-averaged target actor instead of the trained one.
+    #[arg(long)]
+    target_actor: bool,
 }
 
 #[derive(Subcommand)]
@@ -468,17 +471,27 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
 fn cmd_eval(a: EvalArgs) -> Result<()> {
     let dirs = agent_dirs(&a.run)?;
     let mut all = Vec::new();
+    let actor = if a.target_actor {
+        ddpg::EvalActor::Target
+    } else {
+        ddpg::EvalActor::Online
+    };
     for d in &dirs {
         let (kind, s) = if dqn::is_dqn_run(d)? {
+            if a.target_actor {
+                bail!("{}: --target-actor is for DDPG agents; a DQN has no actor", d.display());
+            }
             if a.best {
                 ("dqn-best", dqn::evaluate_best(d, a.episodes)?)
             } else {
                 ("dqn", dqn::evaluate(d, a.episodes)?)
             }
         } else if a.best {
-            ("ddpg-best", ddpg::evaluate_best(d, a.episodes)?)
+            let kind = if a.target_actor { "ddpg-best-target" } else { "ddpg-best" };
+            (kind, ddpg::evaluate_best_actor(d, a.episodes, actor)?)
         } else {
-            ("ddpg", ddpg::evaluate(d, a.episodes)?)
+            let kind = if a.target_actor { "ddpg-target" } else { "ddpg" };
+            (kind, ddpg::evaluate_actor(d, a.episodes, actor)?)
         };
         if a.json {
             let mut v = serde_json::to_value(&s)?;

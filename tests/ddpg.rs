@@ -28,6 +28,11 @@ fn learns_pendulum_at_small_scale() {
     assert_eq!(log.lines().count(), 1 + 40);
     let sat = s.saturation.expect("DDPG evaluation reports saturation");
     assert!((0.0..=1.0).contains(&sat), "saturation {sat}");
+    // The Polyak-averaged target actor is another network (it lags ~1/tau updates) that has
+    // learned the swing-up too.
+    let t = ddpg::evaluate_actor(dir.path(), 5, ddpg::EvalActor::Target).unwrap();
+    assert_ne!(t.mean_return, s.mean_return);
+    assert!(t.mean_return > -400.0, "target actor's eval mean return {}", t.mean_return);
 }
 
 /// Validation keeps the best weights as an agent folder of their own, and its score is the

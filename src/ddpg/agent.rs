@@ -133,6 +133,12 @@ impl Agent {
         self.actor.forward_row(obs)
     }
 
+    /// Make the Polyak-averaged target actor the acting one (weights copied), for evaluating
+    /// the smoothed policy: the online actor swings between updates (see `eval --target-actor`).
+    pub fn act_with_target_actor(&mut self) -> Result<()> {
+        self.actor.copy_from(&self.actor_target)
+    }
+
     /// Q(s, a) for one pair.
     pub fn q(&self, obs: &[f32], act: &[f32]) -> Result<f32> {
         let mut x = obs.to_vec();

@@ -12,7 +12,7 @@ pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
 pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
-pub use train::{EvalStats, evaluate, evaluate_best, explore, train, train_many};
+pub use train::{EvalActor, EvalStats, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, explore, train, train_many};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;

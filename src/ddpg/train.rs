@@ -479,18 +479,41 @@ pub fn evaluate_policy_from(
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
-    let (agent, cfg) = load_agent(dir)?;
+    evaluate_actor(dir, episodes, EvalActor::Online)
+}
+
+/// Which of an agent's two actors acts in an evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EvalActor {
+    /// The trained actor (what `eval` reports by default).
+    #[default]
+    Online,
+    /// Its Polyak-averaged target copy (`tau` per update): a smoothed policy.
+    Target,
+}
+
+/// [`evaluate`] with the chosen actor.
+pub fn evaluate_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
+    let (mut agent, cfg) = load_agent(dir)?;
+    if actor == EvalActor::Target {
+        agent.act_with_target_actor()?;
+    }
     evaluate_agent(&agent, &cfg, episodes)
 }
 
 /// Evaluate the best weights validation kept (`dir/best`), on the evaluation seeds (which
 /// validation never saw).
 pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    evaluate_best_actor(dir, episodes, EvalActor::Online)
+}
+
+/// [`evaluate_best`] with the chosen actor.
+pub fn evaluate_best_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
     let best = dir.join("best");
     if !ckpt_dir(&best).join("model.safetensors").exists() {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
     }
-    evaluate(&best, episodes)
+    evaluate_actor(&best, episodes, actor)
 }
 
 fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<EvalStats> {

@@ -517,10 +517,16 @@ impl RunEnv {
                 let (target, w) = if up > 0.0 { (l.q_up, up) } else { (l.q_low, low) };
                 let (kk, dd) = if up > 0.0 { (l.k_up, l.damping) } else { (l.k_low, l.damping) };
                 if let Some(jt) = self.joint_mut(s, c) {
-                    jt.set_motor(JointAxis::AngX, target as f32, 0.0, (kk * w) as f32, (dd * w) as f32);
-                    // A motor with zero gains is not inert in rapier (it holds the velocity):
-                    // inside the limits it gets no force budget at all.
-                    jt.set_motor_max_force(JointAxis::AngX, if w > 0.0 { f32::MAX } else { 0.0 });
+                    if w > 0.0 {
+                        jt.set_motor(JointAxis::AngX, target as f32, 0.0, (kk * w) as f32, (dd * w) as f32);
+                        jt.set_motor_max_force(JointAxis::AngX, f32::MAX);
+                    } else {
+                        // Inside the limits the motor is switched off, not zeroed: a motor with
+                        // zero gains is not inert in rapier (it holds the velocity), and one with
+                        // a zero force budget is inert but still costs a constraint (an LU solve
+                        // of the multibody's mass matrix per substep, plus its solver rows).
+                        jt.motor_axes.remove(JointAxesMask::ANG_X);
+                    }
                 }
             }
         }
