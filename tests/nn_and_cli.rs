@@ -224,6 +224,13 @@ fn dqn_plot_and_pipeline_commands() {
     assert_eq!(v["agent"], "dqn");
     assert_eq!(v["unit"], "return");
     assert!(v["value"].as_f64().unwrap() > 0.0);
+    // A DQN has no actor: asking for its target actor is an error naming the folder.
+    let out = bin().args(["eval", "--target-actor", "--run"]).arg(&run).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--target-actor is for DDPG") && err.contains("cp"),
+        "{err}"
+    );
     let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json");
     let png = dir.path().join("p.png");
     let st = bin()
