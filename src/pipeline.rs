@@ -104,8 +104,9 @@ impl PipelineConfig {
             },
             "paper" => Self {
                 // Four agents, two at a time. Each stops at 2.5M decisions (~34 minutes at
-                // ~1,250 agent steps/s with two running) rather than the preset's 6.5M, so the
-                // study takes ~1.5 hours and validation keeps each agent's best weights. That
+                // ~1,250 agent steps/s with two running before the frame stack, ~41 minutes at
+                // ~1,020 with it) rather than the preset's 6.5M, so the study takes ~1.5-2
+                // hours and validation keeps each agent's best weights. That
                 // trades distance for time: before the preset's frame stack, single-agent runs
                 // peaked at 1.15M (difficulty 0) and 2.15-3.1M (difficulty 2) before collapsing;
                 // with it, difficulty-2 runs kept their best at 6.25M and 6.5M (README).
