@@ -6,7 +6,7 @@
 //! spread of joint speeds as a measure of how far each is from a converged simulation, and the
 //! opt-in Newton fibre solver beside the default regula falsi (`ratio_vs_default`).
 //!
-//! `cargo bench --bench runner [-- --json]`
+//! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick variants, e.g. `default`)
 use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
@@ -81,6 +81,8 @@ fn measure(cfg: RunnerConfig, secs: f64) -> Measured {
 fn main() {
     musclepat::init_threads();
     let json = std::env::args().any(|a| a == "--json");
+    // Bare arguments pick variants by name (cargo passes `--bench` itself).
+    let only: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     let base = RunnerConfig {
         difficulty: 2,
         ..Default::default()
@@ -107,6 +109,9 @@ fn main() {
     ];
     let mut default_rate = 0.0;
     for (name, cfg) in variants {
+        if !only.is_empty() && !only.iter().any(|o| o == name) {
+            continue;
+        }
         let (sub, it) = (cfg.substeps, cfg.solver_iterations);
         let m = measure(cfg, 4.0);
         if name == "default" {

@@ -110,8 +110,44 @@ pub struct MuscleDef {
     pub default_activation: f64,
     /// Maximum pennation angle (rad).
     pub max_pennation: f64,
+    /// Derived constants of the curves, computed once at load: the fibre solve evaluates the
+    /// curves ~11 times per muscle per substep, and these cost two libm calls and two divisions
+    /// per evaluation when recomputed (same expressions, so the same bits).
+    pub consts: MuscleConsts,
     /// Path points in order, origin to insertion.
     pub points: Vec<PathPoint>,
+}
+
+/// Constants derived from a muscle's parameters (see [`MuscleConsts::new`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleConsts {
+    /// Constant-thickness pennation: `lopt * sin(alpha0)` (m).
+    pub thickness: f64,
+    /// `cos(max_pennation)`.
+    pub cos_max_pennation: f64,
+    /// Tendon strain where the exponential toe region ends (Thelen 2003).
+    pub tendon_toe_strain: f64,
+    /// Normalised tendon stiffness above the toe region.
+    pub tendon_linear_stiffness: f64,
+}
+
+/// Thelen 2003 tendon toe-region shape factor.
+pub const TENDON_KTOE: f64 = 3.0;
+/// Normalised tendon force at the end of the toe region.
+pub const TENDON_FTOE: f64 = 0.33;
+
+impl MuscleConsts {
+    /// The constants for optimal fibre length `lopt`, pennation `alpha0`, maximum pennation
+    /// and tendon strain at one isometric force `e0t`.
+    pub fn new(lopt: f64, alpha0: f64, max_pennation: f64, e0t: f64) -> Self {
+        let etoe = 99.0 * e0t * TENDON_KTOE.exp() / (166.0 * TENDON_KTOE.exp() - 67.0);
+        Self {
+            thickness: lopt * alpha0.sin(),
+            cos_max_pennation: max_pennation.cos(),
+            tendon_toe_strain: etoe,
+            tendon_linear_stiffness: (1.0 - TENDON_FTOE) / (e0t - etoe),
+        }
+    }
 }
 
 /// Mass properties of a merged body in its frame.
@@ -369,6 +405,12 @@ impl Model {
                     min_activation: f(&m["minimum_activation"]),
                     default_activation: f(&m["default_activation"]),
                     max_pennation: f(&m["maximum_pennation_angle_rad"]),
+                    consts: MuscleConsts::new(
+                        f(&m["optimal_fiber_length_m"]),
+                        f(&m["pennation_angle_at_optimal_rad"]),
+                        f(&m["maximum_pennation_angle_rad"]),
+                        f(&m["FmaxTendonStrain"]),
+                    ),
                     points,
                 }
             })

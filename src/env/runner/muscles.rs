@@ -5,7 +5,7 @@
 //! definition) and the muscle acts on the skeleton as the generalized torques `T r` — exactly
 //! what OpenSim applies, moving and conditional path points included, with no finite differences.
 
-use super::model::{LegCoord, Model, MuscleDef, PointKind, Seg};
+use super::model::{LegCoord, Model, MuscleDef, PointKind, Seg, TENDON_FTOE, TENDON_KTOE};
 use serde::{Deserialize, Serialize};
 
 type V2 = [f64; 2];
@@ -172,24 +172,22 @@ pub fn activation_step(m: &MuscleDef, a: f64, u: f64, dt: f64) -> f64 {
 }
 
 /// Thelen-2003 tendon force-length (normalised by the maximum isometric force), strain `e`.
-pub fn tendon_curve(e0: f64, strain: f64) -> f64 {
-    tendon_curve_and_slope(e0, strain).0
+pub fn tendon_curve(m: &MuscleDef, strain: f64) -> f64 {
+    tendon_curve_and_slope(m, strain).0
 }
 
 /// The tendon curve and its slope with respect to strain.
-fn tendon_curve_and_slope(e0: f64, strain: f64) -> (f64, f64) {
-    const KTOE: f64 = 3.0;
-    const FTOE: f64 = 0.33;
-    let etoe = 99.0 * e0 * KTOE.exp() / (166.0 * KTOE.exp() - 67.0);
-    let klin = (1.0 - FTOE) / (e0 - etoe);
+#[inline(always)]
+fn tendon_curve_and_slope(m: &MuscleDef, strain: f64) -> (f64, f64) {
+    let (etoe, klin) = (m.consts.tendon_toe_strain, m.consts.tendon_linear_stiffness);
     if strain <= 0.0 {
         (0.0, 0.0)
     } else if strain <= etoe {
-        let e = (KTOE * strain / etoe).exp();
-        let c = FTOE / (KTOE.exp() - 1.0);
-        (c * (e - 1.0), c * e * KTOE / etoe)
+        let e = (TENDON_KTOE * strain / etoe).exp();
+        let c = TENDON_FTOE / (TENDON_KTOE.exp() - 1.0);
+        (c * (e - 1.0), c * e * TENDON_KTOE / etoe)
     } else {
-        (klin * (strain - etoe) + FTOE, klin)
+        (klin * (strain - etoe) + TENDON_FTOE, klin)
     }
 }
 
@@ -197,6 +195,7 @@ fn tendon_curve_and_slope(e0: f64, strain: f64) -> (f64, f64) {
 /// second, lengthening positive) for a force-velocity multiplier `fv`, with linear extrapolation
 /// below 0 and above `0.95 Flen` (as OpenSim's `fv_linear_extrap_threshold`), where the
 /// inverse is singular. Returns the velocity and its slope `d v / d fv`.
+#[inline(always)]
 pub fn inverse_force_velocity(m: &MuscleDef, activation: f64, fv: f64) -> (f64, f64) {
     let k = (0.25 + 0.75 * activation) * m.vmax;
     let c2 = 2.0 + 2.0 / m.af;
@@ -220,12 +219,13 @@ pub fn inverse_force_velocity(m: &MuscleDef, activation: f64, fv: f64) -> (f64, 
 /// Constant-thickness pennation: the fibre length (floored just above the muscle's thickness)
 /// and the pennation cosine (floored at the maximum pennation), each with its derivative with
 /// respect to the requested fibre length (zero where a floor holds).
+#[inline(always)]
 fn pennation(m: &MuscleDef, l: f64) -> (f64, f64, f64, f64) {
-    let h = m.lopt * m.alpha0.sin();
+    let h = m.consts.thickness;
     let floor = h * 1.0001;
     let (lm, dlm) = if l > floor { (l, 1.0) } else { (floor, 0.0) };
     let c = (1.0 - (h / lm).powi(2)).sqrt();
-    let c_min = m.max_pennation.cos();
+    let c_min = m.consts.cos_max_pennation;
     let (cos_a, dcos) = if c > c_min { (c, h * h / (lm * lm * lm * c)) } else { (c_min, 0.0) };
     (lm, dlm, cos_a, dcos)
 }
@@ -234,11 +234,13 @@ fn pennation(m: &MuscleDef, l: f64) -> (f64, f64, f64, f64) {
 fn fibre_geometry(m: &MuscleDef, lm: f64, lmt: f64) -> (f64, f64, f64) {
     let (lm, _, cos_a, _) = pennation(m, lm);
     let lt = lmt - lm * cos_a;
-    let ft = tendon_curve(m.e0t, (lt - m.lts) / m.lts);
+    let ft = tendon_curve(m, (lt - m.lts) / m.lts);
     (lm, cos_a, ft)
 }
 
-/// Fibre lengthening speed (m/s) from force balance at fibre length `lm`.
+/// Fibre lengthening speed (m/s) from force balance at fibre length `lm`. The slope's
+/// arithmetic is dead here and compiled away ([`fibre_velocity_and_slope`] is always inlined),
+/// so the regula falsi pays for the value alone.
 pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 {
     fibre_velocity_and_slope(m, activation, lm, lmt).0
 }
@@ -247,11 +249,12 @@ pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 
 /// derivative with respect to `l` (1/s), for the Newton solve in [`fibre_step_newton`]. Every
 /// factor is differentiated where it is smooth (pennation, tendon strain, active and passive
 /// force-length, the inverted force-velocity curve); a clamp contributes a zero derivative.
+#[inline(always)]
 pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> (f64, f64) {
     let (lm, dlm, cos_a, dcos) = pennation(m, l);
     // Tendon length lt = lmt - lm cos(alpha): a longer fibre slackens the tendon.
     let dlt = -(cos_a + lm * dcos);
-    let (ft, dft_de) = tendon_curve_and_slope(m.e0t, (lmt - lm * cos_a - m.lts) / m.lts);
+    let (ft, dft_de) = tendon_curve_and_slope(m, (lmt - lm * cos_a - m.lts) / m.lts);
     let dft = dft_de * dlt / m.lts;
     let ln = lm / m.lopt;
     let e = (-(ln - 1.0).powi(2) / m.gamma).exp();
@@ -274,6 +277,7 @@ fn passive(m: &MuscleDef, ln: f64) -> f64 {
 }
 
 /// Passive force-length (normalised) and its slope with respect to the normalised length.
+#[inline(always)]
 fn passive_and_slope(m: &MuscleDef, ln: f64) -> (f64, f64) {
     if ln > 1.0 {
         let x = (m.kpe * (ln - 1.0) / m.e0m).exp();
