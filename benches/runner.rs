@@ -7,7 +7,7 @@
 //! opt-in Newton fibre solver beside the default regula falsi (`ratio_vs_default`).
 //!
 //! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick variants, e.g. `default`)
-use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
+use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
 
@@ -27,6 +27,36 @@ struct Measured {
     blowups: u64,
     qd_p99: f64,
     qd_max: f64,
+}
+
+/// How far a setting's trajectories are from the reference's: 20 starts (difficulty 2 seeds),
+/// the same random excitations for both, joint angles compared over the first 0.3 s. Returns
+/// the RMS joint-angle error (rad) over those steps.
+fn tracking_error(cfg: &RunnerConfig, reference: &RunnerConfig) -> f64 {
+    let (mut sq, mut n) = (0.0, 0usize);
+    for ep in 0..20u64 {
+        let (mut env, mut reference_env) = (RunEnv::new(cfg.clone()), RunEnv::new(reference.clone()));
+        env.reset(Some(100 + ep));
+        reference_env.reset(Some(100 + ep));
+        let mut rng = musclepat::util::rng(100 + ep, 0);
+        let mut a = vec![0.5f32; 18];
+        for _ in 0..30 {
+            for v in a.iter_mut() {
+                if rng.random::<f32>() < 0.2 {
+                    *v = rng.random::<f32>();
+                }
+            }
+            let (s, r) = (env.step(&a).unwrap(), reference_env.step(&a).unwrap());
+            for (q, q_ref) in env.joint_angles().iter().flatten().zip(reference_env.joint_angles().iter().flatten()) {
+                sq += (q - q_ref).powi(2);
+                n += 1;
+            }
+            if s.terminated || s.truncated || r.terminated || r.truncated {
+                break;
+            }
+        }
+    }
+    (sq / n as f64).sqrt()
 }
 
 fn measure(cfg: RunnerConfig, secs: f64) -> Measured {
@@ -104,15 +134,47 @@ fn main() {
             },
         ),
         ("substeps1", with(1, 1)),
+        (
+            "implicit_substeps1",
+            RunnerConfig {
+                muscle_coupling: MuscleCoupling::Implicit,
+                ..with(1, 1)
+            },
+        ),
+        (
+            "implicit_substeps1_newton",
+            RunnerConfig {
+                muscle_coupling: MuscleCoupling::Implicit,
+                fibre_solver: FibreSolver::Newton,
+                ..with(1, 1)
+            },
+        ),
+        (
+            "implicit_substeps1_newton_it2",
+            RunnerConfig {
+                muscle_coupling: MuscleCoupling::Implicit,
+                fibre_solver: FibreSolver::Newton,
+                ..with(1, 2)
+            },
+        ),
+        (
+            "implicit_substeps2",
+            RunnerConfig {
+                muscle_coupling: MuscleCoupling::Implicit,
+                ..with(2, 1)
+            },
+        ),
         ("substeps4", with(4, 1)),
         ("substeps16_reference", with(16, 2)),
     ];
+    let reference = with(16, 2);
     let mut default_rate = 0.0;
     for (name, cfg) in variants {
         if !only.is_empty() && !only.iter().any(|o| o == name) {
             continue;
         }
         let (sub, it) = (cfg.substeps, cfg.solver_iterations);
+        let angle_error = tracking_error(&cfg, &reference);
         let m = measure(cfg, 4.0);
         if name == "default" {
             default_rate = m.steps_per_s;
@@ -122,13 +184,13 @@ fn main() {
                 "{}",
                 serde_json::json!({"name": format!("runner_{name}"), "value": m.steps_per_s, "unit": "steps/s", "steps_per_s": m.steps_per_s,
                     "substeps": sub, "solver_iterations": it, "difficulty": 2, "muscle_share": m.muscles, "physics_share": m.physics,
-                    "episodes": m.episodes, "blowups": m.blowups, "joint_speed_p99": m.qd_p99, "joint_speed_max": m.qd_max, "ratio_vs_opensim": m.steps_per_s / OPENSIM,
+                    "episodes": m.episodes, "blowups": m.blowups, "joint_speed_p99": m.qd_p99, "joint_speed_max": m.qd_max, "angle_rms_error_vs_reference_rad": angle_error, "ratio_vs_opensim": m.steps_per_s / OPENSIM,
                     "ratio_vs_mujoco_walker2d": m.steps_per_s / MUJOCO_WALKER, "ratio_vs_target": m.steps_per_s / TARGET,
                     "ratio_vs_default": m.steps_per_s / default_rate})
             );
         } else {
             println!(
-                "{name:<20} (substeps {sub}, iterations {it}): {:>7.0} steps/s | {:.0}x OpenSim RunEnv ({OPENSIM}), {:.1}x MuJoCo Walker2d ({MUJOCO_WALKER}), {:.0}x MyoSuite ({MYOSUITE}), {:.2}x the 50k target | time: muscles {:.0}%, rapier {:.0}%, rest {:.0}% | |qd| p99 {:.1}, max {:.1} rad/s | {} episodes, {} blow-ups",
+                "{name:<20} (substeps {sub}, iterations {it}): {:>7.0} steps/s | {:.0}x OpenSim RunEnv ({OPENSIM}), {:.1}x MuJoCo Walker2d ({MUJOCO_WALKER}), {:.0}x MyoSuite ({MYOSUITE}), {:.2}x the 50k target | time: muscles {:.0}%, rapier {:.0}%, rest {:.0}% | |qd| p99 {:.1}, max {:.1} rad/s | first 0.3 s vs reference: {:.2} mrad RMS | {} episodes, {} blow-ups",
                 m.steps_per_s,
                 m.steps_per_s / OPENSIM,
                 m.steps_per_s / MUJOCO_WALKER,
@@ -139,6 +201,7 @@ fn main() {
                 100.0 * (1.0 - m.muscles - m.physics),
                 m.qd_p99,
                 m.qd_max,
+                1e3 * angle_error,
                 m.episodes,
                 m.blowups
             );

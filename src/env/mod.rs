@@ -13,7 +13,7 @@ pub mod wrappers;
 
 pub use cartpole::CartPole;
 pub use pendulum::Pendulum;
-pub use runner::{FibreSolver, RunEnv, RunnerConfig};
+pub use runner::{FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 
 /// What an action is.
 #[derive(Debug, Clone, PartialEq)]

@@ -36,7 +36,10 @@ use anyhow::Result;
 pub use features::{ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 pub use muscles::FibreSolver;
-use muscles::{LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_regula_falsi, path_length};
+use muscles::{
+    LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_regula_falsi, path_length,
+    tension_stiffness,
+};
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use rapier2d::prelude::*;
@@ -80,6 +83,9 @@ pub struct RunnerConfig {
     /// How each fibre's implicit-Euler step is solved: `regula_falsi` (default) or `newton`
     /// (~1.2x faster, the same root to 1e-7 lopt; see [`FibreSolver`] for why it is opt-in).
     pub fibre_solver: FibreSolver,
+    /// How muscle tension meets the skeleton: `held` (default) or `implicit` (opt-in, sound
+    /// at one substep; see [`MuscleCoupling`]).
+    pub muscle_coupling: MuscleCoupling,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
@@ -95,10 +101,37 @@ impl Default for RunnerConfig {
             solver_iterations: 1,
             stabilization_iterations: 0,
             fibre_solver: FibreSolver::RegulaFalsi,
+            muscle_coupling: MuscleCoupling::Held,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
         }
     }
+}
+
+/// How muscle tension and the joint limits act on rapier's skeleton within a substep
+/// (`[runner] muscle_coupling`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MuscleCoupling {
+    /// Each muscle's tension is held over the substep and applied as joint torques; the limits
+    /// are rapier joint motors (implicit spring-dampers solved with the contacts). Explicit in
+    /// the joint angles, so it needs 2 substeps (with 1 the foot is flung to ~300 rad/s). The
+    /// default: every trained agent and reported result ran on it.
+    #[default]
+    Held,
+    /// Linearly implicit midpoint coupling. Each muscle's tension is taken at the mid-step
+    /// path length the current joint speeds predict and applied as joint torques; the error
+    /// of that prediction is corrected implicitly through rapier's multibody joint springs
+    /// (backward Euler, `dt^2 k` on the mass matrix's diagonal), with half the joints'
+    /// muscle stiffness `K_c = sum_i k_i r_ic^2` (`k_i` from [`muscles::tension_stiffness`]:
+    /// the tendon in series with the implicitly stepped fibre). That makes the stiff
+    /// tendon-on-foot mode, which flings the foot when the tension is held for 10 ms,
+    /// implicitly damped. The limits become such springs and dampers too, so they cost no
+    /// solver constraint; the cross-joint terms of the two-joint muscles stay explicit. Opt-in,
+    /// for `substeps = 1`: about twice the default's speed and closer to a 16x finer
+    /// simulation over 0.3 s (`benches/runner.rs`), but a different integrator, so gaits
+    /// learned on the default do not carry over bit for bit.
+    Implicit,
 }
 
 /// An obstacle: centre (x, y) and radius, all in metres.
@@ -111,6 +144,9 @@ pub struct Obstacle {
     /// Radius (physical and observed: the 2017 mismatch is fixed).
     pub r: f64,
 }
+
+/// Index of the revolute joints' angle in rapier's 2-D spatial layout (x, y, angle).
+const ANG_AXIS: usize = 2;
 
 // Body indices.
 const PELVIS: usize = 0;
@@ -146,9 +182,9 @@ pub struct RunEnv {
     /// Fibre lengthening speeds of the last substep: the warm start of the next fibre solve.
     fibre_speed: [f64; N_MUSCLES],
     work: f64,
-    /// Torques held over the last substep and its length: their work is booked when the next
-    /// read of the joints (next substep, or the end of the step) sees the new speeds.
-    pending_work: Option<([[f64; 3]; 2], f64)>,
+    /// The last substep's muscle torques: their work is booked when the next read of the
+    /// joints (next substep, or the end of the step) sees the new speeds.
+    pending_work: Option<PendingWork>,
     excitation: [f64; N_MUSCLES],
     strength: [f64; N_MUSCLES],
     obstacles: Vec<Obstacle>,
@@ -160,6 +196,19 @@ pub struct RunEnv {
     dead: bool,
     timing: Option<Timing>,
     history: features::History,
+}
+
+/// A substep's muscle torques, kept until the next read of the joints books their work.
+#[derive(Debug, Clone, Copy)]
+struct PendingWork {
+    /// Torques held over the substep.
+    tau: [[f64; 3]; 2],
+    /// The muscles' implicit spring stiffness (zero unless [`MuscleCoupling::Implicit`]).
+    stiffness: [[f64; 3]; 2],
+    /// Joint speeds at the substep's start.
+    qd: [[f64; 3]; 2],
+    /// Substep length (s).
+    dt: f64,
 }
 
 /// Where a runner's time went (see [`RunEnv::set_timing`]).
@@ -483,6 +532,8 @@ impl RunEnv {
         self.settle_work(&j.qd);
         let dt = CONTROL_DT / self.cfg.substeps.max(1) as f64;
         let mut tau = [[0.0f64; 3]; 2];
+        let implicit = self.cfg.muscle_coupling == MuscleCoupling::Implicit;
+        let mut muscle_stiffness = [[0.0f64; 3]; 2];
         for s in 0..2 {
             let fr = LegFrames::new(m, j.q[s]);
             // The knee translation is held over the substep: take it at the mid-step angle.
@@ -491,10 +542,15 @@ impl RunEnv {
             if let Some(joint) = self.joint_mut(s, 1) {
                 joint.set_local_anchor1(v2([kx, ky]));
             }
+            let mut stiffness = [0.0f64; 3];
             for k in 0..9 {
                 let i = s * 9 + k;
                 let mus = &m.muscles[i];
                 let (l, dl) = path_length(mus, &fr);
+                // Implicit coupling takes the tension at the mid-step path length that the
+                // current joint speeds predict (dL/dt = dL/dq . qd); the spring below corrects
+                // for the speeds' change over the step.
+                let l = if implicit { l + 0.5 * dt * (dl[0] * j.qd[s][0] + dl[1] * j.qd[s][1] + dl[2] * j.qd[s][2]) } else { l };
                 self.activation[i] = activation_step(mus, self.activation[i], self.excitation[i], dt);
                 let (a, lm0) = (self.activation[i], self.fibre[i]);
                 let (lm, ft) = match self.cfg.fibre_solver {
@@ -506,9 +562,14 @@ impl RunEnv {
                 for c in 0..3 {
                     tau[s][c] -= t * dl[c]; // generalized force T * r, r = -dL/dq
                 }
+                if implicit {
+                    // d(tau_c)/d(q_c) = -k dL/dq_c^2: the diagonal of -k dL dL^T.
+                    let kt = tension_stiffness(mus, a, lm, l, dt) * self.strength[i];
+                    for c in 0..3 {
+                        stiffness[c] += kt * dl[c] * dl[c];
+                    }
+                }
             }
-            // Limits as implicit spring-dampers in rapier's solver (joint motors): explicit
-            // limit torques on the light foot need ~0.3 ms steps to stay stable.
             for c in 0..3 {
                 let l = &m.limits[c];
                 let q = j.q[s][c];
@@ -516,6 +577,33 @@ impl RunEnv {
                 let low = 1.0 - quintic_step(q, l.q_low - l.transition, l.q_low);
                 let (target, w) = if up > 0.0 { (l.q_up, up) } else { (l.q_low, low) };
                 let (kk, dd) = if up > 0.0 { (l.k_up, l.damping) } else { (l.k_low, l.damping) };
+                if implicit {
+                    // The muscles' correction is a spring of half their stiffness K about the
+                    // end position the current speed predicts: in rapier's backward Euler it
+                    // gives -(K/2) dt (qd' - qd), i.e. implicit damping of the speed change,
+                    // which is what keeps the stiff tendon-on-foot mode stable at 10 ms. (A
+                    // quarter, the consistent midpoint correction, peaked at ~120 rad/s; the
+                    // full K, plain backward Euler, damped the gait: 77 mrad from the fine
+                    // reference in 0.3 s, against 18 mrad with half; `benches/runner.rs`.)
+                    // One spring per joint carries it and the limit's -k w (q' - target):
+                    // they sum to -(K/2 + k w) (q' - rest); the limit damping d w is rapier's
+                    // implicit joint damping. Rapier's coordinate differs from `q` by a constant.
+                    let half = 0.5 * stiffness[c];
+                    let ks = half + kk * w;
+                    let predicted = q + dt * j.qd[s][c];
+                    let rest = if ks > 0.0 { (half * predicted + kk * w * target) / ks } else { q };
+                    if let Some((mb, link)) = self.world.multibody_joints.get_mut(self.joints[s][c]) {
+                        let link = mb.link_mut(link).expect("runner joint link");
+                        let coord = link.joint.coords()[ANG_AXIS];
+                        link.joint.set_spring(ANG_AXIS, ks as f32, (coord as f64 + rest - q) as f32);
+                        let dof = link.assembly_id();
+                        mb.damping_mut()[dof] = (dd * w) as f32;
+                    }
+                    muscle_stiffness[s][c] = half;
+                    continue;
+                }
+                // Limits as implicit spring-dampers in rapier's solver (joint motors): explicit
+                // limit torques on the light foot need ~0.3 ms steps to stay stable.
                 if let Some(jt) = self.joint_mut(s, c) {
                     if w > 0.0 {
                         jt.set_motor(JointAxis::AngX, target as f32, 0.0, (kk * w) as f32, (dd * w) as f32);
@@ -550,17 +638,25 @@ impl RunEnv {
             t.muscles_s += (t1 - t0).as_secs_f64();
             t.physics_s += t1.elapsed().as_secs_f64();
         }
-        self.pending_work = Some((tau, dt));
+        self.pending_work = Some(PendingWork {
+            tau,
+            stiffness: muscle_stiffness,
+            qd: j.qd,
+            dt,
+        });
     }
 
     /// Book the last substep's muscle work. The torques are held over the substep and rapier
     /// moves the joints with their new speeds, so the work is exactly `tau * qd_new * dt`; the
     /// new speeds come from the read the next substep (or the step's end) makes anyway.
     fn settle_work(&mut self, qd: &[[f64; 3]; 2]) {
-        if let Some((tau, dt)) = self.pending_work.take() {
+        if let Some(PendingWork { tau, stiffness, qd: qd0, dt }) = self.pending_work.take() {
+            let implicit = self.cfg.muscle_coupling == MuscleCoupling::Implicit;
             for s in 0..2 {
                 for c in 0..3 {
-                    self.work += tau[s][c] * qd[s][c] * dt;
+                    // Implicit coupling adds the spring's muscle share, -(K/2) dt (qd' - qd).
+                    let t = if implicit { tau[s][c] - stiffness[s][c] * dt * (qd[s][c] - qd0[s][c]) } else { tau[s][c] };
+                    self.work += t * qd[s][c] * dt;
                 }
             }
         }

@@ -251,6 +251,15 @@ pub fn fibre_velocity(m: &MuscleDef, activation: f64, lm: f64, lmt: f64) -> f64 
 /// force-length, the inverted force-velocity curve); a clamp contributes a zero derivative.
 #[inline(always)]
 pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> (f64, f64) {
+    let (v, dv_dl, _) = fibre_velocity_partials(m, activation, l, lmt);
+    (v, dv_dl)
+}
+
+/// The fibre velocity with its partial derivatives with respect to the fibre length `l` and
+/// the musculotendon length `lmt`. Always inlined, so each caller pays for the outputs it uses
+/// (the same arithmetic, so the same bits, whichever it is).
+#[inline(always)]
+fn fibre_velocity_partials(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> (f64, f64, f64) {
     let (lm, dlm, cos_a, dcos) = pennation(m, l);
     // Tendon length lt = lmt - lm cos(alpha): a longer fibre slackens the tendon.
     let dlt = -(cos_a + lm * dcos);
@@ -269,7 +278,23 @@ pub fn fibre_velocity_and_slope(m: &MuscleDef, activation: f64, l: f64, lmt: f64
     let fv = (ft / cos_a - fpe) / den;
     let dfv = (dft / cos_a - ft * dcos / (cos_a * cos_a) - dfpe) / den - fv * dfl / fl;
     let (v, dv_dfv) = inverse_force_velocity(m, activation, fv);
-    (v * m.lopt, dv_dfv * dfv * m.lopt * dlm)
+    let dfv_dlmt = dft_de / m.lts / cos_a / den;
+    (v * m.lopt, dv_dfv * dfv * m.lopt * dlm, dv_dfv * dfv_dlmt * m.lopt)
+}
+
+/// How the tendon force that an implicit-Euler fibre step over `dt` ends at (fibre length `l`,
+/// the step's root) changes with the musculotendon length `lmt`: `dT/dlmt` (N/m, before
+/// strength scaling), with the fibre's own response included (implicit function theorem on
+/// `g(l, lmt) = l - lm0 - dt v(l, lmt) = 0`). The tendon alone would give its own stiffness;
+/// the fibre, which lengthens when pulled harder, makes it softer. This is the muscle's
+/// stiffness that [`super::MuscleCoupling::Implicit`] hands to rapier's implicit joint springs.
+pub fn tension_stiffness(m: &MuscleDef, activation: f64, l: f64, lmt: f64, dt: f64) -> f64 {
+    let (_, dv_dl, dv_dlmt) = fibre_velocity_partials(m, activation, l, lmt);
+    let (lm, dlm, cos_a, dcos) = pennation(m, l);
+    let (_, dft_de) = tendon_curve_and_slope(m, (lmt - lm * cos_a - m.lts) / m.lts);
+    let dl_dlmt = dt * dv_dlmt / (1.0 - dt * dv_dl);
+    let dlt_dl = -(cos_a + lm * dcos) * dlm;
+    (m.fmax * dft_de / m.lts * (1.0 + dlt_dl * dl_dlmt)).max(0.0)
 }
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
