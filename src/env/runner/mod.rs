@@ -37,8 +37,8 @@ pub use features::{ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 pub use muscles::FibreSolver;
 use muscles::{
-    LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_regula_falsi, path_length,
-    tension_stiffness,
+    LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness,
+    fibre_step_regula_falsi, path_length, tension_stiffness,
 };
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
@@ -553,9 +553,23 @@ impl RunEnv {
                 let l = if implicit { l + 0.5 * dt * (dl[0] * j.qd[s][0] + dl[1] * j.qd[s][1] + dl[2] * j.qd[s][2]) } else { l };
                 self.activation[i] = activation_step(mus, self.activation[i], self.excitation[i], dt);
                 let (a, lm0) = (self.activation[i], self.fibre[i]);
-                let (lm, ft) = match self.cfg.fibre_solver {
-                    FibreSolver::RegulaFalsi => fibre_step_regula_falsi(mus, a, lm0, l, dt),
-                    FibreSolver::Newton => fibre_step_newton(mus, a, lm0, self.fibre_speed[i], l, dt),
+                let v0 = self.fibre_speed[i];
+                // Implicit coupling needs each muscle's stiffness: Newton has it from its last
+                // evaluation, the regula falsi (no derivatives) pays one more.
+                let (lm, ft, kt) = match (self.cfg.fibre_solver, implicit) {
+                    (FibreSolver::RegulaFalsi, false) => {
+                        let (lm, ft) = fibre_step_regula_falsi(mus, a, lm0, l, dt);
+                        (lm, ft, 0.0)
+                    }
+                    (FibreSolver::RegulaFalsi, true) => {
+                        let (lm, ft) = fibre_step_regula_falsi(mus, a, lm0, l, dt);
+                        (lm, ft, tension_stiffness(mus, a, lm, l, dt))
+                    }
+                    (FibreSolver::Newton, false) => {
+                        let (lm, ft) = fibre_step_newton(mus, a, lm0, v0, l, dt);
+                        (lm, ft, 0.0)
+                    }
+                    (FibreSolver::Newton, true) => fibre_step_newton_with_stiffness(mus, a, lm0, v0, l, dt),
                 };
                 (self.fibre[i], self.fibre_speed[i]) = (lm, (lm - lm0) / dt);
                 let t = ft * self.strength[i];
@@ -564,7 +578,7 @@ impl RunEnv {
                 }
                 if implicit {
                     // d(tau_c)/d(q_c) = -k dL/dq_c^2: the diagonal of -k dL dL^T.
-                    let kt = tension_stiffness(mus, a, lm, l, dt) * self.strength[i];
+                    let kt = kt * self.strength[i];
                     for c in 0..3 {
                         stiffness[c] += kt * dl[c] * dl[c];
                     }

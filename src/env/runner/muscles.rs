@@ -290,6 +290,12 @@ fn fibre_velocity_partials(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> 
 /// stiffness that [`super::MuscleCoupling::Implicit`] hands to rapier's implicit joint springs.
 pub fn tension_stiffness(m: &MuscleDef, activation: f64, l: f64, lmt: f64, dt: f64) -> f64 {
     let (_, dv_dl, dv_dlmt) = fibre_velocity_partials(m, activation, l, lmt);
+    stiffness_from_partials(m, l, lmt, dt, dv_dl, dv_dlmt)
+}
+
+/// [`tension_stiffness`] from the fibre velocity's partial derivatives at `l`.
+#[inline(always)]
+fn stiffness_from_partials(m: &MuscleDef, l: f64, lmt: f64, dt: f64, dv_dl: f64, dv_dlmt: f64) -> f64 {
     let (lm, dlm, cos_a, dcos) = pennation(m, l);
     let (_, dft_de) = tendon_curve_and_slope(m, (lmt - lm * cos_a - m.lts) / m.lts);
     let dl_dlmt = dt * dv_dlmt / (1.0 - dt * dv_dl);
@@ -396,12 +402,32 @@ pub fn fibre_step_regula_falsi(m: &MuscleDef, activation: f64, lm0: f64, lmt: f6
 /// derivatives), at ~1.2x the runner's speed ([`FibreSolver::Newton`]).
 /// Returns the new fibre length and the tendon force (N, before strength scaling).
 pub fn fibre_step_newton(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt: f64, dt: f64) -> (f64, f64) {
+    let (x, _) = newton_root(m, activation, lm0, v0, lmt, dt);
+    let (_, _, ft) = fibre_geometry(m, x, lmt);
+    (x, ft * m.fmax)
+}
+
+/// [`fibre_step_newton`] that also returns the step's [`tension_stiffness`], from the partial
+/// derivatives of the solve's last evaluation (within the 1e-7 lopt tolerance of the root)
+/// instead of another evaluation. Returns fibre length, tendon force and stiffness.
+pub fn fibre_step_newton_with_stiffness(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt: f64, dt: f64) -> (f64, f64, f64) {
+    let (x, (dv_dl, dv_dlmt)) = newton_root(m, activation, lm0, v0, lmt, dt);
+    let (_, _, ft) = fibre_geometry(m, x, lmt);
+    (x, ft * m.fmax, stiffness_from_partials(m, x, lmt, dt, dv_dl, dv_dlmt))
+}
+
+/// The Newton iteration of [`fibre_step_newton`]: the root and the fibre velocity's partial
+/// derivatives (by `l`, by `lmt`) at the last point evaluated.
+#[inline(always)]
+fn newton_root(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt: f64, dt: f64) -> (f64, (f64, f64)) {
     let (mut lo, mut hi) = (0.2 * m.lopt, 3.0 * m.lopt);
     // 1e-7 lopt (~10 nm): far below any physical effect.
     let tol = 1e-7 * m.lopt;
     let mut x = (lm0 + dt * v0).clamp(lo, hi);
+    let mut partials = (0.0, 0.0);
     for _ in 0..50 {
-        let (v, dv) = fibre_velocity_and_slope(m, activation, x, lmt);
+        let (v, dv, dv_dlmt) = fibre_velocity_partials(m, activation, x, lmt);
+        partials = (dv, dv_dlmt);
         let g = x - lm0 - dt * v;
         if g.abs() <= tol {
             break;
@@ -427,8 +453,7 @@ pub fn fibre_step_newton(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt:
             x = 0.5 * (lo + hi);
         }
     }
-    let (_, _, ft) = fibre_geometry(m, x, lmt);
-    (x, ft * m.fmax)
+    (x, partials)
 }
 
 /// Fibre length in static equilibrium (zero fibre velocity) for a path length and activation.
