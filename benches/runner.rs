@@ -47,7 +47,12 @@ fn tracking_error(cfg: &RunnerConfig, reference: &RunnerConfig) -> f64 {
                 }
             }
             let (s, r) = (env.step(&a).unwrap(), reference_env.step(&a).unwrap());
-            for (q, q_ref) in env.joint_angles().iter().flatten().zip(reference_env.joint_angles().iter().flatten()) {
+            for (q, q_ref) in env
+                .joint_angles()
+                .iter()
+                .flatten()
+                .zip(reference_env.joint_angles().iter().flatten())
+            {
                 sq += (q - q_ref).powi(2);
                 n += 1;
             }

@@ -2,7 +2,7 @@
 //! directions, mirror symmetry, determinism and blow-up handling.
 use musclepat::env::runner::model::Model;
 use musclepat::env::runner::muscles::{LegFrames, path_length};
-use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
+use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 use rand::Rng;
 
 fn runner(difficulty: u32) -> RunEnv {
@@ -12,9 +12,24 @@ fn runner(difficulty: u32) -> RunEnv {
     })
 }
 
+/// The opt-in fast physics: implicit muscle coupling at one substep, Newton fibre solver.
+fn implicit_one_substep(difficulty: u32) -> RunnerConfig {
+    RunnerConfig {
+        difficulty,
+        substeps: 1,
+        muscle_coupling: MuscleCoupling::Implicit,
+        fibre_solver: FibreSolver::Newton,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn no_excitation_collapses_within_3_s_and_never_gains_energy() {
-    let mut env = runner(0);
+    collapses_without_excitation(runner(0));
+    collapses_without_excitation(RunEnv::new(implicit_one_substep(0)));
+}
+
+fn collapses_without_excitation(mut env: RunEnv) {
     env.reset(Some(0));
     let e0 = env.mechanical_energy();
     let mut max_gain = f64::NEG_INFINITY;
@@ -39,7 +54,12 @@ fn no_excitation_collapses_within_3_s_and_never_gains_energy() {
 /// ~1 J of work, and every episode blew up within 0.1-0.3 s.
 #[test]
 fn energy_gain_is_bounded_by_muscle_work() {
-    let mut env = runner(0);
+    energy_gain_bounded_by_muscle_work(runner(0));
+    // The implicit coupling books its springs' muscle share as muscle work too.
+    energy_gain_bounded_by_muscle_work(RunEnv::new(implicit_one_substep(0)));
+}
+
+fn energy_gain_bounded_by_muscle_work(mut env: RunEnv) {
     env.reset(Some(3));
     let e0 = env.mechanical_energy();
     let mut rng = musclepat::util::rng(3, 0);
@@ -62,12 +82,19 @@ fn energy_gain_is_bounded_by_muscle_work() {
 /// 150-300 rad/s and 1-2% of episodes blew up; two substeps keep every joint physiological.
 #[test]
 fn random_excitations_never_blow_up_and_joint_speeds_stay_physiological() {
-    random_excitations_stay_sound(FibreSolver::RegulaFalsi);
+    random_excitations_stay_sound(RunnerConfig {
+        difficulty: 2,
+        ..Default::default()
+    });
 }
 
 #[test]
 fn newton_fibre_solver_is_as_sound_and_tracks_the_default() {
-    random_excitations_stay_sound(FibreSolver::Newton);
+    random_excitations_stay_sound(RunnerConfig {
+        difficulty: 2,
+        fibre_solver: FibreSolver::Newton,
+        ..Default::default()
+    });
     // Both solve the same equation to 1e-7 lopt: over the first 0.3 s of a random gait (before
     // chaos amplifies the difference) positions and angles agree to ~6e-6 and speeds, which the
     // rigid contact and limit solve in rapier's f32 passes on sharply, to ~1.3e-3.
@@ -97,12 +124,77 @@ fn newton_fibre_solver_is_as_sound_and_tracks_the_default() {
     }
 }
 
-fn random_excitations_stay_sound(fibre_solver: FibreSolver) {
-    let mut env = RunEnv::new(RunnerConfig {
+/// One substep with the tension held for 10 ms flung the foot to ~300 rad/s and blew up 1-2%
+/// of episodes; the implicit coupling at one substep stays as sound as the default's two
+/// (max |qd| ~14 rad/s in the benchmark), and it follows a 16x finer simulation (16 substeps,
+/// 2 iterations) more closely than the default does: RMS joint-angle error over the first
+/// 0.3 s of 20 random gaits ~18 mrad, against ~23 mrad (`benches/runner.rs` prints both).
+#[test]
+fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better_than_the_default() {
+    random_excitations_stay_sound(implicit_one_substep(2));
+    let reference = RunnerConfig {
         difficulty: 2,
-        fibre_solver,
+        substeps: 16,
+        solver_iterations: 2,
         ..Default::default()
-    });
+    };
+    let implicit = angle_error(&implicit_one_substep(2), &reference);
+    let default = angle_error(
+        &RunnerConfig {
+            difficulty: 2,
+            ..Default::default()
+        },
+        &reference,
+    );
+    let held_one = angle_error(
+        &RunnerConfig {
+            difficulty: 2,
+            substeps: 1,
+            ..Default::default()
+        },
+        &reference,
+    );
+    assert!(
+        implicit < default,
+        "implicit, 1 substep: {implicit:.4} rad; default: {default:.4} rad"
+    );
+    assert!(
+        held_one > 3.0 * default,
+        "held tension, 1 substep: {held_one:.4} rad; default: {default:.4} rad"
+    );
+}
+
+/// RMS joint-angle difference (rad) from `reference` over the first 0.3 s of 20 random gaits
+/// (the same starts and excitations for both).
+fn angle_error(cfg: &RunnerConfig, reference: &RunnerConfig) -> f64 {
+    let (mut sq, mut n) = (0.0, 0usize);
+    for ep in 0..20u64 {
+        let (mut a, mut b) = (RunEnv::new(cfg.clone()), RunEnv::new(reference.clone()));
+        a.reset(Some(100 + ep));
+        b.reset(Some(100 + ep));
+        let mut rng = musclepat::util::rng(100 + ep, 0);
+        let mut act = vec![0.5f32; 18];
+        for _ in 0..30 {
+            for v in act.iter_mut() {
+                if rng.random::<f32>() < 0.2 {
+                    *v = rng.random::<f32>();
+                }
+            }
+            let (sa, sb) = (a.step(&act).unwrap(), b.step(&act).unwrap());
+            for (q, q_ref) in a.joint_angles().iter().flatten().zip(b.joint_angles().iter().flatten()) {
+                sq += (q - q_ref).powi(2);
+                n += 1;
+            }
+            if sa.terminated || sa.truncated || sb.terminated || sb.truncated {
+                break;
+            }
+        }
+    }
+    (sq / n as f64).sqrt()
+}
+
+fn random_excitations_stay_sound(cfg: RunnerConfig) {
+    let mut env = RunEnv::new(cfg);
     let mut rng = musclepat::util::rng(11, 0);
     env.reset(Some(11));
     let (mut episodes, mut steps) = (0, 0);

@@ -37,8 +37,8 @@ pub use features::{ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 pub use muscles::FibreSolver;
 use muscles::{
-    LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness,
-    fibre_step_regula_falsi, path_length, tension_stiffness,
+    LegFrames, activation_step, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness, fibre_step_regula_falsi,
+    path_length, tension_stiffness,
 };
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
@@ -550,7 +550,11 @@ impl RunEnv {
                 // Implicit coupling takes the tension at the mid-step path length that the
                 // current joint speeds predict (dL/dt = dL/dq . qd); the spring below corrects
                 // for the speeds' change over the step.
-                let l = if implicit { l + 0.5 * dt * (dl[0] * j.qd[s][0] + dl[1] * j.qd[s][1] + dl[2] * j.qd[s][2]) } else { l };
+                let l = if implicit {
+                    l + 0.5 * dt * (dl[0] * j.qd[s][0] + dl[1] * j.qd[s][1] + dl[2] * j.qd[s][2])
+                } else {
+                    l
+                };
                 self.activation[i] = activation_step(mus, self.activation[i], self.excitation[i], dt);
                 let (a, lm0) = (self.activation[i], self.fibre[i]);
                 let v0 = self.fibre_speed[i];
@@ -664,12 +668,22 @@ impl RunEnv {
     /// moves the joints with their new speeds, so the work is exactly `tau * qd_new * dt`; the
     /// new speeds come from the read the next substep (or the step's end) makes anyway.
     fn settle_work(&mut self, qd: &[[f64; 3]; 2]) {
-        if let Some(PendingWork { tau, stiffness, qd: qd0, dt }) = self.pending_work.take() {
+        if let Some(PendingWork {
+            tau,
+            stiffness,
+            qd: qd0,
+            dt,
+        }) = self.pending_work.take()
+        {
             let implicit = self.cfg.muscle_coupling == MuscleCoupling::Implicit;
             for s in 0..2 {
                 for c in 0..3 {
                     // Implicit coupling adds the spring's muscle share, -(K/2) dt (qd' - qd).
-                    let t = if implicit { tau[s][c] - stiffness[s][c] * dt * (qd[s][c] - qd0[s][c]) } else { tau[s][c] };
+                    let t = if implicit {
+                        tau[s][c] - stiffness[s][c] * dt * (qd[s][c] - qd0[s][c])
+                    } else {
+                        tau[s][c]
+                    };
                     self.work += t * qd[s][c] * dt;
                 }
             }

@@ -543,4 +543,39 @@ mod tests {
             assert!((ft - ft_rf).abs() <= 1e-3 * (1.0 + ft_rf), "{}: {ft} vs {ft_rf}", mus.name);
         }
     }
+
+    /// The implicit coupling's muscle stiffness is the derivative of the fibre step's tendon
+    /// force by the path length: compared with central differences of whole steps (each
+    /// solved afresh), and Newton's by-product with a fresh evaluation at the root.
+    #[test]
+    fn tension_stiffness_matches_central_differences_of_the_fibre_step() {
+        let m = Model::get();
+        let dt = 0.01;
+        let (mut checked, mut taut) = (0, 0);
+        for (i, a, l0, lmt) in states() {
+            let mus = &m.muscles[i];
+            let (l, ft, k_newton) = fibre_step_newton_with_stiffness(mus, a, l0, 0.0, lmt, dt);
+            let k = tension_stiffness(mus, a, l, lmt, dt);
+            assert!(k >= 0.0 && k.is_finite(), "{}: stiffness {k}", mus.name);
+            assert!((k_newton - k).abs() <= 1e-3 * (1.0 + k), "{}: {k_newton} vs {k}", mus.name);
+            let h = 1e-4;
+            let force = |lmt: f64| fibre_step_newton(mus, a, l0, 0.0, lmt, dt).1;
+            let (fp, fm) = (force(lmt + h), force(lmt - h));
+            let fd = (fp - fm) / (2.0 * h);
+            // Skip kinks (tendon going slack, clamps) inside the difference's span.
+            let (right, left) = ((fp - ft) / h, (ft - fm) / h);
+            if (right - left).abs() > 0.02 * (1.0 + fd.abs()) {
+                continue;
+            }
+            assert!(
+                (k - fd).abs() <= 0.01 * (1.0 + fd.abs()),
+                "{}: a {a} lmt {lmt}: {k} vs {fd} N/m",
+                mus.name
+            );
+            checked += 1;
+            taut += usize::from(k > 100.0);
+        }
+        assert!(checked > 3000, "only {checked} smooth points");
+        assert!(taut > 1000, "only {taut} points with a taut tendon");
+    }
 }
