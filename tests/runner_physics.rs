@@ -309,8 +309,20 @@ fn mirrored_actions_give_mirrored_observations() {
 
 #[test]
 fn same_seed_and_actions_give_a_bit_identical_trajectory() {
+    for cfg in [
+        RunnerConfig {
+            difficulty: 2,
+            ..Default::default()
+        },
+        implicit_one_substep(2),
+    ] {
+        same_seed_same_trajectory(cfg);
+    }
+}
+
+fn same_seed_same_trajectory(cfg: RunnerConfig) {
     let roll = || {
-        let mut env = runner(2);
+        let mut env = RunEnv::new(cfg.clone());
         let mut obs = vec![env.reset(Some(9))];
         let mut rng = musclepat::util::rng(9, 0);
         for _ in 0..100 {
