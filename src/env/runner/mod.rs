@@ -68,9 +68,10 @@ pub struct RunnerConfig {
     /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2).
     pub max_obstacles: usize,
     /// Physics substeps per 0.01 s control step; muscles, limits and the knee anchor are
-    /// updated once per substep. 2 is the least that keeps the muscle-joint coupling sound:
-    /// with 1, a muscle force held for 10 ms flings the light foot to 170 rad/s (see
-    /// `benches/runner.rs`, which prints the joint-speed spread per setting).
+    /// updated once per substep. With the default held tension, 2 is the least that keeps the
+    /// muscle-joint coupling sound: with 1, a muscle force held for 10 ms flings the light foot
+    /// to ~300 rad/s; [`MuscleCoupling::Implicit`] is sound at 1 (`benches/runner.rs` prints
+    /// the joint-speed spread and the tracking error per setting).
     pub substeps: usize,
     /// Rapier solver iterations per substep (rapier 0.36 runs them as internal substeps of
     /// the multibody and contact solve).
@@ -128,7 +129,7 @@ pub enum MuscleCoupling {
     /// tendon-on-foot mode, which flings the foot when the tension is held for 10 ms,
     /// implicitly damped. The limits become such springs and dampers too, so they cost no
     /// solver constraint; the cross-joint terms of the two-joint muscles stay explicit. Opt-in,
-    /// for `substeps = 1`: about twice the default's speed and closer to a 16x finer
+    /// for `substeps = 1`: about twice the default's speed and closer to a 16-substep
     /// simulation over 0.3 s (`benches/runner.rs`), but a different integrator, so gaits
     /// learned on the default do not carry over bit for bit.
     Implicit,
