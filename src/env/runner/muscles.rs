@@ -296,11 +296,18 @@ pub fn tension_stiffness(m: &MuscleDef, activation: f64, l: f64, lmt: f64, dt: f
 /// [`tension_stiffness`] from the fibre velocity's partial derivatives at `l`.
 #[inline(always)]
 fn stiffness_from_partials(m: &MuscleDef, l: f64, lmt: f64, dt: f64, dv_dl: f64, dv_dlmt: f64) -> f64 {
+    force_and_stiffness(m, l, lmt, dt, dv_dl, dv_dlmt).1
+}
+
+/// The normalised tendon force at fibre length `l` (as [`fibre_geometry`] computes it) and
+/// the [`tension_stiffness`] there, from one pennation and tendon-curve evaluation.
+#[inline(always)]
+fn force_and_stiffness(m: &MuscleDef, l: f64, lmt: f64, dt: f64, dv_dl: f64, dv_dlmt: f64) -> (f64, f64) {
     let (lm, dlm, cos_a, dcos) = pennation(m, l);
-    let (_, dft_de) = tendon_curve_and_slope(m, (lmt - lm * cos_a - m.lts) / m.lts);
+    let (ft, dft_de) = tendon_curve_and_slope(m, (lmt - lm * cos_a - m.lts) / m.lts);
     let dl_dlmt = dt * dv_dlmt / (1.0 - dt * dv_dl);
     let dlt_dl = -(cos_a + lm * dcos) * dlm;
-    (m.fmax * dft_de / m.lts * (1.0 + dlt_dl * dl_dlmt)).max(0.0)
+    (ft, (m.fmax * dft_de / m.lts * (1.0 + dlt_dl * dl_dlmt)).max(0.0))
 }
 
 fn passive(m: &MuscleDef, ln: f64) -> f64 {
@@ -412,8 +419,8 @@ pub fn fibre_step_newton(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt:
 /// instead of another evaluation. Returns fibre length, tendon force and stiffness.
 pub fn fibre_step_newton_with_stiffness(m: &MuscleDef, activation: f64, lm0: f64, v0: f64, lmt: f64, dt: f64) -> (f64, f64, f64) {
     let (x, (dv_dl, dv_dlmt)) = newton_root(m, activation, lm0, v0, lmt, dt);
-    let (_, _, ft) = fibre_geometry(m, x, lmt);
-    (x, ft * m.fmax, stiffness_from_partials(m, x, lmt, dt, dv_dl, dv_dlmt))
+    let (ft, k) = force_and_stiffness(m, x, lmt, dt, dv_dl, dv_dlmt);
+    (x, ft * m.fmax, k)
 }
 
 /// The Newton iteration of [`fibre_step_newton`]: the root and the fibre velocity's partial
