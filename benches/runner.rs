@@ -6,7 +6,8 @@
 //! spread of joint speeds as a measure of how far each is from a converged simulation, and the
 //! opt-in Newton fibre solver beside the default regula falsi (`ratio_vs_default`).
 //!
-//! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick variants, e.g. `default`)
+//! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick settings beside the default,
+//! e.g. `implicit_substeps1_newton`)
 use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
@@ -175,7 +176,8 @@ fn main() {
     let reference = with(16, 2);
     let mut default_rate = 0.0;
     for (name, cfg) in variants {
-        if !only.is_empty() && !only.iter().any(|o| o == name) {
+        // The default always runs: it is every other setting's baseline (`ratio_vs_default`).
+        if name != "default" && !only.is_empty() && !only.iter().any(|o| o == name) {
             continue;
         }
         let (sub, it) = (cfg.substeps, cfg.solver_iterations);
