@@ -406,8 +406,9 @@ enum EnvCmd {
     },
 }
 
-/// The runner's observation settings (`[runner.observation]` in a training config).
-#[derive(clap::Args, Debug, Clone, Copy)]
+/// The runner's settings for the env commands: its observation (`[runner.observation]` in a
+/// training config) and any other `[runner]` setting by `--set`.
+#[derive(clap::Args, Debug, Clone)]
 struct ObsArgs {
     /// Runner: the normalised feature observation instead of the 2017 41 values.
     #[arg(long)]
@@ -415,11 +416,15 @@ struct ObsArgs {
     /// Runner features: past frames stacked (4 control steps apart).
     #[arg(long, default_value_t = 0)]
     history: usize,
+    /// Runner settings as a training config names them, e.g. `--set runner.substeps=1 --set
+    /// runner.muscle_coupling=implicit` (repeatable; an unknown key is an error).
+    #[arg(long = "set")]
+    sets: Vec<String>,
 }
 
 impl ObsArgs {
-    fn runner(self, difficulty: u32) -> RunnerConfig {
-        RunnerConfig {
+    fn runner(&self, difficulty: u32) -> Result<RunnerConfig> {
+        let cfg = RunnerConfig {
             difficulty,
             observation: musclepat::env::runner::ObservationConfig {
                 features: self.features,
@@ -427,7 +432,14 @@ impl ObsArgs {
                 ..Default::default()
             },
             ..Default::default()
+        };
+        // The keys are a training config's (`runner.…`), so they are applied to a config
+        // with just that table: an error names the key as the user wrote it.
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct RunnerOnly {
+            runner: RunnerConfig,
         }
+        Ok(musclepat::util::apply_overrides(&RunnerOnly { runner: cfg }, &self.sets)?.runner)
     }
 }
 
@@ -528,7 +540,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
 fn cmd_env(c: EnvCmd) -> Result<()> {
     match c {
         EnvCmd::Info { env: name, obs } => {
-            let e = env::make(&name, &obs.runner(0))?;
+            let e = env::make(&name, &obs.runner(0)?)?;
             println!("env {} observation {} entries:", e.name(), e.observation_size());
             for (i, n) in e.observation_names().iter().enumerate() {
                 println!("  obs[{i}] {n}");
@@ -548,7 +560,7 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             actions_out,
             obs: obs_args,
         } => {
-            let mut e = env::make(&name, &obs_args.runner(difficulty))?;
+            let mut e = env::make(&name, &obs_args.runner(difficulty)?)?;
             let space = e.action_space();
             let rows = match &actions {
                 Some(p) => read_number_rows(p)?,

@@ -117,6 +117,51 @@ fn env_info_and_rollout_work_for_every_env() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown env"));
 }
 
+/// `env rollout --set runner.KEY=VALUE` replays on other runner physics (here the implicit
+/// coupling at one substep, a different trajectory); an unknown key is an error naming it.
+#[test]
+fn env_rollout_takes_runner_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let roll = |name: &str, sets: &[&str]| {
+        let out = dir.path().join(name);
+        let mut cmd = bin();
+        cmd.args([
+            "env",
+            "rollout",
+            "--env",
+            "runner",
+            "--difficulty",
+            "2",
+            "--seed",
+            "4",
+            "--steps",
+            "20",
+            "--out",
+        ])
+        .arg(&out);
+        for s in sets {
+            cmd.args(["--set", s]);
+        }
+        let o = cmd.output().unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+            std::fs::read_to_string(&out).ok(),
+        )
+    };
+    let (ok, err, default) = roll("default.csv", &[]);
+    assert!(ok, "{err}");
+    let (ok, err, implicit) = roll("implicit.csv", &["runner.substeps=1", "runner.muscle_coupling=implicit"]);
+    assert!(ok, "{err}");
+    let (default, implicit) = (default.unwrap(), implicit.unwrap());
+    assert_eq!(default.lines().next(), implicit.lines().next(), "same columns");
+    assert_ne!(default, implicit, "the implicit coupling is another integrator");
+    let (ok, err, _) = roll("bad.csv", &["runner.no_such=1"]);
+    assert!(!ok && err.contains("runner.no_such"), "{err}");
+    let (ok, err, _) = roll("bad2.csv", &["runner.muscle_coupling=bogus"]);
+    assert!(!ok && err.contains("bogus"), "{err}");
+}
+
 /// `env rollout --actions-out` -> `harvest --from-actions` -> `patterns show/stats/merge`.
 #[test]
 fn harvest_and_patterns_commands() {
