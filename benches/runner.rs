@@ -8,6 +8,7 @@
 //!
 //! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick settings beside the default,
 //! e.g. `implicit_substeps1_newton`)
+use musclepat::env::runner::tracking_error;
 use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
@@ -28,41 +29,6 @@ struct Measured {
     blowups: u64,
     qd_p99: f64,
     qd_max: f64,
-}
-
-/// How far a setting's trajectories are from the reference's: 20 starts (difficulty 2 seeds),
-/// the same random excitations for both, joint angles compared over the first 0.3 s. Returns
-/// the RMS joint-angle error (rad) over those steps.
-fn tracking_error(cfg: &RunnerConfig, reference: &RunnerConfig) -> f64 {
-    let (mut sq, mut n) = (0.0, 0usize);
-    for ep in 0..20u64 {
-        let (mut env, mut reference_env) = (RunEnv::new(cfg.clone()), RunEnv::new(reference.clone()));
-        env.reset(Some(100 + ep));
-        reference_env.reset(Some(100 + ep));
-        let mut rng = musclepat::util::rng(100 + ep, 0);
-        let mut a = vec![0.5f32; 18];
-        for _ in 0..30 {
-            for v in a.iter_mut() {
-                if rng.random::<f32>() < 0.2 {
-                    *v = rng.random::<f32>();
-                }
-            }
-            let (s, r) = (env.step(&a).unwrap(), reference_env.step(&a).unwrap());
-            for (q, q_ref) in env
-                .joint_angles()
-                .iter()
-                .flatten()
-                .zip(reference_env.joint_angles().iter().flatten())
-            {
-                sq += (q - q_ref).powi(2);
-                n += 1;
-            }
-            if s.terminated || s.truncated || r.terminated || r.truncated {
-                break;
-            }
-        }
-    }
-    (sq / n as f64).sqrt()
 }
 
 fn measure(cfg: RunnerConfig, secs: f64) -> Measured {
@@ -181,7 +147,8 @@ fn main() {
             continue;
         }
         let (sub, it) = (cfg.substeps, cfg.solver_iterations);
-        let angle_error = tracking_error(&cfg, &reference);
+        // 20 starts, the first 0.3 s (see `tracking_error`).
+        let angle_error = tracking_error(&cfg, &reference, 20, 30).unwrap();
         let m = measure(cfg, 4.0);
         if name == "default" {
             default_rate = m.steps_per_s;

@@ -2,6 +2,7 @@
 //! directions, mirror symmetry, determinism and blow-up handling.
 use musclepat::env::runner::model::Model;
 use musclepat::env::runner::muscles::{LegFrames, path_length};
+use musclepat::env::runner::tracking_error;
 use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
 use rand::Rng;
 
@@ -138,22 +139,18 @@ fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better
         solver_iterations: 2,
         ..Default::default()
     };
-    let implicit = angle_error(&implicit_one_substep(2), &reference);
-    let default = angle_error(
-        &RunnerConfig {
-            difficulty: 2,
-            ..Default::default()
-        },
-        &reference,
-    );
-    let held_one = angle_error(
-        &RunnerConfig {
-            difficulty: 2,
-            substeps: 1,
-            ..Default::default()
-        },
-        &reference,
-    );
+    // 20 starts, the first 0.3 s: the benchmark's measure.
+    let error = |cfg: &RunnerConfig| tracking_error(cfg, &reference, 20, 30).unwrap();
+    let implicit = error(&implicit_one_substep(2));
+    let default = error(&RunnerConfig {
+        difficulty: 2,
+        ..Default::default()
+    });
+    let held_one = error(&RunnerConfig {
+        difficulty: 2,
+        substeps: 1,
+        ..Default::default()
+    });
     assert!(
         implicit < default,
         "implicit, 1 substep: {implicit:.4} rad; default: {default:.4} rad"
@@ -162,35 +159,6 @@ fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better
         held_one > 3.0 * default,
         "held tension, 1 substep: {held_one:.4} rad; default: {default:.4} rad"
     );
-}
-
-/// RMS joint-angle difference (rad) from `reference` over the first 0.3 s of 20 random gaits
-/// (the same starts and excitations for both).
-fn angle_error(cfg: &RunnerConfig, reference: &RunnerConfig) -> f64 {
-    let (mut sq, mut n) = (0.0, 0usize);
-    for ep in 0..20u64 {
-        let (mut a, mut b) = (RunEnv::new(cfg.clone()), RunEnv::new(reference.clone()));
-        a.reset(Some(100 + ep));
-        b.reset(Some(100 + ep));
-        let mut rng = musclepat::util::rng(100 + ep, 0);
-        let mut act = vec![0.5f32; 18];
-        for _ in 0..30 {
-            for v in act.iter_mut() {
-                if rng.random::<f32>() < 0.2 {
-                    *v = rng.random::<f32>();
-                }
-            }
-            let (sa, sb) = (a.step(&act).unwrap(), b.step(&act).unwrap());
-            for (q, q_ref) in a.joint_angles().iter().flatten().zip(b.joint_angles().iter().flatten()) {
-                sq += (q - q_ref).powi(2);
-                n += 1;
-            }
-            if sa.terminated || sa.truncated || sb.terminated || sb.truncated {
-                break;
-            }
-        }
-    }
-    (sq / n as f64).sqrt()
 }
 
 fn random_excitations_stay_sound(cfg: RunnerConfig) {
