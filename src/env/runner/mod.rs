@@ -561,20 +561,16 @@ impl RunEnv {
                 let v0 = self.fibre_speed[i];
                 // Implicit coupling needs each muscle's stiffness: Newton has it from its last
                 // evaluation, the regula falsi (no derivatives) pays one more.
-                let (lm, ft, kt) = match (self.cfg.fibre_solver, implicit) {
-                    (FibreSolver::RegulaFalsi, false) => {
-                        let (lm, ft) = fibre_step_regula_falsi(mus, a, lm0, l, dt);
-                        (lm, ft, 0.0)
-                    }
-                    (FibreSolver::RegulaFalsi, true) => {
-                        let (lm, ft) = fibre_step_regula_falsi(mus, a, lm0, l, dt);
-                        (lm, ft, tension_stiffness(mus, a, lm, l, dt))
-                    }
-                    (FibreSolver::Newton, false) => {
+                let (lm, ft, kt) = match self.cfg.fibre_solver {
+                    FibreSolver::Newton if implicit => fibre_step_newton_with_stiffness(mus, a, lm0, v0, l, dt),
+                    FibreSolver::Newton => {
                         let (lm, ft) = fibre_step_newton(mus, a, lm0, v0, l, dt);
                         (lm, ft, 0.0)
                     }
-                    (FibreSolver::Newton, true) => fibre_step_newton_with_stiffness(mus, a, lm0, v0, l, dt),
+                    FibreSolver::RegulaFalsi => {
+                        let (lm, ft) = fibre_step_regula_falsi(mus, a, lm0, l, dt);
+                        (lm, ft, if implicit { tension_stiffness(mus, a, lm, l, dt) } else { 0.0 })
+                    }
                 };
                 (self.fibre[i], self.fibre_speed[i]) = (lm, (lm - lm0) / dt);
                 let t = ft * self.strength[i];

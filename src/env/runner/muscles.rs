@@ -290,12 +290,6 @@ fn fibre_velocity_partials(m: &MuscleDef, activation: f64, l: f64, lmt: f64) -> 
 /// stiffness that [`super::MuscleCoupling::Implicit`] hands to rapier's implicit joint springs.
 pub fn tension_stiffness(m: &MuscleDef, activation: f64, l: f64, lmt: f64, dt: f64) -> f64 {
     let (_, dv_dl, dv_dlmt) = fibre_velocity_partials(m, activation, l, lmt);
-    stiffness_from_partials(m, l, lmt, dt, dv_dl, dv_dlmt)
-}
-
-/// [`tension_stiffness`] from the fibre velocity's partial derivatives at `l`.
-#[inline(always)]
-fn stiffness_from_partials(m: &MuscleDef, l: f64, lmt: f64, dt: f64, dv_dl: f64, dv_dlmt: f64) -> f64 {
     force_and_stiffness(m, l, lmt, dt, dv_dl, dv_dlmt).1
 }
 
