@@ -2,14 +2,16 @@
 //! 0.2 per step, so the gait is not a pure chatter), difficulty 2, one thread, episodes reset
 //! as they end. Prints the measured rate beside the reference figures measured on this machine
 //! type (`shared/notes/measured-here.md`: the original OpenSim `RunEnv`, MuJoCo, MyoSuite) and
-//! the time split between muscles and rapier. Also runs other substep settings, with the
-//! spread of joint speeds as a measure of how far each is from a converged simulation, and the
-//! opt-in Newton fibre solver beside the default regula falsi (`ratio_vs_default`).
+//! the time split between muscles and rapier. Also runs other settings, among them the held
+//! tension of earlier versions (`held_substeps2`), each with its speed against the default's in
+//! the same run (`ratio_vs_default`), the spread of joint speeds and its joint-angle error from
+//! a 16-substep reference (`angle_rms_error_vs_reference_rad`), as measures of how far each is
+//! from a converged simulation.
 //!
 //! `cargo bench --bench runner [-- --json] [NAME ...]` (names pick settings beside the default,
-//! e.g. `implicit_substeps1_newton`)
+//! e.g. `held_substeps2`)
 use musclepat::env::runner::tracking_error;
-use musclepat::env::{Env, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
+use musclepat::env::{Env, FibreSolver, RunEnv, RunnerConfig};
 use rand::Rng;
 use std::time::Instant;
 
@@ -85,61 +87,58 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     // Bare arguments pick variants by name (cargo passes `--bench` itself).
     let only: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
+    // The default: implicit coupling, one substep, Newton fibres.
     let base = RunnerConfig {
         difficulty: 2,
         ..Default::default()
     };
-    let with = |substeps: usize, solver_iterations: usize| RunnerConfig {
+    // Held tension with the regula falsi: the physics of the runs saved before the default
+    // changed (and of the `paper` preset).
+    let held = |substeps: usize, solver_iterations: usize| RunnerConfig {
+        difficulty: 2,
         substeps,
         solver_iterations,
-        ..base.clone()
+        ..RunnerConfig::held_physics()
     };
-    // The default, a cheaper setting that is not sound, and finer references: the joint-speed
-    // spread (p99, max of |qd| over the timed steps) shows how far each is from converged.
+    // The default, its variants, held tension (two substeps, the least that is sound; one, which
+    // is not) and finer references: the joint-speed spread (p99, max of |qd| over the timed
+    // steps) and the tracking error show how far each is from converged.
     let variants = [
         ("default", base.clone()),
         (
-            "newton_fibre",
+            "implicit_regula_falsi",
             RunnerConfig {
-                fibre_solver: FibreSolver::Newton,
+                fibre_solver: FibreSolver::RegulaFalsi,
                 ..base.clone()
             },
         ),
-        ("substeps1", with(1, 1)),
         (
-            "implicit_substeps1",
+            "implicit_iterations2",
             RunnerConfig {
-                muscle_coupling: MuscleCoupling::Implicit,
-                ..with(1, 1)
-            },
-        ),
-        (
-            "implicit_substeps1_newton",
-            RunnerConfig {
-                muscle_coupling: MuscleCoupling::Implicit,
-                fibre_solver: FibreSolver::Newton,
-                ..with(1, 1)
-            },
-        ),
-        (
-            "implicit_substeps1_newton_it2",
-            RunnerConfig {
-                muscle_coupling: MuscleCoupling::Implicit,
-                fibre_solver: FibreSolver::Newton,
-                ..with(1, 2)
+                solver_iterations: 2,
+                ..base.clone()
             },
         ),
         (
             "implicit_substeps2",
             RunnerConfig {
-                muscle_coupling: MuscleCoupling::Implicit,
-                ..with(2, 1)
+                substeps: 2,
+                ..base.clone()
             },
         ),
-        ("substeps4", with(4, 1)),
-        ("substeps16_reference", with(16, 2)),
+        ("held_substeps2", held(2, 1)),
+        (
+            "held_substeps2_newton",
+            RunnerConfig {
+                fibre_solver: FibreSolver::Newton,
+                ..held(2, 1)
+            },
+        ),
+        ("held_substeps1", held(1, 1)),
+        ("held_substeps4", held(4, 1)),
+        ("held_substeps16_reference", held(16, 2)),
     ];
-    let reference = with(16, 2);
+    let reference = held(16, 2);
     let mut default_rate = 0.0;
     for (name, cfg) in variants {
         // The default always runs: it is every other setting's baseline (`ratio_vs_default`).
@@ -164,8 +163,9 @@ fn main() {
             );
         } else {
             println!(
-                "{name:<20} (substeps {sub}, iterations {it}): {:>7.0} steps/s | {:.0}x OpenSim RunEnv ({OPENSIM}), {:.1}x MuJoCo Walker2d ({MUJOCO_WALKER}), {:.0}x MyoSuite ({MYOSUITE}), {:.2}x the 50k target | time: muscles {:.0}%, rapier {:.0}%, rest {:.0}% | |qd| p99 {:.1}, max {:.1} rad/s | first 0.3 s vs reference: {:.2} mrad RMS | {} episodes, {} blow-ups",
+                "{name:<26} (substeps {sub}, iterations {it}): {:>7.0} steps/s ({:.2}x the default) | {:.0}x OpenSim RunEnv ({OPENSIM}), {:.1}x MuJoCo Walker2d ({MUJOCO_WALKER}), {:.0}x MyoSuite ({MYOSUITE}), {:.2}x the 50k target | time: muscles {:.0}%, rapier {:.0}%, rest {:.0}% | |qd| p99 {:.1}, max {:.1} rad/s | first 0.3 s vs reference: {:.2} mrad RMS | {} episodes, {} blow-ups",
                 m.steps_per_s,
+                m.steps_per_s / default_rate,
                 m.steps_per_s / OPENSIM,
                 m.steps_per_s / MUJOCO_WALKER,
                 m.steps_per_s / MYOSUITE,

@@ -162,11 +162,12 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     std::fs::create_dir_all(out.join("stages")).with_context(|| format!("creating {}", out.display()))?;
     let saved = out.join("pipeline.toml");
     if saved.exists() {
-        let old: PipelineConfig =
-            toml::from_str(&read_to_string(&saved)?).with_context(|| format!("{}: invalid pipeline config", saved.display()))?;
+        // Through the saved-config reader: a pipeline of an earlier version keeps its physics,
+        // so it is told apart from today's preset instead of resumed on another integrator.
+        let old: PipelineConfig = crate::util::load_saved_config(&saved)?;
         if old != *cfg {
             bail!(
-                "{}: a different pipeline ran here (use the same preset, or a new --out)",
+                "{}: a different pipeline ran here (another preset or settings, or an earlier version's physics; use the same, or a new --out)",
                 saved.display()
             );
         }

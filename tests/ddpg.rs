@@ -221,6 +221,39 @@ fn malformed_config_and_overrides_are_clear_errors() {
     );
 }
 
+/// A run folder saved before `fibre_solver` or `muscle_coupling` existed ran on the regula
+/// falsi and held tension: it loads with that physics (so evaluating or resuming it stays on
+/// its own integrator), while a saved config that names its physics, and a hand-written config
+/// that leaves it out, get what they say and the defaults.
+#[test]
+fn saved_configs_that_predate_a_physics_setting_load_with_the_physics_they_ran_on() {
+    use musclepat::env::{FibreSolver, MuscleCoupling};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("config.toml");
+    let mut table: toml::Table = toml::from_str(&toml::to_string_pretty(&TrainConfig::default()).unwrap()).unwrap();
+    let runner = table["runner"].as_table_mut().unwrap();
+    runner.remove("fibre_solver");
+    runner.remove("muscle_coupling");
+    runner.insert("substeps".into(), toml::Value::Integer(2));
+    std::fs::write(&p, toml::to_string_pretty(&table).unwrap()).unwrap();
+    let old = TrainConfig::load_saved(&p).unwrap().runner;
+    assert_eq!(old, RunnerConfig::held_physics());
+    assert_eq!(
+        (old.fibre_solver, old.muscle_coupling),
+        (FibreSolver::RegulaFalsi, MuscleCoupling::Held)
+    );
+    let hand_written = TrainConfig::load(&p).unwrap().runner;
+    assert_eq!(
+        (hand_written.fibre_solver, hand_written.muscle_coupling),
+        (FibreSolver::Newton, MuscleCoupling::Implicit)
+    );
+    std::fs::write(&p, toml::to_string_pretty(&TrainConfig::default()).unwrap()).unwrap();
+    assert_eq!(TrainConfig::load_saved(&p).unwrap(), TrainConfig::default());
+    std::fs::write(&p, "env = \"runner\"\n[runner]\nmuscle_coupling = \"glued\"\n").unwrap();
+    let err = format!("{:#}", TrainConfig::load_saved(&p).unwrap_err());
+    assert!(err.contains("config.toml") && err.contains("glued"), "{err}");
+}
+
 /// The two parameter-noise probes: measured against a fresh perturbation of the current actor
 /// (`param_noise_probe = "fresh"`, Plappert et al.) the scale settles where a perturbation
 /// moves the actions by the target distance; against the episode's perturbed copy (the

@@ -151,11 +151,14 @@ fn env_rollout_takes_runner_settings() {
     };
     let (ok, err, default) = roll("default.csv", &[]);
     assert!(ok, "{err}");
-    let (ok, err, implicit) = roll("implicit.csv", &["runner.substeps=1", "runner.muscle_coupling=implicit"]);
+    let (ok, err, held) = roll("held.csv", &["runner.substeps=2", "runner.muscle_coupling=held"]);
     assert!(ok, "{err}");
-    let (default, implicit) = (default.unwrap(), implicit.unwrap());
-    assert_eq!(default.lines().next(), implicit.lines().next(), "same columns");
-    assert_ne!(default, implicit, "the implicit coupling is another integrator");
+    let (default, held) = (default.unwrap(), held.unwrap());
+    assert_eq!(default.lines().next(), held.lines().next(), "same columns");
+    assert_ne!(
+        default, held,
+        "held tension is another integrator than the default implicit coupling"
+    );
     let (ok, err, _) = roll("bad.csv", &["runner.no_such=1"]);
     assert!(!ok && err.contains("runner.no_such"), "{err}");
     let (ok, err, _) = roll("bad2.csv", &["runner.muscle_coupling=bogus"]);

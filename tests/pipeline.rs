@@ -72,6 +72,18 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
     let mut other = cfg.clone();
     other.seeds = vec![5];
     assert!(run(&other, &out, false).unwrap_err().to_string().contains("different pipeline"));
+    // So is resuming a pipeline of an earlier version (its saved config without the physics
+    // settings, i.e. held tension) on today's default physics.
+    let saved = out.join("pipeline.toml");
+    let text = std::fs::read_to_string(&saved).unwrap();
+    let old: String = text
+        .lines()
+        .filter(|l| !l.starts_with("fibre_solver") && !l.starts_with("muscle_coupling"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_ne!(old, text);
+    std::fs::write(&saved, old).unwrap();
+    assert!(run(&cfg, &out, false).unwrap_err().to_string().contains("earlier version"));
 }
 
 /// Both shipped pipeline presets build from `presets/`, with the sizes the README states.
@@ -84,6 +96,14 @@ fn shipped_pipeline_presets_build() {
     assert_eq!((paper.train.total_steps, paper.seeds.len()), (2_500_000, 4));
     assert_eq!((paper.train.runner.difficulty, paper.train.eval_episodes), (2, 20));
     assert_eq!((paper.dqn.total_steps, paper.dqn.top), (100_000, Some(214)));
+    // `paper` pins the held physics its README results ran on, for both stages; `quick` runs
+    // on the defaults.
+    use musclepat::env::RunnerConfig;
+    let physics = |r: &RunnerConfig| (r.substeps, r.fibre_solver, r.muscle_coupling);
+    let held = RunnerConfig::held_physics();
+    assert_eq!(physics(&paper.train.runner), physics(&held));
+    assert_eq!(physics(&paper.dqn.runner), physics(&held));
+    assert_eq!(physics(&quick.train.runner), physics(&RunnerConfig::default()));
     let err = PipelineConfig::preset("huge", &presets).unwrap_err();
     assert!(format!("{err:#}").contains("huge"), "{err:#}");
 }

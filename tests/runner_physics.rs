@@ -13,21 +13,19 @@ fn runner(difficulty: u32) -> RunEnv {
     })
 }
 
-/// The opt-in fast physics: implicit muscle coupling at one substep, Newton fibre solver.
-fn implicit_one_substep(difficulty: u32) -> RunnerConfig {
+/// The physics of the runs saved before the implicit coupling became the default: held
+/// tension at two substeps, regula falsi fibres.
+fn held(difficulty: u32) -> RunnerConfig {
     RunnerConfig {
         difficulty,
-        substeps: 1,
-        muscle_coupling: MuscleCoupling::Implicit,
-        fibre_solver: FibreSolver::Newton,
-        ..Default::default()
+        ..RunnerConfig::held_physics()
     }
 }
 
 #[test]
 fn no_excitation_collapses_within_3_s_and_never_gains_energy() {
     collapses_without_excitation(runner(0));
-    collapses_without_excitation(RunEnv::new(implicit_one_substep(0)));
+    collapses_without_excitation(RunEnv::new(held(0)));
 }
 
 fn collapses_without_excitation(mut env: RunEnv) {
@@ -56,8 +54,8 @@ fn collapses_without_excitation(mut env: RunEnv) {
 #[test]
 fn energy_gain_is_bounded_by_muscle_work() {
     energy_gain_bounded_by_muscle_work(runner(0));
-    // The implicit coupling books its springs' muscle share as muscle work too.
-    energy_gain_bounded_by_muscle_work(RunEnv::new(implicit_one_substep(0)));
+    // The default implicit coupling books its springs' muscle share as muscle work.
+    energy_gain_bounded_by_muscle_work(RunEnv::new(held(0)));
 }
 
 fn energy_gain_bounded_by_muscle_work(mut env: RunEnv) {
@@ -80,32 +78,28 @@ fn energy_gain_bounded_by_muscle_work(mut env: RunEnv) {
 }
 
 /// Also a regression test: with one substep a muscle force held for 10 ms flung the foot to
-/// 150-300 rad/s and 1-2% of episodes blew up; two substeps keep every joint physiological.
+/// 150-300 rad/s and 1-2% of episodes blew up; two substeps of held tension, or the default
+/// implicit coupling at one, keep every joint physiological.
 #[test]
 fn random_excitations_never_blow_up_and_joint_speeds_stay_physiological() {
     random_excitations_stay_sound(RunnerConfig {
         difficulty: 2,
         ..Default::default()
     });
+    random_excitations_stay_sound(held(2));
 }
 
 #[test]
-fn newton_fibre_solver_is_as_sound_and_tracks_the_default() {
+fn newton_fibre_solver_is_as_sound_and_tracks_the_regula_falsi() {
     random_excitations_stay_sound(RunnerConfig {
-        difficulty: 2,
         fibre_solver: FibreSolver::Newton,
-        ..Default::default()
+        ..held(2)
     });
     // Both solve the same equation to 1e-7 lopt: over the first 0.3 s of a random gait (before
     // chaos amplifies the difference) positions and angles agree to ~6e-6 and speeds, which the
     // rigid contact and limit solve in rapier's f32 passes on sharply, to ~1.3e-3.
-    let mut envs = [FibreSolver::RegulaFalsi, FibreSolver::Newton].map(|fibre_solver| {
-        RunEnv::new(RunnerConfig {
-            difficulty: 2,
-            fibre_solver,
-            ..Default::default()
-        })
-    });
+    let mut envs =
+        [FibreSolver::RegulaFalsi, FibreSolver::Newton].map(|fibre_solver| RunEnv::new(RunnerConfig { fibre_solver, ..held(2) }));
     let [a, b] = &mut envs;
     let (oa, ob) = (a.reset(Some(5)), b.reset(Some(5)));
     assert_eq!(oa, ob);
@@ -126,38 +120,43 @@ fn newton_fibre_solver_is_as_sound_and_tracks_the_default() {
 }
 
 /// One substep with the tension held for 10 ms flung the foot to ~300 rad/s and blew up 1-2%
-/// of episodes; the implicit coupling at one substep stays as sound as the default's two
-/// (max |qd| ~14 rad/s in the benchmark), and it follows a 16x finer simulation (16 substeps,
-/// 2 iterations) more closely than the default does: RMS joint-angle error over the first
-/// 0.3 s of 20 random gaits ~18 mrad, against ~23 mrad (`benches/runner.rs` prints both).
+/// of episodes; the default implicit coupling at one substep stays as sound as held tension at
+/// two (max |qd| ~14 rad/s in the benchmark), and it follows a 16x finer simulation (held
+/// tension at 16 substeps, 2 iterations) more closely than two substeps of held tension do: RMS
+/// joint-angle error over the first 0.3 s of 20 random gaits ~18 mrad, against ~23 mrad
+/// (`benches/runner.rs` prints both).
 #[test]
-fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better_than_the_default() {
-    random_excitations_stay_sound(implicit_one_substep(2));
-    let reference = RunnerConfig {
+fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better_than_held_tension() {
+    let implicit = RunnerConfig {
         difficulty: 2,
+        substeps: 1,
+        muscle_coupling: MuscleCoupling::Implicit,
+        ..Default::default()
+    };
+    assert_eq!(
+        implicit,
+        RunnerConfig {
+            difficulty: 2,
+            ..Default::default()
+        },
+        "the default"
+    );
+    let reference = RunnerConfig {
         substeps: 16,
         solver_iterations: 2,
-        ..Default::default()
+        ..held(2)
     };
     // 20 starts, the first 0.3 s: the benchmark's measure.
     let error = |cfg: &RunnerConfig| tracking_error(cfg, &reference, 20, 30).unwrap();
-    let implicit = error(&implicit_one_substep(2));
-    let default = error(&RunnerConfig {
-        difficulty: 2,
-        ..Default::default()
-    });
-    let held_one = error(&RunnerConfig {
-        difficulty: 2,
-        substeps: 1,
-        ..Default::default()
-    });
+    let (implicit, held_two) = (error(&implicit), error(&held(2)));
+    let held_one = error(&RunnerConfig { substeps: 1, ..held(2) });
     assert!(
-        implicit < default,
-        "implicit, 1 substep: {implicit:.4} rad; default: {default:.4} rad"
+        implicit < held_two,
+        "implicit, 1 substep: {implicit:.4} rad; held, 2 substeps: {held_two:.4} rad"
     );
     assert!(
-        held_one > 3.0 * default,
-        "held tension, 1 substep: {held_one:.4} rad; default: {default:.4} rad"
+        held_one > 3.0 * held_two,
+        "held tension, 1 substep: {held_one:.4} rad; 2 substeps: {held_two:.4} rad"
     );
 }
 
@@ -282,7 +281,7 @@ fn same_seed_and_actions_give_a_bit_identical_trajectory() {
             difficulty: 2,
             ..Default::default()
         },
-        implicit_one_substep(2),
+        held(2),
     ] {
         same_seed_same_trajectory(cfg);
     }

@@ -211,6 +211,12 @@ impl TrainConfig {
         toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))
     }
 
+    /// Read the config a run folder saved, with the physics of its version
+    /// ([`crate::util::load_saved_config`]).
+    pub fn load_saved(path: &Path) -> Result<Self> {
+        crate::util::load_saved_config(path)
+    }
+
     /// Apply `key.path=value` overrides (see [`crate::util::apply_overrides`]).
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
         crate::util::apply_overrides(self, sets)

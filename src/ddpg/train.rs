@@ -75,7 +75,7 @@ pub fn agent_for(cfg: &TrainConfig) -> Result<(Agent, ActionRepeat)> {
 
 /// Load a trained agent from its run folder (`config.toml` + `checkpoint/model.safetensors`).
 pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
-    let cfg = TrainConfig::load(&dir.join("config.toml"))?;
+    let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
     let (mut agent, _) = agent_for(&cfg)?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg))
@@ -123,7 +123,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     let ck = ckpt_dir(dir);
 
     if resume && ck.join("state.json").exists() {
-        let saved = TrainConfig::load(&dir.join("config.toml"))?;
+        let saved = TrainConfig::load_saved(&dir.join("config.toml"))?;
         if saved != *cfg {
             bail!(
                 "{}: config differs from the run being resumed (use the saved config, or a new --out)",
@@ -573,7 +573,7 @@ pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfi
             }
             let st: TrainState = serde_json::from_str(&read_to_string(&src_state)?)
                 .with_context(|| format!("{}: invalid training state", src_state.display()))?;
-            let mut cfg = TrainConfig::load(&src.join("config.toml"))?;
+            let mut cfg = TrainConfig::load_saved(&src.join("config.toml"))?;
             cfg.explore = super::ExploreConfig {
                 from_step: st.step,
                 ..explore.clone()
@@ -585,7 +585,7 @@ pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfi
         jobs.push(dst);
     }
     crate::util::per_core(&jobs, |dir| {
-        let cfg = TrainConfig::load(&dir.join("config.toml"))?;
+        let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
         train(&cfg, dir, true, progress).map(|r| (dir.clone(), r))
     })
 }

@@ -170,6 +170,11 @@ impl DqnTrainConfig {
         let text = read_to_string(path)?;
         toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))
     }
+    /// Read the config a run folder saved, with the physics of its version
+    /// ([`crate::util::load_saved_config`]).
+    pub fn load_saved(path: &Path) -> Result<Self> {
+        crate::util::load_saved_config(path)
+    }
     /// Apply `--set key=value` overrides.
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
         crate::util::apply_overrides(self, sets)
@@ -265,7 +270,7 @@ pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, Action
     let mut init = rng(cfg.seed, 0);
     let mut agent = DqnAgent::new(env.observation_size(), &set.critic_inputs, &cfg.dqn, &mut init)?;
     if let Some(dir) = &cfg.init_critic {
-        let ddpg = crate::ddpg::TrainConfig::load(&dir.join("config.toml"))?;
+        let ddpg = crate::ddpg::TrainConfig::load_saved(&dir.join("config.toml"))?;
         if ddpg.ddpg.critic_hidden != cfg.dqn.hidden
             || ddpg.ddpg.layer_norm != cfg.dqn.layer_norm
             || ddpg.ddpg.activation != cfg.dqn.activation
@@ -288,7 +293,7 @@ pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, Action
 
 /// Load a trained DQN agent from its folder.
 pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
-    let cfg = DqnTrainConfig::load(&dir.join("config.toml"))?;
+    let cfg = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
     let (mut agent, _, set) = agent_for(&DqnTrainConfig {
         init_critic: None,
         ..cfg.clone()
@@ -326,7 +331,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
     if resume && ck.join("state.json").exists() {
-        let saved = DqnTrainConfig::load(&dir.join("config.toml"))?;
+        let saved = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
         if saved != *cfg {
             bail!("{}: config differs from the run being resumed", dir.join("config.toml").display());
         }

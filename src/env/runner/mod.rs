@@ -11,16 +11,20 @@
 //!   0.8) and the floor and obstacle balls. The model's explicit Hunt-Crossley law was tried
 //!   first: its friction regularisation (0.8 N per 0.1 m/s of slip on a ~1 kg foot) needs steps
 //!   below 0.1 ms to stay stable, i.e. ~100x the cost. Rapier's contacts are implicit, stable at
-//!   the 5 ms substep, and rigid: the model starts lifted so its lowest sphere rests on the
+//!   the 10 ms step (5 ms substeps with held tension), and rigid: the model starts lifted so its lowest sphere rests on the
 //!   floor (the original's soft contact let it sink up to 3.9 cm).
 //! * **Obstacles** are balls in the plane of motion, i.e. logs across the track: the original's
 //!   spheres sat at z = 0 between the feet (z = +-0.09), and with the radius the observation
 //!   reports (r >= 0.05) most would be missed in 3-D. The physical radius is the observed one.
-//! * **Limits**: CoordinateLimitForces as spring-dampers in rapier's implicit joint motors
-//!   (explicit limit torques on the light foot need ~0.3 ms steps); the reward penalty uses the
-//!   same law computed as torques ([`limit_torque`]).
+//! * **Limits**: CoordinateLimitForces as implicit spring-dampers: rapier's multibody joint
+//!   springs and dampers (the default [`MuscleCoupling::Implicit`]) or its joint motors
+//!   ([`MuscleCoupling::Held`]); explicit limit torques on the light foot need ~0.3 ms steps.
+//!   The reward penalty uses the same law computed as torques ([`limit_torque`]).
 //! * Muscles, limits and the knee anchor are updated at every substep (`substeps` per 0.01 s
-//!   control step).
+//!   control step; one by default).
+//! * **Physics versions**: run folders saved before the implicit coupling became the default
+//!   ran on two substeps of held tension with the regula falsi; [`fill_legacy_physics`] keeps
+//!   them loading that way, and [`RunnerConfig::held_physics`] builds that physics.
 
 // Index loops over legs (0..2) and joints (0..3) mirror the model's equations.
 #![allow(clippy::needless_range_loop)]
@@ -67,11 +71,11 @@ pub struct RunnerConfig {
     pub difficulty: u32,
     /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2).
     pub max_obstacles: usize,
-    /// Physics substeps per 0.01 s control step; muscles, limits and the knee anchor are
-    /// updated once per substep. With the default held tension, 2 is the least that keeps the
-    /// muscle-joint coupling sound: with 1, a muscle force held for 10 ms flings the light foot
-    /// to ~300 rad/s; [`MuscleCoupling::Implicit`] is sound at 1 (`benches/runner.rs` prints
-    /// the joint-speed spread and the tracking error per setting).
+    /// Physics substeps per 0.01 s control step (default 1); muscles, limits and the knee
+    /// anchor are updated once per substep. The default [`MuscleCoupling::Implicit`] is sound
+    /// at 1; [`MuscleCoupling::Held`] needs 2: with 1, a muscle force held for 10 ms flings the
+    /// light foot to ~300 rad/s (`benches/runner.rs` prints the joint-speed spread and the
+    /// tracking error per setting).
     pub substeps: usize,
     /// Rapier solver iterations per substep (rapier 0.36 runs them as internal substeps of
     /// the multibody and contact solve).
@@ -81,11 +85,11 @@ pub struct RunnerConfig {
     /// finer simulation, where 1 pass made the contacts jitter (median |qd| 1.15 vs 0.64 rad/s)
     /// and cost 20% more.
     pub stabilization_iterations: usize,
-    /// How each fibre's implicit-Euler step is solved: `regula_falsi` (default) or `newton`
-    /// (~1.2x faster, the same root to 1e-7 lopt; see [`FibreSolver`] for why it is opt-in).
+    /// How each fibre's implicit-Euler step is solved: `newton` (default) or `regula_falsi`
+    /// (the same root to 1e-7 lopt, ~1.2x slower; see [`FibreSolver`]).
     pub fibre_solver: FibreSolver,
-    /// How muscle tension meets the skeleton: `held` (default) or `implicit` (opt-in, sound
-    /// at one substep; see [`MuscleCoupling`]).
+    /// How muscle tension meets the skeleton: `implicit` (default, sound at one substep) or
+    /// `held` (needs two; see [`MuscleCoupling`]).
     pub muscle_coupling: MuscleCoupling,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
@@ -98,11 +102,11 @@ impl Default for RunnerConfig {
         Self {
             difficulty: 0,
             max_obstacles: 3,
-            substeps: 2,
+            substeps: 1,
             solver_iterations: 1,
             stabilization_iterations: 0,
-            fibre_solver: FibreSolver::RegulaFalsi,
-            muscle_coupling: MuscleCoupling::Held,
+            fibre_solver: FibreSolver::Newton,
+            muscle_coupling: MuscleCoupling::Implicit,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
         }
@@ -117,22 +121,48 @@ pub enum MuscleCoupling {
     /// Each muscle's tension is held over the substep and applied as joint torques; the limits
     /// are rapier joint motors (implicit spring-dampers solved with the contacts). Explicit in
     /// the joint angles, so it needs 2 substeps (with 1 the foot is flung to ~300 rad/s). The
-    /// default: every trained agent and reported result ran on it.
-    #[default]
+    /// physics of every run saved before [`Self::Implicit`] became the default, and of the
+    /// `paper` preset, which pins it ([`RunnerConfig::held_physics`]).
     Held,
-    /// Linearly implicit midpoint coupling. Each muscle's tension is taken at the mid-step
-    /// path length the current joint speeds predict and applied as joint torques; the error
-    /// of that prediction is corrected implicitly through rapier's multibody joint springs
-    /// (backward Euler, `dt^2 k` on the mass matrix's diagonal), with half the joints'
+    /// Linearly implicit midpoint coupling, the default. Each muscle's tension is taken at the
+    /// mid-step path length the current joint speeds predict and applied as joint torques;
+    /// the error of that prediction is corrected implicitly through rapier's multibody joint
+    /// springs (backward Euler, `dt^2 k` on the mass matrix's diagonal), with half the joints'
     /// muscle stiffness `K_c = sum_i k_i r_ic^2` (`k_i` from [`muscles::tension_stiffness`]:
     /// the tendon in series with the implicitly stepped fibre). That makes the stiff
     /// tendon-on-foot mode, which flings the foot when the tension is held for 10 ms,
     /// implicitly damped. The limits become such springs and dampers too, so they cost no
-    /// solver constraint; the cross-joint terms of the two-joint muscles stay explicit. Opt-in,
-    /// for `substeps = 1`: about twice the default's speed and closer to a 16-substep
-    /// simulation over 0.3 s (`benches/runner.rs`), but a different integrator, so gaits
-    /// learned on the default do not carry over bit for bit.
+    /// solver constraint; the cross-joint terms of the two-joint muscles stay explicit. At one
+    /// substep it runs about twice as fast as held tension at two and follows a 16-substep
+    /// simulation more closely over 0.3 s (`benches/runner.rs`). A different integrator, so
+    /// gaits learned on `held` do not carry over bit for bit.
+    #[default]
     Implicit,
+}
+
+impl RunnerConfig {
+    /// The physics every agent trained before the implicit coupling became the default ran
+    /// on: two substeps of held tension, fibres by regula falsi (other fields default).
+    pub fn held_physics() -> Self {
+        Self {
+            substeps: 2,
+            fibre_solver: FibreSolver::RegulaFalsi,
+            muscle_coupling: MuscleCoupling::Held,
+            ..Self::default()
+        }
+    }
+}
+
+/// Fill the physics settings a saved `[runner]` table predates with what that run ran on: a
+/// run saved before `fibre_solver` existed used the regula falsi, one saved before
+/// `muscle_coupling` existed held tension (and a missing `substeps` means those versions' 2).
+/// Saved configs carry every field, so only old ones lack any; hand-written configs and
+/// presets do not pass through this and get the defaults.
+pub fn fill_legacy_physics(runner: &mut toml::Table) {
+    for (key, legacy) in [("fibre_solver", "regula_falsi"), ("muscle_coupling", "held")] {
+        runner.entry(key).or_insert_with(|| toml::Value::String(legacy.into()));
+    }
+    runner.entry("substeps").or_insert(toml::Value::Integer(2));
 }
 
 /// An obstacle: centre (x, y) and radius, all in metres.
@@ -197,6 +227,20 @@ pub struct RunEnv {
     dead: bool,
     timing: Option<Timing>,
     history: features::History,
+    /// The joints the end of the last step read, for the next substep's start: the world has
+    /// not moved in between, and a read (7 poses with their trig) is ~1.3% of a step.
+    read_at_step_end: Option<Joints>,
+    /// Equilibrium fibre lengths of the last build, keyed by its leg pose and activations:
+    /// every reset starts from the same ones, and the 18 bisections are ~70% of a rebuild.
+    start_fibres: Option<StartFibres>,
+}
+
+/// Equilibrium fibre lengths of a leg pose and activations.
+#[derive(Debug, Clone, Copy)]
+struct StartFibres {
+    legs: [[f64; 3]; 2],
+    activation: [f64; N_MUSCLES],
+    fibre: [f64; N_MUSCLES],
 }
 
 /// A substep's muscle torques, kept until the next read of the joints books their work.
@@ -279,6 +323,8 @@ impl RunEnv {
             dead: false,
             timing: None,
             history: features::History::default(),
+            read_at_step_end: None,
+            start_fibres: None,
         };
         env.build_world(model.default_pelvis, [[0.0; 3]; 2]);
         env
@@ -412,15 +458,27 @@ impl RunEnv {
         self.world = w;
         self.bodies = handles;
         self.joints = joints;
+        self.read_at_step_end = None;
         // Fibres start in static equilibrium with the current activations (the 2017 env left
-        // them at 0.1 m, not equilibrated, which only adds a start-up transient).
-        for s in 0..2 {
-            let fr = LegFrames::new(m, legs[s]);
-            for k in 0..9 {
-                let i = s * 9 + k;
-                let (l, _) = path_length(&m.muscles[i], &fr);
-                self.fibre[i] = equilibrium_fibre_length(&m.muscles[i], self.activation[i], l);
-                self.fibre_speed[i] = 0.0;
+        // them at 0.1 m, not equilibrated, which only adds a start-up transient). Path lengths
+        // depend on the leg angles alone, so the pose and activations decide the result.
+        self.fibre_speed = [0.0; N_MUSCLES];
+        match self.start_fibres {
+            Some(c) if c.legs == legs && c.activation == self.activation => self.fibre = c.fibre,
+            _ => {
+                for s in 0..2 {
+                    let fr = LegFrames::new(m, legs[s]);
+                    for k in 0..9 {
+                        let i = s * 9 + k;
+                        let (l, _) = path_length(&m.muscles[i], &fr);
+                        self.fibre[i] = equilibrium_fibre_length(&m.muscles[i], self.activation[i], l);
+                    }
+                }
+                self.start_fibres = Some(StartFibres {
+                    legs,
+                    activation: self.activation,
+                    fibre: self.fibre,
+                });
             }
         }
     }
@@ -529,7 +587,10 @@ impl RunEnv {
     fn substep(&mut self) {
         let m = self.model;
         let t0 = self.timing.as_ref().map(|_| Instant::now());
-        let (_, j) = self.read();
+        let j = match self.read_at_step_end.take() {
+            Some(j) => j,
+            None => self.read().1,
+        };
         self.settle_work(&j.qd);
         let dt = CONTROL_DT / self.cfg.substeps.max(1) as f64;
         let mut tau = [[0.0f64; 3]; 2];
@@ -1054,6 +1115,7 @@ impl RunEnv {
     fn finish_step(&mut self) -> Result<Step> {
         self.steps += 1;
         let (b, j) = self.read();
+        self.read_at_step_end = Some(j);
         self.settle_work(&j.qd);
         let mut info = Info::default();
         if !self.state_ok(&b) {

@@ -323,15 +323,17 @@ fn passive_and_slope(m: &MuscleDef, ln: f64) -> (f64, f64) {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FibreSolver {
-    /// Illinois regula falsi ([`fibre_step_regula_falsi`]): the default, on which every
-    /// trained agent and reported result in this repository ran.
-    #[default]
+    /// Illinois regula falsi ([`fibre_step_regula_falsi`]): no derivatives, ~5.6 evaluations
+    /// per solve. The solver of every run saved before Newton became the default, and of the
+    /// `paper` preset (a learned gait is chaotic: at difficulty 0, one deterministic episode,
+    /// the 10 nm difference between the two roots turned two kept agents' 15.4 m and 15.9 m
+    /// runs into falls at 8.3 m and 13.0 m; at difficulty 2 the 100-episode mean stayed
+    /// within noise, 8.27 -> 9.17 m).
     RegulaFalsi,
-    /// Newton with the exact derivative ([`fibre_step_newton`]): ~1.2x the runner's speed and
-    /// the same root to 1e-7 lopt. Not the default because a learned gait is chaotic: at
-    /// difficulty 0 (one deterministic episode) that 10 nm difference turned two kept agents'
-    /// 15.4 m and 15.9 m runs into falls at 8.3 m and 13.0 m; at difficulty 2 the 100-episode
-    /// mean stayed within noise (8.27 -> 9.17 m). Switch when the results are regenerated.
+    /// Newton with the exact derivative ([`fibre_step_newton`]), the default: the same root
+    /// to 1e-7 lopt in ~3 evaluations, ~1.2x the runner's speed, and the fibre's stiffness
+    /// that [`crate::env::MuscleCoupling::Implicit`] needs comes from its last evaluation.
+    #[default]
     Newton,
 }
 
@@ -341,8 +343,8 @@ pub enum FibreSolver {
 /// tendon and lengthens), negative at `0.2 lopt` and positive at `3 lopt`, so the root is
 /// bracketed; the Illinois variant of regula falsi, started from the explicit-Euler guess,
 /// converges superlinearly (~5.6 evaluations per solve on random gaits) and cannot leave the
-/// bracket; a plain secant diverged on the tendon's kinks. The runner's default
-/// ([`FibreSolver::RegulaFalsi`]); [`fibre_step_newton`] is faster.
+/// bracket; a plain secant diverged on the tendon's kinks. [`FibreSolver::RegulaFalsi`];
+/// the default [`fibre_step_newton`] is faster.
 /// Returns the new fibre length and the tendon force (N, before strength scaling).
 pub fn fibre_step_regula_falsi(m: &MuscleDef, activation: f64, lm0: f64, lmt: f64, dt: f64) -> (f64, f64) {
     let (lo, hi) = (0.2 * m.lopt, 3.0 * m.lopt);
