@@ -1,18 +1,32 @@
 //! Runner stability diagnostics: zero-excitation collapse with an energy and work audit, then
-//! random excitations (episode length, blow-ups, steps/s) for several substep settings.
+//! random excitations (episode length, blow-ups, steps/s) for the default physics and for held
+//! tension (earlier versions' physics) at several substep settings.
 //!
 //! `cargo run --release --example runner_diagnostics`
 use musclepat::env::{Env, RunEnv, RunnerConfig};
 use rand::Rng;
 
 fn main() {
-    for (substeps, iters) in [(2, 1), (1, 1), (4, 2)] {
-        let cfg = RunnerConfig {
-            difficulty: 2,
-            substeps,
-            solver_iterations: iters,
-            ..Default::default()
-        };
+    let held = |substeps: usize, solver_iterations: usize| RunnerConfig {
+        difficulty: 2,
+        substeps,
+        solver_iterations,
+        ..RunnerConfig::held_physics()
+    };
+    let settings = [
+        (
+            "default",
+            RunnerConfig {
+                difficulty: 2,
+                ..Default::default()
+            },
+        ),
+        ("held", held(2, 1)),
+        ("held", held(1, 1)),
+        ("held", held(4, 2)),
+    ];
+    for (name, cfg) in settings {
+        let (substeps, iters) = (cfg.substeps, cfg.solver_iterations);
         let mut env = RunEnv::new(cfg);
         env.reset(Some(0));
         let e0 = env.mechanical_energy();
@@ -33,7 +47,7 @@ fn main() {
                 break;
             }
         }
-        println!("substeps={substeps} iterations={iters} zero excitation:{line}");
+        println!("{name} substeps={substeps} iterations={iters} zero excitation:{line}");
         let mut rng = musclepat::util::rng(1, 0);
         let t0 = std::time::Instant::now();
         let (mut n, mut episodes, mut blowups) = (0, 0, 0);

@@ -53,8 +53,8 @@ fn collapses_without_excitation(mut env: RunEnv) {
 /// ~1 J of work, and every episode blew up within 0.1-0.3 s.
 #[test]
 fn energy_gain_is_bounded_by_muscle_work() {
-    energy_gain_bounded_by_muscle_work(runner(0));
     // The default implicit coupling books its springs' muscle share as muscle work.
+    energy_gain_bounded_by_muscle_work(runner(0));
     energy_gain_bounded_by_muscle_work(RunEnv::new(held(0)));
 }
 
@@ -129,18 +129,9 @@ fn newton_fibre_solver_is_as_sound_and_tracks_the_regula_falsi() {
 fn implicit_coupling_at_one_substep_is_sound_and_tracks_a_fine_simulation_better_than_held_tension() {
     let implicit = RunnerConfig {
         difficulty: 2,
-        substeps: 1,
-        muscle_coupling: MuscleCoupling::Implicit,
         ..Default::default()
     };
-    assert_eq!(
-        implicit,
-        RunnerConfig {
-            difficulty: 2,
-            ..Default::default()
-        },
-        "the default"
-    );
+    assert_eq!((implicit.substeps, implicit.muscle_coupling), (1, MuscleCoupling::Implicit));
     let reference = RunnerConfig {
         substeps: 16,
         solver_iterations: 2,
