@@ -416,8 +416,9 @@ struct ObsArgs {
     /// Runner features: past frames stacked (4 control steps apart).
     #[arg(long, default_value_t = 0)]
     history: usize,
-    /// Runner settings as a training config names them, e.g. `--set runner.substeps=1 --set
-    /// runner.muscle_coupling=implicit` (repeatable; an unknown key is an error).
+    /// Runner settings as a training config names them, e.g. earlier versions' physics:
+    /// `--set runner.substeps=2 --set runner.muscle_coupling=held --set
+    /// runner.fibre_solver=regula_falsi` (repeatable; an unknown key is an error).
     #[arg(long = "set")]
     sets: Vec<String>,
 }

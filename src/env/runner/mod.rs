@@ -11,8 +11,8 @@
 //!   0.8) and the floor and obstacle balls. The model's explicit Hunt-Crossley law was tried
 //!   first: its friction regularisation (0.8 N per 0.1 m/s of slip on a ~1 kg foot) needs steps
 //!   below 0.1 ms to stay stable, i.e. ~100x the cost. Rapier's contacts are implicit, stable at
-//!   the 10 ms step (5 ms substeps with held tension), and rigid: the model starts lifted so its lowest sphere rests on the
-//!   floor (the original's soft contact let it sink up to 3.9 cm).
+//!   the 10 ms step (5 ms substeps with held tension), and rigid: the model starts lifted so
+//!   its lowest sphere rests on the floor (the original's soft contact let it sink up to 3.9 cm).
 //! * **Obstacles** are balls in the plane of motion, i.e. logs across the track: the original's
 //!   spheres sat at z = 0 between the feet (z = +-0.09), and with the radius the observation
 //!   reports (r >= 0.05) most would be missed in 3-D. The physical radius is the observed one.
