@@ -4,6 +4,10 @@
 //! path (split + in-place bias/ReLU on gemm). Prints the PyTorch 2.15 reference measured on
 //! this machine type and the GFLOP/s reached.
 //!
+//! Then the cost of one DQN update (batch 64, Double DQN: the library scored for every next
+//! state twice) as the library grows, for the plain critic and for the pattern agent's update
+//! (per-muscle advantage + large-margin loss toward demonstrator labels), side by side.
+//!
 //! `cargo bench --bench q_library [-- --json]`
 use candle_core::{Device, Tensor};
 use musclepat::dqn::LibraryQ;
@@ -53,6 +57,7 @@ fn main() {
     // FLOPs per row of the products each method runs (the split skips the action half).
     let flops_naive = 2.0 * ((od + ad) * 64 + 64 * 64 + 64) as f64;
     let flops_split = 2.0 * (64 * 64 + 64) as f64; // + the per-state s W_s, amortised over P
+    dqn_update_cost(json, od, ad);
     for (b, torch) in [(1usize, 3.6e6), (64, 5.0e6)] {
         let obs: Vec<f32> = (0..b * od).map(|_| r.random_range(-1.0..1.0)).collect();
         let x = Tensor::from_slice(&obs, (b, od), &Device::Cpu).unwrap();
@@ -83,6 +88,56 @@ fn main() {
                     100.0 * gflops / PEAK_GFLOPS
                 );
             }
+        }
+    }
+}
+
+/// DQN updates per second against library size: the plain critic (the baseline) beside the
+/// pattern agent's update (branching advantage, margin loss with labels).
+fn dqn_update_cost(json: bool, od: usize, ad: usize) {
+    use musclepat::ddpg::replay::Batch;
+    use musclepat::dqn::{DqnAgent, DqnConfig};
+    let mut r = rng(1, 0);
+    let n = 64;
+    for p in [100usize, 214, 1000, 4000] {
+        let pats: Vec<Vec<f32>> = (0..p)
+            .map(|_| (0..ad).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+            .collect();
+        let batch = Batch {
+            obs: (0..n * od).map(|_| r.random_range(-1.0..1.0)).collect(),
+            act: (0..n).flat_map(|i| [(i % p) as f32, 1.0]).collect(),
+            rew: (0..n).map(|_| r.random_range(0.0..1.0)).collect(),
+            next_obs: (0..n * od).map(|_| r.random_range(-1.0..1.0)).collect(),
+            done: vec![0.0; n],
+            n,
+        };
+        let labels: Vec<usize> = (0..n).map(|i| (7 * i) % p).collect();
+        let mut rates = Vec::new();
+        for pattern_agent in [false, true] {
+            let cfg = DqnConfig {
+                branch_advantage: pattern_agent,
+                ..Default::default()
+            };
+            let mut agent = DqnAgent::new(od, &pats, &cfg, &mut rng(2, 0)).unwrap();
+            let lab = pattern_agent.then_some(labels.as_slice());
+            let ups = rate(1.5, || {
+                agent.update(&batch, lab, None).unwrap();
+                1
+            });
+            rates.push(ups);
+        }
+        let (plain, pattern) = (rates[0], rates[1]);
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({"name": format!("dqn_update_p{p}"), "value": pattern, "unit": "updates/s", "patterns": p, "batch": n,
+                    "pattern_agent_updates_per_s": pattern, "plain_dqn_updates_per_s": plain, "ratio_vs_plain": pattern / plain})
+            );
+        } else {
+            println!(
+                "DQN update, B = {n}, P = {p:>4}: pattern agent {pattern:>7.0} updates/s, plain critic {plain:>7.0} ({:.2}x)",
+                pattern / plain
+            );
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod dqn;
 pub mod env;
 pub mod figures;
 pub mod harvest;
+pub mod ladder;
 pub mod nn;
 pub mod pipeline;
 pub mod util;

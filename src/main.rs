@@ -44,6 +44,9 @@ enum Cmd {
     Ace(AceArgs),
     /// Continue trained DDPG agents, exploring with the library pattern of highest Q.
     Explore(ExploreArgs),
+    /// Evaluate an agent rung by rung from continuous to discrete: continuous actor,
+    /// binarized, nearest library pattern, critic's greedy pattern, DQN agents.
+    Ladder(LadderArgs),
     /// Draw a figure (PNG or SVG by the output's extension).
     #[command(subcommand)]
     Plot(PlotCmd),
@@ -182,6 +185,10 @@ struct ExploreArgs {
     /// Output run folder (one subfolder per agent).
     #[arg(long)]
     out: PathBuf,
+    /// Start from each agent's validation-kept weights (`best/`, a fresh replay, its final
+    /// exploration noise) instead of its last checkpoint.
+    #[arg(long)]
+    from_best: bool,
 }
 
 #[derive(Args)]
@@ -201,6 +208,10 @@ struct DqnArgs {
     /// Initialise the critic from a DDPG agent folder.
     #[arg(long)]
     init_critic: Option<PathBuf>,
+    /// A DDPG agent folder whose pattern policy demonstrates (DQfD: it acts for
+    /// `dqn.demo_steps` and labels batches for the large-margin loss).
+    #[arg(long)]
+    demo: Option<PathBuf>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -314,6 +325,10 @@ struct TrainArgs {
     /// Environment: pendulum, cartpole or runner.
     #[arg(long)]
     env: Option<String>,
+    /// Start from this agent folder's weights (`init_from`; `{seed}` stands for each seed),
+    /// e.g. `runs/quick/seed_{seed}/best` with `--preset quick-binary`.
+    #[arg(long)]
+    init_from: Option<PathBuf>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -346,6 +361,31 @@ struct RunArgs {
     /// Runner difficulty (0, 1, 2).
     #[arg(long)]
     difficulty: Option<u32>,
+}
+
+#[derive(Args)]
+struct LadderArgs {
+    /// DDPG agent folder (e.g. `runs/quick/seed_0/best`), or a run folder: a ladder per agent.
+    #[arg(long)]
+    run: PathBuf,
+    /// Pattern library (its threshold binarizes; its patterns are the discrete rungs' actions).
+    #[arg(long)]
+    library: PathBuf,
+    /// Only the library's K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// DQN agent folders (or run folders) to add as the last rungs.
+    #[arg(long, num_args = 1..)]
+    dqn: Vec<PathBuf>,
+    /// Evaluation episodes per rung.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Runner difficulty (default: each agent's own).
+    #[arg(long)]
+    difficulty: Option<u32>,
+    /// One JSON object per rung.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -469,6 +509,9 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
     }
     if let Some(d) = a.run.difficulty {
         cfg.runner.difficulty = d;
+    }
+    if let Some(p) = a.init_from {
+        cfg.init_from = Some(p);
     }
     let cfg = cfg.with_overrides(&a.run.sets)?;
     let res = ddpg::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
@@ -755,6 +798,9 @@ fn cmd_dqn(a: DqnArgs) -> Result<()> {
     if let Some(c) = a.init_critic {
         cfg.init_critic = Some(c);
     }
+    if let Some(d) = a.demo {
+        cfg.demo = Some(d);
+    }
     if let Some(s) = a.run.steps {
         cfg.total_steps = s;
     }
@@ -781,7 +827,12 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
         anneal_steps: a.anneal_steps.unwrap_or(a.steps),
         from_step: 0,
     };
-    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, true)? {
+    let start = if a.from_best {
+        ddpg::train::ExploreStart::Best
+    } else {
+        ddpg::train::ExploreStart::Checkpoint
+    };
+    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, start, true)? {
         println!(
             "{}: {} steps, {} episodes, recent return {:.2}, {} library actions, {:.0} steps/s",
             dir.display(),
@@ -791,6 +842,38 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
             r.library_actions,
             r.sps
         );
+    }
+    Ok(())
+}
+
+fn cmd_ladder(a: LadderArgs) -> Result<()> {
+    let cfg = musclepat::ladder::LadderConfig {
+        episodes: a.episodes,
+        top: a.top,
+        difficulty: a.difficulty,
+    };
+    let mut dqns = Vec::new();
+    for d in &a.dqn {
+        dqns.extend(agent_dirs(d)?);
+    }
+    for agent in agent_dirs(&a.run)? {
+        let rungs = musclepat::ladder::ladder(&agent, &a.library, &dqns, &cfg)?;
+        if a.json {
+            for r in &rungs {
+                let mut v = serde_json::to_value(r)?;
+                v["name"] = format!("ladder/{}", r.rung).into();
+                v["value"] = r.stats.mean_distance.unwrap_or(r.stats.mean_return).into();
+                v["unit"] = if r.stats.mean_distance.is_some() { "m" } else { "return" }.into();
+                println!("{v}");
+            }
+        } else {
+            println!(
+                "ladder of {} over {}:\n{}",
+                agent.display(),
+                a.library.display(),
+                musclepat::ladder::markdown(&rungs)
+            );
+        }
     }
     Ok(())
 }
@@ -930,6 +1013,7 @@ fn main() -> Result<()> {
         Cmd::Dqn(a) => cmd_dqn(a),
         Cmd::Ace(a) => cmd_ace(a),
         Cmd::Explore(a) => cmd_explore(a),
+        Cmd::Ladder(a) => cmd_ladder(a),
         Cmd::Plot(c) => cmd_plot(c),
         Cmd::Pipeline { preset, out } => {
             let cfg = musclepat::pipeline::PipelineConfig::preset(&preset, &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets"))?;

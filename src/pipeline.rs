@@ -30,6 +30,11 @@ pub struct PipelineConfig {
     pub explore_steps: u64,
     /// Library-action probability at the start of exploration (annealed to a fifth of it).
     pub explore_prob: f64,
+    /// Binary fine-tuning of each DDPG agent's kept weights for this many agent steps
+    /// ([`binary_config`]): its kept weights are the pattern policies whose harvest is the
+    /// DQN's library and which start and demonstrate for the DQN. 0: skipped, and the DQN
+    /// starts from the DDPG agents and their library.
+    pub binary_steps: u64,
     /// DQN over the library: its config (library and critic are filled in by the pipeline).
     pub dqn: DqnTrainConfig,
     /// DQN seeds.
@@ -46,6 +51,7 @@ impl Default for PipelineConfig {
             harvest_episodes: 10,
             explore_steps: 20_000,
             explore_prob: 0.5,
+            binary_steps: 0,
             dqn: DqnTrainConfig::default(),
             dqn_seeds: vec![0],
             eval_episodes: 10,
@@ -71,10 +77,17 @@ impl PipelineConfig {
         dqn.dqn.layer_norm = train.ddpg.layer_norm;
         dqn.dqn.action_repeat = train.ddpg.action_repeat;
         dqn.dqn.reward_scale = train.ddpg.reward_scale;
-        dqn.dqn.lr = 1e-4;
-        dqn.dqn.learning_starts = 1000;
-        dqn.dqn.target_update_interval = 1000;
-        dqn.dqn.exploration_fraction = 0.3;
+        // The DQN of presets/dqn-quick.toml: warm-started critic and per-muscle advantage,
+        // the pattern policy demonstrating (DQfD), little exploration.
+        let shipped = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).context("pipeline DQN preset")?;
+        dqn.dqn = crate::dqn::DqnConfig {
+            hidden: dqn.dqn.hidden.clone(),
+            activation: dqn.dqn.activation,
+            layer_norm: dqn.dqn.layer_norm,
+            action_repeat: dqn.dqn.action_repeat,
+            reward_scale: dqn.dqn.reward_scale,
+            ..shipped.dqn
+        };
         Ok(match name {
             "quick" => Self {
                 // The quick preset's 600k decisions take ~10 minutes per agent; the whole
@@ -94,8 +107,13 @@ impl PipelineConfig {
                 seeds: vec![0, 1],
                 harvest_episodes: 10,
                 explore_steps: 20_000,
+                binary_steps: 40_000,
                 dqn: DqnTrainConfig {
                     total_steps: 20_000,
+                    dqn: crate::dqn::DqnConfig {
+                        demo_steps: 5_000,
+                        ..dqn.dqn.clone()
+                    },
                     ..dqn
                 },
                 dqn_seeds: vec![0, 1],
@@ -117,6 +135,7 @@ impl PipelineConfig {
                 seeds: vec![0, 1, 2, 3],
                 harvest_episodes: 50,
                 explore_steps: 200_000,
+                binary_steps: 200_000,
                 // The DQN acts with the 214 most frequent patterns, the size of the paper's
                 // library: its update scores every pattern for each of the batch's next states
                 // (twice, Double DQN), so its cost grows with the library (the 7,055 patterns
@@ -133,6 +152,25 @@ impl PipelineConfig {
             other => bail!("unknown pipeline preset {other:?} (quick or paper)"),
         })
     }
+}
+
+/// The binary fine-tuning of a DDPG agent trained with `train`, from its weights in `from`:
+/// `train`'s recipe with binary actions, the actor rate a third of it, gentler exploration
+/// (OU sigma 0.1 annealed to 0.05, parameter noise in 1 episode of 10) and validation every
+/// 1/15 of the run (presets/quick-binary.toml at 150k steps).
+pub fn binary_config(train: &TrainConfig, from: &Path, steps: u64) -> TrainConfig {
+    let mut c = train.clone();
+    c.total_steps = steps;
+    c.checkpoint_every = (steps / 3).max(1);
+    c.eval_every = (steps / 15).max(1);
+    c.init_from = Some(from.to_path_buf());
+    c.ddpg.binary_actions = true;
+    c.ddpg.actor_lr = train.ddpg.actor_lr / 3.0;
+    c.ddpg.noise.sigma = 0.1;
+    c.ddpg.noise.sigma_final = 0.05;
+    c.ddpg.noise.anneal_steps = steps * 2 / 3;
+    c.ddpg.noise.param_noise_prob = 0.1;
+    c
 }
 
 /// One evaluated agent in the report.
@@ -175,7 +213,9 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         write_atomic(&saved, toml::to_string_pretty(cfg)?.as_bytes())?;
     }
     let ddpg_dir = out.join("ddpg");
+    let binary_dir = out.join("binary");
     let lib_path = out.join("patterns.json");
+    let binary_lib_path = out.join("patterns-binary.json");
     let explore_dir = out.join("explore");
     let continue_dir = out.join("continue");
     let dqn_dir = out.join("dqn");
@@ -214,6 +254,32 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         v["count_s"] = h.count_s.into();
         finish(out, "harvest", v, t0)?;
     }
+    if cfg.binary_steps > 0 && !done(out, "binary").exists() {
+        let t0 = Instant::now();
+        let jobs: Vec<(u64, PathBuf)> = cfg.seeds.iter().copied().zip(ddpg_agents.iter().cloned()).collect();
+        let r = crate::util::per_core(&jobs, |(seed, from)| {
+            let c = TrainConfig {
+                seed: *seed,
+                ..binary_config(&cfg.train, from, cfg.binary_steps)
+            };
+            crate::ddpg::train(&c, &binary_dir.join(format!("seed_{seed}")), true, progress)
+        })?;
+        let h = crate::harvest::harvest_runs(
+            &kept(&binary_dir, true)?,
+            &HarvestConfig {
+                episodes: cfg.harvest_episodes,
+                ..Default::default()
+            },
+        )?;
+        h.library.save(&binary_lib_path)?;
+        finish(out, "binary", serde_json::json!({"train": r, "library": h.library.stats()}), t0)?;
+    }
+    // The DQN's sources: the pattern policies, else the DDPG agents, with their library.
+    let (sources, dqn_lib) = if cfg.binary_steps > 0 {
+        (kept(&binary_dir, true)?, binary_lib_path.clone())
+    } else {
+        (ddpg_agents.clone(), lib_path.clone())
+    };
     if !done(out, "explore").exists() {
         let t0 = Instant::now();
         let ex = ExploreConfig {
@@ -223,24 +289,47 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             anneal_steps: cfg.explore_steps,
             ..Default::default()
         };
-        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, progress)?;
-        let b = crate::ddpg::explore(&ddpg_dir, &continue_dir, cfg.explore_steps, &ExploreConfig::default(), progress)?;
+        let start = crate::ddpg::train::ExploreStart::Checkpoint;
+        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, progress)?;
+        let b = crate::ddpg::explore(
+            &ddpg_dir,
+            &continue_dir,
+            cfg.explore_steps,
+            &ExploreConfig::default(),
+            start,
+            progress,
+        )?;
         finish(out, "explore", serde_json::json!({"explore": a, "continue": b}), t0)?;
     }
     if !done(out, "dqn").exists() {
         let t0 = Instant::now();
-        let d = DqnTrainConfig {
-            library: Some(lib_path.clone()),
-            init_critic: Some(ddpg_agents[0].clone()),
-            ..cfg.dqn.clone()
-        };
-        let r = crate::dqn::train_many(&d, &cfg.dqn_seeds, &dqn_dir, true, progress)?;
+        // DQN seed i starts from source i (cycling) and learns from its demonstrations.
+        let jobs: Vec<(u64, PathBuf)> = cfg
+            .dqn_seeds
+            .iter()
+            .enumerate()
+            .map(|(i, &seed)| (seed, sources[i % sources.len()].clone()))
+            .collect();
+        let r = crate::util::per_core(&jobs, |(seed, src)| {
+            let d = DqnTrainConfig {
+                seed: *seed,
+                library: Some(dqn_lib.clone()),
+                init_critic: Some(src.clone()),
+                demo: Some(src.clone()),
+                ..cfg.dqn.clone()
+            };
+            crate::dqn::train(&d, &dqn_dir.join(format!("seed_{seed}")), true, progress).map(|r| (*seed, r))
+        })?;
         finish(out, "dqn", serde_json::to_value(&r)?, t0)?;
     }
     if !done(out, "eval").exists() {
         let t0 = Instant::now();
         let mut rows = Vec::new();
-        for (kind, dir) in [("ddpg", &ddpg_dir), ("explore", &explore_dir), ("continue", &continue_dir)] {
+        let mut stages = vec![("ddpg", &ddpg_dir), ("explore", &explore_dir), ("continue", &continue_dir)];
+        if cfg.binary_steps > 0 {
+            stages.push(("binary", &binary_dir));
+        }
+        for (kind, dir) in stages {
             for a in agent_dirs(dir)? {
                 let name = format!("{kind}/{}", a.file_name().unwrap_or_default().to_string_lossy());
                 rows.push(AgentRow {
@@ -258,16 +347,19 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             }
         }
         for a in agent_dirs(&dqn_dir)? {
-            let stats = if a.join("best/model.safetensors").exists() {
-                crate::dqn::evaluate_best(&a, cfg.eval_episodes)?
-            } else {
-                crate::dqn::evaluate(&a, cfg.eval_episodes)?
-            };
+            let name = format!("dqn/{}", a.file_name().unwrap_or_default().to_string_lossy());
             rows.push(AgentRow {
-                name: format!("dqn/{}", a.file_name().unwrap_or_default().to_string_lossy()),
+                name: name.clone(),
                 kind: "dqn".into(),
-                stats,
+                stats: crate::dqn::evaluate(&a, cfg.eval_episodes)?,
             });
+            if a.join("best/model.safetensors").exists() {
+                rows.push(AgentRow {
+                    name: format!("{name}/best"),
+                    kind: "dqn-best".into(),
+                    stats: crate::dqn::evaluate_best(&a, cfg.eval_episodes)?,
+                });
+            }
         }
         let n = cfg.seeds.len();
         for (actors, critics, lib) in [(n, 0, false), (n, n, false), (n, n, true), (1, 1, true)] {
@@ -288,6 +380,48 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         }
         write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
         finish(out, "eval", serde_json::json!({"agents": rows.len()}), t0)?;
+    }
+    if !done(out, "ladder").exists() {
+        let t0 = Instant::now();
+        let lc = crate::ladder::LadderConfig {
+            episodes: cfg.eval_episodes,
+            top: cfg.dqn.top,
+            difficulty: None,
+        };
+        let mut ladders = Vec::new();
+        // The continuous agents over their own library: where the gait is lost without
+        // binary fine-tuning.
+        if cfg.binary_steps > 0 {
+            for a in &ddpg_agents {
+                ladders.push(LadderRows {
+                    source: relative(out, a),
+                    library: relative(out, &lib_path),
+                    rungs: crate::ladder::ladder(a, &lib_path, &[], &lc)?,
+                });
+            }
+        }
+        // The DQN's sources over the DQN's library, each with the DQN agents it started.
+        let dqn_agents = agent_dirs(&dqn_dir)?;
+        for (i, src) in sources.iter().enumerate() {
+            let mine: Vec<PathBuf> = dqn_agents
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| j % sources.len() == i)
+                .map(|(_, d)| d.clone())
+                .collect();
+            ladders.push(LadderRows {
+                source: relative(out, src),
+                library: relative(out, &dqn_lib),
+                rungs: crate::ladder::ladder(src, &dqn_lib, &mine, &lc)?,
+            });
+        }
+        for l in &mut ladders {
+            for r in &mut l.rungs {
+                r.agent = relative(out, Path::new(&r.agent));
+            }
+        }
+        write_atomic(&out.join("ladder.json"), serde_json::to_string_pretty(&ladders)?.as_bytes())?;
+        finish(out, "ladder", serde_json::json!({"ladders": ladders.len()}), t0)?;
     }
     if !done(out, "figures").exists() {
         let t0 = Instant::now();
@@ -313,7 +447,63 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     }
     let report = out.join("report.md");
     write_atomic(&report, render_report(cfg, out)?.as_bytes())?;
+    write_atomic(
+        &out.join("report.json"),
+        serde_json::to_string_pretty(&report_json(out)?)?.as_bytes(),
+    )?;
     Ok(report)
+}
+
+/// One ladder of the report: a source agent over a library, rung by rung.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LadderRows {
+    /// The DDPG agent the rungs start from (relative to the pipeline folder).
+    pub source: String,
+    /// The library (relative to the pipeline folder).
+    pub library: String,
+    /// The rungs.
+    pub rungs: Vec<crate::ladder::Rung>,
+}
+
+/// Each agent's folder (its validation-kept `best/` where `prefer_best` and it has one).
+fn kept(dir: &Path, prefer_best: bool) -> Result<Vec<PathBuf>> {
+    Ok(agent_dirs(dir)?
+        .into_iter()
+        .map(|a| {
+            if prefer_best && a.join("best/config.toml").exists() {
+                a.join("best")
+            } else {
+                a
+            }
+        })
+        .collect())
+}
+
+/// `p` relative to `base` where it lies under it.
+fn relative(base: &Path, p: &Path) -> String {
+    p.strip_prefix(base).unwrap_or(p).display().to_string()
+}
+
+/// `report.json`: one object per evaluated agent (`agent`, `kind`, `mean_distance`, `falls`,
+/// `episodes`) and the ladder rows.
+fn report_json(out: &Path) -> Result<serde_json::Value> {
+    let rows: Vec<AgentRow> = serde_json::from_str(&read_to_string(&out.join("eval.json"))?)?;
+    let ladders: Vec<LadderRows> = serde_json::from_str(&read_to_string(&out.join("ladder.json"))?)?;
+    let agents: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({"agent": r.name, "kind": r.kind, "mean_distance": r.stats.mean_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "mean_return": r.stats.mean_return})
+        })
+        .collect();
+    let ladder: Vec<serde_json::Value> = ladders
+        .iter()
+        .flat_map(|l| {
+            l.rungs.iter().map(|r| {
+                serde_json::json!({"source": l.source, "library": l.library, "rung": r.rung, "agent": r.agent, "mean_distance": r.stats.mean_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "agreement": r.agreement})
+            })
+        })
+        .collect();
+    Ok(serde_json::json!({"agents": agents, "ladder": ladder}))
 }
 
 /// The best-evaluated agent of a kind (its validation-kept `best/` weights included), as a
@@ -359,7 +549,7 @@ fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
         cfg.eval_episodes
     );
     s += "| stage | seconds |\n|---|---:|\n";
-    for stage in ["ddpg", "harvest", "explore", "dqn", "eval", "figures"] {
+    for stage in ["ddpg", "harvest", "binary", "explore", "dqn", "eval", "ladder", "figures"] {
         s += &format!("| {stage} | {:.0} |\n", stage_seconds(out, stage));
     }
     s += "\n## Agents (true 2017 reward; distance = pelvis x travelled in 10 s)\n\n| agent | kind | mean distance (m) | max distance (m) | falls | mean return | steps/s |\n|---|---|---:|---:|---:|---:|---:|\n";
@@ -376,7 +566,12 @@ fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
             r.stats.steps_per_s
         );
     }
-    s += "\nDQN agents are evaluated with the weights their validation kept (`best/`). `A{k}C{m}`: k actors' proposals (and the library's patterns, `+library`) scored by the mean of m critics; C0 averages the actors.\n";
+    s += "\n`.../best`: the weights validation kept; the others are final weights. `binary`: the DDPG agents binary fine-tuned (their env receives the binarized actions: pattern policies). `A{k}C{m}`: k actors' proposals (and the library's patterns, `+library`) scored by the mean of m critics; C0 averages the actors.\n";
+    let ladders: Vec<LadderRows> = serde_json::from_str(&read_to_string(&out.join("ladder.json"))?)?;
+    s += "\n## The ladder: from a continuous actor to a pattern policy\n\nEach rung runs the same evaluation: the actor's raw outputs, binarized at the library's threshold, the library pattern nearest to that, the critic's greedy pattern `argmax_p Q(s, p)`, and the DQN agents over the library (final and kept weights). The last column: decisions whose executed pattern equals the binarized actor's.\n";
+    for l in &ladders {
+        s += &format!("\n`{}` over `{}`:\n\n{}", l.source, l.library, crate::ladder::markdown(&l.rungs));
+    }
     s += &format!(
         "\n## Pattern library\n\n{} steps harvested; {} unique patterns of 2^18 ({} folded with mirrors, {} per leg), {} singletons, the top 8 cover {:.1}% of steps; rank-frequency exponent {}; {:.1}% of the raw actor outputs lie within 0.05 of 0 or 1.\n\n",
         st.total_steps,

@@ -95,10 +95,13 @@ pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &
                 .as_table_mut()
                 .with_context(|| format!("override {key:?}: {p:?} is not a table"))?;
             if i + 1 == parts.len() {
-                if !table.contains_key(*p) {
-                    anyhow::bail!("override {key:?}: unknown setting {p:?}");
-                }
+                let known = table.contains_key(*p);
                 table.insert(p.to_string(), parsed.clone());
+                // An unset optional field is absent from the serialized config: the config's
+                // own parser (unknown fields denied) tells it from a misspelt one.
+                if !known && let Err(e) = v.clone().try_into::<T>() {
+                    anyhow::bail!("override {key:?}: unknown setting {p:?} ({e})");
+                }
                 break;
             }
             cur = table

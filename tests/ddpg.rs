@@ -307,3 +307,72 @@ fn parameter_noise_settles_at_its_target_distance() {
     // 0.050 (fresh) vs 0.020 (episode) after these 4k steps; the gap grows with training.
     assert!(scales[1] < scales[0] / 1.5, "the episode probe should shrink the scale: {scales:?}");
 }
+
+fn binary_from(src: &std::path::Path, seed: u64, steps: u64) -> TrainConfig {
+    let mut c = small(seed, steps);
+    c.ddpg.binary_actions = true;
+    c.ddpg.learning_starts = 300;
+    c.init_from = Some(src.to_path_buf());
+    c
+}
+
+#[test]
+fn binary_actions_execute_bounds_and_the_actor_learns_through_the_threshold() {
+    musclepat::init_threads();
+    let src = tempfile::tempdir().unwrap();
+    ddpg::train(&small(0, 1200), src.path(), false, false).unwrap();
+    let dst = tempfile::tempdir().unwrap();
+    ddpg::train(&binary_from(src.path(), 0, 1200), dst.path(), false, false).unwrap();
+    // The replay holds only executed actions, each a bound of the [-2, 2] box.
+    let replay = ddpg::ReplayBuffer::load(&dst.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
+    let b = replay.sample(256, &mut musclepat::util::rng(0, 9));
+    assert!(b.act.iter().all(|&a| a == -2.0 || a == 2.0), "{:?}", &b.act[..8]);
+    // The actor started from the source's weights and moved (straight-through gradients).
+    let (a0, _) = ddpg::train::load_agent(src.path()).unwrap();
+    let (a1, cfg1) = ddpg::train::load_agent(dst.path()).unwrap();
+    let w = |a: &ddpg::Agent| {
+        a.actor
+            .tensors("actor")
+            .into_iter()
+            .map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(w(&a0), w(&a1), "the actor did not learn");
+    // Evaluation and every tool act with the binarized policy.
+    assert!(cfg1.ddpg.binary_actions);
+    for o in [[1.0f32, 0.0, 0.0], [0.0, 1.0, 3.0], [-1.0, 0.0, -5.0]] {
+        let a = a1.act(&o).unwrap();
+        let raw = a1.act_continuous(&o).unwrap();
+        assert_eq!(a, vec![if raw[0] > 0.0 { 2.0 } else { -2.0 }]);
+    }
+}
+
+#[test]
+fn binary_fine_tuning_resumes_bit_for_bit() {
+    let src = tempfile::tempdir().unwrap();
+    ddpg::train(&small(4, 1200), src.path(), false, false).unwrap();
+    resume_is_bit_for_bit(binary_from(src.path(), 5, 2400));
+}
+
+#[test]
+fn init_from_a_missing_agent_names_it() {
+    let mut c = small(0, 100);
+    c.init_from = Some("no/such/agent".into());
+    let err = format!(
+        "{:#}",
+        ddpg::train(&c, tempfile::tempdir().unwrap().path(), false, false).unwrap_err()
+    );
+    assert!(err.contains("init_from no/such/agent"), "{err}");
+}
+
+#[test]
+fn overrides_set_unset_optional_fields_and_still_refuse_unknown_ones() {
+    let c = small(0, 100).with_overrides(&["init_from=\"runs/x/best\"".into()]).unwrap();
+    assert_eq!(c.init_from.as_deref(), Some(std::path::Path::new("runs/x/best")));
+    let d = musclepat::dqn::DqnTrainConfig::default()
+        .with_overrides(&["dqn.lr_final=0.0".into()])
+        .unwrap();
+    assert_eq!(d.dqn.lr_final, Some(0.0));
+    let err = small(0, 100).with_overrides(&["init_fromm=\"x\"".into()]).unwrap_err().to_string();
+    assert!(err.contains("unknown setting \"init_fromm\""), "{err}");
+}

@@ -79,11 +79,42 @@ fn double_dqn_target_learns_a_two_armed_bandit() {
         n: 32,
     };
     for _ in 0..300 {
-        agent.update(&b).unwrap();
+        agent.update(&b, None, None).unwrap();
     }
     let (best, q) = agent.lib.best(&agent.q, &[1.0]).unwrap();
     assert_eq!(best, 0);
     assert!((q[0] - 1.0).abs() < 0.05 && q[1].abs() < 0.05, "{q:?}");
+}
+
+#[test]
+fn large_margin_loss_puts_the_demonstrators_choice_on_top() {
+    // Three actions, all worth 0 (terminal, reward 0): TD alone leaves the greedy choice to
+    // chance; the margin loss must make the labelled action 2 win by about the margin.
+    let cfg = DqnConfig {
+        lr: 1e-2,
+        margin: 0.5,
+        margin_weight: 1.0,
+        ..Default::default()
+    };
+    let acts = [vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0], vec![0.0, 0.0, 1.0]];
+    let mut agent = DqnAgent::new(2, &acts, &cfg, &mut rng(3, 0)).unwrap();
+    let b = musclepat::ddpg::replay::Batch {
+        obs: (0..32).flat_map(|i| [(i % 4) as f32 * 0.5, 1.0]).collect(),
+        act: (0..32).flat_map(|i| [(i % 3) as f32, 1.0]).collect(),
+        rew: vec![0.0; 32],
+        next_obs: vec![0.0; 64],
+        done: vec![1.0; 32],
+        n: 32,
+    };
+    let labels = vec![2usize; 32];
+    for _ in 0..400 {
+        agent.update(&b, Some(&labels), None).unwrap();
+    }
+    for s in 0..4 {
+        let (best, q) = agent.lib.best(&agent.q, &[s as f32 * 0.5, 1.0]).unwrap();
+        assert_eq!(best, 2, "state {s}: {q:?}");
+        assert!(q[2] - q[0].max(q[1]) > 0.4, "state {s}: margin {q:?}");
+    }
 }
 
 fn cartpole(seed: u64, steps: u64) -> musclepat::dqn::DqnTrainConfig {
@@ -247,7 +278,7 @@ fn runner_library_stages_at_toy_scale() {
         ..Default::default()
     };
     let out = root.path().join("explore");
-    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, false).unwrap();
+    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, musclepat::ddpg::train::ExploreStart::Checkpoint, false).unwrap();
     assert_eq!(res.len(), 2);
     for (dir, r) in &res {
         assert_eq!(r.steps, 600, "{}", dir.display());

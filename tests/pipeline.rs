@@ -13,9 +13,11 @@ fn toy() -> PipelineConfig {
     c.train.eval_episodes = 1;
     c.harvest_episodes = 2;
     c.explore_steps = 100;
+    c.binary_steps = 150;
     c.dqn.total_steps = 200;
     c.dqn.eval_every = 100;
     c.dqn.dqn.learning_starts = 50;
+    c.dqn.dqn.demo_steps = 50;
     c.dqn_seeds = vec![0];
     c.eval_episodes = 2;
     c
@@ -51,11 +53,40 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
         "explore/seed_1",
         "continue/seed_0",
         "dqn/seed_0",
+        "binary/seed_1",
         "A2C2+library",
         "A1C1+library",
     ] {
         assert!(text.contains(&format!("| {agent} |")), "report lacks {agent}:\n{text}");
     }
+    // The ladder: the continuous agents over their library, then the pattern policies over
+    // theirs with the DQN agent each started.
+    assert!(text.contains("## The ladder"), "{text}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let agents = report["agents"].as_array().unwrap();
+    assert!(
+        agents
+            .iter()
+            .any(|a| a["agent"] == "dqn/seed_0" && a["kind"] == "dqn" && a["episodes"] == 2)
+    );
+    for a in agents {
+        for k in ["agent", "kind", "mean_distance", "falls", "episodes"] {
+            assert!(!a[k].is_null(), "{k} missing in {a}");
+        }
+    }
+    let rungs: Vec<&str> = report["ladder"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["rung"].as_str().unwrap())
+        .collect();
+    assert_eq!(rungs.iter().filter(|r| **r == "continuous").count(), 4, "{rungs:?}");
+    assert_eq!(rungs.iter().filter(|r| **r == "dqn").count(), 1, "{rungs:?}");
+    let dqn_lib = std::fs::read_to_string(out.join("patterns-binary.json")).unwrap();
+    assert!(
+        dqn_lib.contains("binary/seed_0/best"),
+        "the DQN library is not the pattern policies'"
+    );
     // Killed before the figures: a re-run redoes only them.
     let model = out.join("ddpg/seed_0/checkpoint/model.safetensors");
     let before = std::fs::metadata(&model).unwrap().modified().unwrap();

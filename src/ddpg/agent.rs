@@ -128,9 +128,41 @@ impl Agent {
         self.updates
     }
 
-    /// Deterministic action.
+    /// Deterministic action: the actor's output, binarized with `binary_actions` (the
+    /// action the env is given).
     pub fn act(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        let a = self.actor.forward_row(obs)?;
+        Ok(if self.cfg.binary_actions { self.binarize(&a) } else { a })
+    }
+
+    /// The actor's raw output, never binarized.
+    pub fn act_continuous(&self, obs: &[f32]) -> Result<Vec<f32>> {
         self.actor.forward_row(obs)
+    }
+
+    /// Whether this agent executes binary actions (`binary_actions`).
+    pub fn binary_actions(&self) -> bool {
+        self.cfg.binary_actions
+    }
+
+    /// Each entry to the bound nearer to it (above the midpoint: high), as `binary_actions`
+    /// executes it.
+    pub fn binarize(&self, a: &[f32]) -> Vec<f32> {
+        a.iter()
+            .zip(self.low.iter().zip(&self.high))
+            .map(|(&x, (&l, &h))| if x > 0.5 * (l + h) { h } else { l })
+            .collect()
+    }
+
+    /// [`Self::binarize`] on a batch `[n, act]`, with the straight-through gradient:
+    /// the forward value is binary, the backward pass treats the threshold as the identity.
+    fn binarize_straight_through(&self, a: &Tensor) -> Result<Tensor> {
+        let (n, ad) = a.dims2()?;
+        let low = t2(&self.low, 1, ad)?.broadcast_as((n, ad))?;
+        let high = t2(&self.high, 1, ad)?.broadcast_as((n, ad))?;
+        let mid = ((&low + &high)? * 0.5)?;
+        let bin = a.gt(&mid)?.where_cond(&high, &low)?;
+        Ok((a + (bin - a)?.detach())?)
     }
 
     /// Make the Polyak-averaged target actor the acting one (weights copied), for evaluating
@@ -190,6 +222,9 @@ impl Agent {
         if self.cfg.target_noise > 0.0 {
             next_act = self.smoothed(&next_act, rng)?;
         }
+        if self.cfg.binary_actions {
+            next_act = self.binarize_straight_through(&next_act)?.detach();
+        }
         let next_in = Tensor::cat(&[&next, &next_act], 1)?;
         let mut q_next = self.critic_target.forward_detached(&next_in)?;
         if let Some((_, t2, _)) = &self.twin {
@@ -216,7 +251,10 @@ impl Agent {
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
             // The critic's weights are detached: only the actor's gradients are computed.
-            let a = self.actor.forward(&obs)?;
+            let mut a = self.actor.forward(&obs)?;
+            if self.cfg.binary_actions {
+                a = self.binarize_straight_through(&a)?;
+            }
             let q_pi = self.critic.forward_detached(&Tensor::cat(&[&obs, &a], 1)?)?;
             let actor_loss = q_pi.mean_all()?.neg()?;
             let grads = actor_loss.backward()?;

@@ -84,6 +84,13 @@ pub struct DdpgConfig {
     pub reward_scale: f64,
     /// Also train each batch on its left/right mirror image (envs with mirror maps).
     pub reflection: bool,
+    /// Execute binary actions (muscle patterns): each action entry becomes its bound nearer
+    /// to the actor's noisy output (0 or 1 on the runner: the harvester's threshold 0.5), the
+    /// replay stores what was executed, the critic's targets use the binarized target actor,
+    /// and the actor learns through the threshold as if it were the identity
+    /// (straight-through estimator). Evaluation, harvest and figures then run the pattern
+    /// policy. Off: DDPG's continuous actions.
+    pub binary_actions: bool,
 }
 
 impl Default for DdpgConfig {
@@ -111,6 +118,7 @@ impl Default for DdpgConfig {
             action_repeat: 1,
             reward_scale: 1.0,
             reflection: false,
+            binary_actions: false,
         }
     }
 }
@@ -139,6 +147,12 @@ pub struct TrainConfig {
     pub ddpg: DdpgConfig,
     /// Critic-guided exploration over a pattern library (scenario A; off without a library).
     pub explore: ExploreConfig,
+    /// Start from this agent folder's networks and optimizer moments
+    /// (`checkpoint/model.safetensors`, e.g. a run's `best/`) instead of fresh weights, and act
+    /// with that policy from the first step (no uniform-random warm-up); updates start once
+    /// the replay holds `ddpg.learning_starts` transitions. With several seeds, `{seed}` in
+    /// the path stands for each seed. None: a fresh agent.
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 /// Critic-guided exploration (the paper's scenario A): with probability `prob` (annealed
@@ -200,6 +214,7 @@ impl Default for TrainConfig {
             eval_episodes: 5,
             ddpg: DdpgConfig::default(),
             explore: ExploreConfig::default(),
+            init_from: None,
         }
     }
 }

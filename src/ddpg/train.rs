@@ -121,6 +121,13 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
+    if let Some(src) = &cfg.init_from {
+        agent
+            .load(&ckpt_dir(src).join("model.safetensors"), true)
+            .with_context(|| format!("init_from {}", src.display()))?;
+    }
+    // A warm-started agent acts with its policy from the first step.
+    let random_until = if cfg.init_from.is_some() { 0 } else { d.learning_starts };
 
     if resume && ck.join("state.json").exists() {
         let saved = TrainConfig::load_saved(&dir.join("config.toml"))?;
@@ -175,7 +182,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
                 Some(_) if st.step >= d.learning_starts => st.rng.random::<f64>() < cfg.explore.prob_at(st.step),
                 _ => false,
             };
-            let action: Vec<f32> = if st.step < d.learning_starts {
+            let action: Vec<f32> = if st.step < random_until {
                 low.iter().zip(&high).map(|(l, h)| st.rng.random_range(*l..=*h)).collect()
             } else if library_turn && let Some((lq, pats)) = &mut explore_q {
                 // The critic changed since the last library turn: refresh its action half.
@@ -199,6 +206,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
                 .zip(low.iter().zip(&high))
                 .map(|(a, (l, h))| a.clamp(*l, *h))
                 .collect();
+            let action = if d.binary_actions { agent.binarize(&action) } else { action };
             // 2. step and store; only true terminations stop the bootstrap.
             let s = env.step(&action)?;
             // The agent learns from the shaped reward; the log and every evaluation report the
@@ -380,9 +388,18 @@ pub(crate) fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::P
 /// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
     crate::util::per_core(seeds, |&seed| {
-        let c = TrainConfig { seed, ..cfg.clone() };
+        let c = TrainConfig {
+            seed,
+            init_from: cfg.init_from.as_ref().map(|p| seed_path(p, seed)),
+            ..cfg.clone()
+        };
         train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
     })
+}
+
+/// `path` with every `{seed}` replaced by `seed` (one source agent per seed).
+pub fn seed_path(path: &Path, seed: u64) -> PathBuf {
+    PathBuf::from(path.display().to_string().replace("{seed}", &seed.to_string()))
 }
 
 /// Evaluation of a deterministic policy on fresh seeds.
@@ -520,13 +537,14 @@ fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<E
     let mut env = build_env(cfg)?;
     let (mut near, mut total) = (0u64, 0u64);
     let mut stats = evaluate_policy(&mut env, episodes, |o| {
-        let a = agent.act(o)?;
+        // Saturation of the actor's own outputs, also when the env is given them binarized.
+        let a = agent.act_continuous(o)?;
         for ((v, l), h) in a.iter().zip(&agent.low).zip(&agent.high) {
             let band = 0.05 * (h - l);
             near += u64::from(v - l <= band || h - v <= band);
         }
         total += a.len() as u64;
-        Ok(a)
+        Ok(if agent.binary_actions() { agent.binarize(&a) } else { a })
     })?;
     stats.saturation = Some(near as f64 / total.max(1) as f64);
     Ok(stats)
@@ -551,15 +569,53 @@ pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// Where [`explore`] continues an agent from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExploreStart {
+    /// Its last checkpoint: weights, replay, optimizer and counters (the log continues).
+    Checkpoint,
+    /// Its validation-kept weights (`best/`): a new run from step 0 with a fresh replay
+    /// (`init_from`), exploring with the final noise of its schedule.
+    Best,
+}
+
 /// Critic-guided exploration (scenario A): continue every trained agent under `run` for
 /// `steps` more agent steps into `out/<agent folder name>`, exploring with `explore` (without a
-/// library this is plain continued DDPG, the baseline). The agents are copied first (config,
-/// log, checkpoint; `state.json` last), so `run` is left untouched; re-running resumes.
-pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfig, progress: bool) -> Result<Vec<(PathBuf, TrainSummary)>> {
+/// library this is plain continued DDPG, the baseline). From a checkpoint, the agents are
+/// copied first (config, log, checkpoint; `state.json` last), so `run` is left untouched;
+/// re-running resumes.
+pub fn explore(
+    run: &Path,
+    out: &Path,
+    steps: u64,
+    explore: &super::ExploreConfig,
+    start: ExploreStart,
+    progress: bool,
+) -> Result<Vec<(PathBuf, TrainSummary)>> {
     let mut jobs = Vec::new();
     for src in agent_dirs(run)? {
         let name = src.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "agent".into());
         let dst = out.join(name);
+        if start == ExploreStart::Best {
+            let best = src.join("best");
+            if !ckpt_dir(&best).join("model.safetensors").exists() {
+                bail!("{}: no best weights to continue from (train with eval_every > 0)", src.display());
+            }
+            if !dst.join("config.toml").exists() {
+                let mut cfg = TrainConfig::load_saved(&best.join("config.toml"))?;
+                cfg.init_from = Some(best.clone());
+                cfg.total_steps = steps;
+                cfg.ddpg.noise.sigma = cfg.ddpg.noise.sigma_final;
+                cfg.explore = super::ExploreConfig {
+                    from_step: 0,
+                    ..explore.clone()
+                };
+                std::fs::create_dir_all(&dst).with_context(|| format!("creating {}", dst.display()))?;
+                write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
+            }
+            jobs.push(dst);
+            continue;
+        }
         let dst_state = ckpt_dir(&dst).join("state.json");
         if !dst_state.exists() {
             let src_state = ckpt_dir(&src).join("state.json");
@@ -586,6 +642,8 @@ pub fn explore(run: &Path, out: &Path, steps: u64, explore: &super::ExploreConfi
     }
     crate::util::per_core(&jobs, |dir| {
         let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
-        train(&cfg, dir, true, progress).map(|r| (dir.clone(), r))
+        // A run from `best/` has no state before its first checkpoint: `train` starts it anew.
+        let resume = ckpt_dir(dir).join("state.json").exists();
+        train(&cfg, dir, resume, progress).map(|r| (dir.clone(), r))
     })
 }

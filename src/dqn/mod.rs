@@ -12,9 +12,11 @@
 
 pub mod ace;
 pub mod agent;
+pub mod demo;
 pub mod q_library;
 
 pub use agent::DqnAgent;
+pub use demo::Demonstrator;
 pub use q_library::LibraryQ;
 
 use crate::ddpg::replay::ReplayBuffer;
@@ -83,6 +85,29 @@ pub struct DqnConfig {
     pub reward_scale: f64,
     /// Repeat each action this many env steps.
     pub action_repeat: usize,
+    /// Anneal the learning rate linearly from `lr` to this over `total_steps` (a learning
+    /// rate that ends low keeps the final policy where training left it); None: constant.
+    pub lr_final: Option<f64>,
+    /// With a demonstrator (`demo`), it acts for this many agent steps first
+    /// (epsilon-greedy around its choice), filling the replay with its transitions.
+    pub demo_steps: u64,
+    /// DQfD's large-margin loss (Hester et al. 2018), in reward-scaled Q units: every other
+    /// pattern must score at least this much below the demonstrator's choice.
+    pub margin: f64,
+    /// Weight of the large-margin loss against the TD loss, on every batch state the
+    /// demonstrator labels (0: off; DQfD's lambda_2 is 1).
+    pub margin_weight: f64,
+    /// With a demonstrator: Bellman targets value its choice at the next state instead of
+    /// the greedy one (conservative: no bootstrapping from patterns it never takes).
+    pub demo_targets: bool,
+    /// Add a per-muscle advantage (action branching, Tavakoli et al. 2018):
+    /// `Q(s, p) = C(s, p) + u(s) . (2 p - 1)`, `C` the critic, `u` an actor-shaped network
+    /// with a linear head. With `init_critic`, `u` starts from that agent's actor (its
+    /// pre-sigmoid outputs times `branch_scale`), so the greedy pattern starts as the one
+    /// that best matches the actor's binarized output. Off: the critic alone.
+    pub branch_advantage: bool,
+    /// Scale of the actor's pre-sigmoid outputs when they start `u` (Q units per logit).
+    pub branch_scale: f64,
 }
 
 impl Default for DqnConfig {
@@ -109,6 +134,13 @@ impl Default for DqnConfig {
             max_grad_norm: 10.0,
             reward_scale: 1.0,
             action_repeat: 1,
+            lr_final: None,
+            demo_steps: 0,
+            margin: 0.8,
+            margin_weight: 1.0,
+            demo_targets: false,
+            branch_advantage: false,
+            branch_scale: 1.0,
         }
     }
 }
@@ -136,6 +168,10 @@ pub struct DqnTrainConfig {
     pub expansion: Expansion,
     /// Initialise the critic from this DDPG agent folder (its `checkpoint/model.safetensors`).
     pub init_critic: Option<PathBuf>,
+    /// A DDPG agent folder whose pattern policy demonstrates (DQfD): the library pattern
+    /// nearest to its binarized action acts for the first `dqn.demo_steps` steps and labels
+    /// every batch state for the large-margin loss. Its env settings must be the DQN's.
+    pub demo: Option<PathBuf>,
     /// Every this many agent steps (at the next episode end), evaluate the greedy policy on
     /// validation seeds and keep the best weights in `best/` (SB3's EvalCallback); 0: off.
     pub eval_every: u64,
@@ -157,6 +193,7 @@ impl Default for DqnTrainConfig {
             top: None,
             expansion: Expansion::None,
             init_critic: None,
+            demo: None,
             eval_every: 0,
             eval_episodes: 5,
             dqn: DqnConfig::default(),
@@ -259,7 +296,8 @@ pub struct DqnSummary {
     pub actions: usize,
 }
 
-fn build_env(cfg: &DqnTrainConfig) -> Result<ActionRepeat> {
+/// The env of a DQN config, with its action repeat.
+pub fn build_env(cfg: &DqnTrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.dqn.action_repeat))
 }
 
@@ -287,6 +325,17 @@ pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, Action
             );
         }
         agent.init_critic_from(&ckpt_dir(dir).join("model.safetensors"))?;
+        if cfg.dqn.branch_advantage {
+            if ddpg.ddpg.actor_hidden != cfg.dqn.hidden {
+                bail!(
+                    "{}: its actor is {:?}, the DQN's advantage network {:?}",
+                    dir.display(),
+                    ddpg.ddpg.actor_hidden,
+                    cfg.dqn.hidden
+                );
+            }
+            agent.init_branch_from_actor(&ckpt_dir(dir).join("model.safetensors"), cfg.dqn.branch_scale)?;
+        }
     }
     Ok((agent, env, set))
 }
@@ -317,6 +366,14 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     let (mut agent, mut env, set) = agent_for(cfg)?;
     let obs_dim = env.observation_size();
     let n_act = set.env_actions.len();
+    let demo = match (&cfg.demo, &cfg.library) {
+        (Some(dir), Some(l)) => {
+            let lib = PatternLibrary::load(l)?;
+            Some(Demonstrator::new(dir, &lib, &lib.action_set(cfg.top, cfg.expansion)?, cfg)?)
+        }
+        (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
+        (None, _) => None,
+    };
     // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
     let mut replay = ReplayBuffer::new(obs_dim, 2, d.buffer_size);
     let mut st = DqnState {
@@ -373,10 +430,17 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         let s = loop {
             // 1. act: uniform before learning starts, then epsilon-greedy on Q over the set.
             eps = epsilon(st.step);
-            let a = if st.step < d.learning_starts || st.rng.random::<f64>() < eps {
-                st.rng.random_range(0..n_act)
-            } else {
-                agent.act(&obs)?
+            let a = match &demo {
+                // The demonstrator acts first, epsilon-greedy around its own choice.
+                Some(dm) if st.step < d.demo_steps => {
+                    if st.rng.random::<f64>() < eps {
+                        st.rng.random_range(0..n_act)
+                    } else {
+                        dm.choose(&obs)?
+                    }
+                }
+                _ if st.step < d.learning_starts || st.rng.random::<f64>() < eps => st.rng.random_range(0..n_act),
+                _ => agent.act(&obs)?,
             };
             let s = env.step(&set.env_actions[a])?;
             ep_ret += s.reward;
@@ -397,9 +461,20 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
             obs = s.observation.clone();
             // 3. learn, and move the target.
             if st.step > d.learning_starts && st.step.is_multiple_of(d.train_freq) && replay.len() >= d.batch_size {
+                if let Some(lr_final) = d.lr_final {
+                    let f = (st.step as f64 / cfg.total_steps.max(1) as f64).min(1.0);
+                    agent.set_lr(d.lr + f * (lr_final - d.lr));
+                }
                 for _ in 0..d.gradient_steps {
                     let batch = replay.sample(d.batch_size, &mut st.rng);
-                    loss = agent.update(&batch)?;
+                    let (labels, next_labels) = match &demo {
+                        Some(dm) => (
+                            (d.margin_weight > 0.0).then(|| dm.choose_batch(&batch.obs, batch.n)).transpose()?,
+                            d.demo_targets.then(|| dm.choose_batch(&batch.next_obs, batch.n)).transpose()?,
+                        ),
+                        None => (None, None),
+                    };
+                    loss = agent.update(&batch, labels.as_deref(), next_labels.as_deref())?;
                 }
             }
             if st.step.is_multiple_of(d.target_update_interval) {

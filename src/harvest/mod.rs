@@ -9,7 +9,7 @@ pub mod pattern;
 pub mod table;
 
 pub use library::{Expansion, LibraryStats, PatternLibrary, Ranked, Saturation, Source, View};
-pub use pattern::{Pattern, RUNNER_WIDTH, binarize};
+pub use pattern::{Pattern, RUNNER_WIDTH, binarize, nearest};
 
 use crate::ddpg::train::{agent_dirs, build_env, load_agent};
 use crate::env::Env;

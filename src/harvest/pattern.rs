@@ -110,6 +110,21 @@ impl Pattern {
     }
 }
 
+/// Index of the pattern of `set` nearest to `p` in Hamming distance (the first of equals, so
+/// in a frequency-ordered set the more frequent one), with that distance; None for an empty set.
+///
+/// ```
+/// use musclepat::harvest::{Pattern, nearest};
+/// let set: Vec<Pattern> = ["1100", "0011"].iter().map(|s| s.parse().unwrap()).collect();
+/// assert_eq!(nearest(&set, "1110".parse().unwrap()), Some((0, 1)));
+/// ```
+pub fn nearest(set: &[Pattern], p: Pattern) -> Option<(usize, u32)> {
+    set.iter()
+        .enumerate()
+        .map(|(i, q)| (i, (q.bits ^ p.bits).count_ones()))
+        .min_by_key(|&(i, d)| (d, i))
+}
+
 /// Binarize excitations: muscle `i` is on when `excitations[i] > threshold`. NaN, an odd length
 /// or more than 32 muscles are errors.
 ///

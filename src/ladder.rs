@@ -1,0 +1,167 @@
+//! The ladder: one DDPG agent's policy evaluated rung by rung from continuous to discrete,
+//! so a user sees where a gait is lost on the way to a pattern policy.
+//!
+//! 1. `continuous`: the actor's raw outputs.
+//! 2. `binarized`: each output binarized at the library's threshold (the pattern the
+//!    harvester counts).
+//! 3. `nearest`: the library pattern nearest (Hamming) to the binarized output.
+//! 4. `critic`: the agent's critic's greedy choice over the library, `argmax_p Q(s, p)`.
+//! 5. `dqn` / `dqn-best`: DQN agents over a library (final and validation-kept weights).
+//!
+//! Every rung runs the same protocol ([`crate::ddpg::train::evaluate_policy`]: deterministic,
+//! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
+//! its executed pattern equals the actor's binarized one.
+
+use crate::ddpg::train::{EvalStats, build_env, evaluate_policy, load_agent};
+use crate::dqn::{self, LibraryQ, library_actions};
+use crate::env::Env;
+use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One rung of the ladder.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Rung {
+    /// `continuous`, `binarized`, `nearest`, `critic`, `dqn` or `dqn-best`.
+    pub rung: String,
+    /// The agent folder that acted.
+    pub agent: String,
+    /// The evaluation.
+    pub stats: EvalStats,
+    /// Fraction of decisions whose executed pattern equals the actor's binarized output
+    /// (none for the continuous rung).
+    pub agreement: Option<f64>,
+}
+
+/// Ladder settings.
+#[derive(Debug, Clone)]
+pub struct LadderConfig {
+    /// Evaluation episodes per rung.
+    pub episodes: usize,
+    /// Only the library's `top` most frequent patterns (all: None).
+    pub top: Option<usize>,
+    /// Runner difficulty (default: the agent's own).
+    pub difficulty: Option<u32>,
+}
+
+impl Default for LadderConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 10,
+            top: None,
+            difficulty: None,
+        }
+    }
+}
+
+/// The four DDPG rungs of `agent` (an agent folder) over `library`, then one or two rungs for
+/// each DQN agent folder in `dqns` (its final weights, and its `best/` where it has one).
+/// Rungs run in parallel, one per core.
+pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig) -> Result<Vec<Rung>> {
+    let lib = PatternLibrary::load(library)?;
+    let mut jobs: Vec<(&str, PathBuf)> = ["continuous", "binarized", "nearest", "critic"]
+        .into_iter()
+        .map(|r| (r, agent.to_path_buf()))
+        .collect();
+    for d in dqns {
+        if !dqn::is_dqn_run(d)? {
+            bail!("{}: not a DQN agent folder (its config has no [dqn] table)", d.display());
+        }
+        jobs.push(("dqn", d.clone()));
+        if d.join("best/model.safetensors").exists() {
+            jobs.push(("dqn-best", d.clone()));
+        }
+    }
+    crate::util::per_core(&jobs, |(rung, dir)| {
+        rung_of(rung, agent, dir, &lib, cfg).with_context(|| format!("ladder rung {rung} ({})", dir.display()))
+    })
+}
+
+fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: &LadderConfig) -> Result<Rung> {
+    let (agent, mut tcfg) = load_agent(agent_dir)?;
+    if let Some(d) = cfg.difficulty {
+        tcfg.runner.difficulty = d;
+    }
+    let threshold = lib.threshold();
+    let set = library_actions(lib, agent.low.len(), cfg.top, Expansion::None)?;
+    let patterns: Vec<Pattern> = lib.action_set(cfg.top, Expansion::None)?;
+    let (mut same, mut decisions) = (0u64, 0u64);
+    let mut count = |executed: &[f32], actor: Pattern| -> Result<()> {
+        same += u64::from(binarize(executed, threshold)? == actor);
+        decisions += 1;
+        Ok(())
+    };
+    let stats = match rung {
+        "continuous" => evaluate_policy(&mut build_env(&tcfg)?, cfg.episodes, |o| agent.act_continuous(o))?,
+        "binarized" | "nearest" | "critic" => {
+            let mut env = build_env(&tcfg)?;
+            let lq = LibraryQ::new(&agent.critic, env.observation_size(), &set.critic_inputs)?;
+            evaluate_policy(&mut env, cfg.episodes, |o| {
+                let bin = binarize(&agent.act_continuous(o)?, threshold)?;
+                let a = match rung {
+                    "binarized" => bin.excitations(),
+                    "nearest" => {
+                        let (i, _) = nearest(&patterns, bin).context("empty library")?;
+                        set.env_actions[i].clone()
+                    }
+                    _ => set.env_actions[lq.best(&agent.critic, o)?.0].clone(),
+                };
+                count(&a, bin)?;
+                Ok(a)
+            })?
+        }
+        "dqn" | "dqn-best" => {
+            let (mut q, qcfg, qset) = dqn::load_agent(dir)?;
+            if rung == "dqn-best" {
+                q.load(&dir.join("best/model.safetensors"), false)?;
+            }
+            if qcfg.runner.observation != tcfg.runner.observation || qcfg.dqn.action_repeat != tcfg.ddpg.action_repeat {
+                bail!(
+                    "{}: its observation or action repeat differs from {}'s",
+                    dir.join("config.toml").display(),
+                    agent_dir.join("config.toml").display()
+                );
+            }
+            let mut qenv_cfg = qcfg.clone();
+            if let Some(d) = cfg.difficulty {
+                qenv_cfg.runner.difficulty = d;
+            }
+            let mut env = dqn::build_env(&qenv_cfg)?;
+            evaluate_policy(&mut env, cfg.episodes, |o| {
+                let bin = binarize(&agent.act_continuous(o)?, threshold)?;
+                let a = qset.env_actions[q.act(o)?].clone();
+                count(&a, bin)?;
+                Ok(a)
+            })?
+        }
+        other => bail!("unknown rung {other}"),
+    };
+    Ok(Rung {
+        rung: rung.to_string(),
+        agent: dir.display().to_string(),
+        stats,
+        agreement: (decisions > 0).then(|| same as f64 / decisions as f64),
+    })
+}
+
+/// A ladder as a Markdown table (the pipeline report's section and `ladder`'s text output).
+pub fn markdown(rungs: &[Rung]) -> String {
+    let mut s = String::from(
+        "| rung | agent | mean distance (m) | falls | episodes | same pattern as the binarized actor |\n|---|---|---:|---:|---:|---:|\n",
+    );
+    for r in rungs {
+        s += &format!(
+            "| {} | `{}` | {} | {} | {} | {} |\n",
+            r.rung,
+            r.agent,
+            r.stats
+                .mean_distance
+                .map_or_else(|| format!("return {:.2}", r.stats.mean_return), |d| format!("{d:.2}")),
+            r.stats.falls,
+            r.stats.episodes,
+            r.agreement.map_or("-".to_string(), |a| format!("{:.1}%", 100.0 * a))
+        );
+    }
+    s
+}

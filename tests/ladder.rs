@@ -1,0 +1,69 @@
+//! The ladder: each rung runs what it names, on the common evaluation protocol.
+use musclepat::ddpg::{self, TrainConfig};
+use musclepat::harvest::{HarvestConfig, harvest_runs};
+use musclepat::ladder::{LadderConfig, ladder};
+
+fn tiny_runner(seed: u64, steps: u64) -> TrainConfig {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml");
+    let mut c = TrainConfig::load(&p).unwrap();
+    c.seed = seed;
+    c.total_steps = steps;
+    c.checkpoint_every = steps;
+    c.eval_every = 0;
+    c.ddpg.learning_starts = 500;
+    c
+}
+
+#[test]
+fn ladder_rungs_run_what_they_name() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let cont = root.path().join("cont");
+    ddpg::train(&tiny_runner(0, 1500), &cont, false, false).unwrap();
+    // A binary fine-tune of it: its own evaluation is the pattern policy.
+    let bin = root.path().join("bin");
+    let mut b = tiny_runner(0, 800);
+    b.ddpg.binary_actions = true;
+    b.init_from = Some(cont.clone());
+    ddpg::train(&b, &bin, false, false).unwrap();
+    // Difficulty 0 is deterministic: a one-episode harvest holds every pattern of the episode.
+    let lib = root.path().join("lib.json");
+    harvest_runs(
+        std::slice::from_ref(&bin),
+        &HarvestConfig {
+            episodes: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .library
+    .save(&lib)
+    .unwrap();
+    let rungs = ladder(
+        &bin,
+        &lib,
+        &[],
+        &LadderConfig {
+            episodes: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let names: Vec<&str> = rungs.iter().map(|r| r.rung.as_str()).collect();
+    assert_eq!(names, ["continuous", "binarized", "nearest", "critic"]);
+    let own = ddpg::evaluate(&bin, 2).unwrap();
+    let by = |n: &str| rungs.iter().find(|r| r.rung == n).unwrap();
+    assert_eq!(by("binarized").stats.mean_distance, own.mean_distance);
+    assert_eq!(by("binarized").agreement, Some(1.0));
+    // Every pattern it meets is in the library, so the nearest one is the pattern itself.
+    assert_eq!(by("nearest").agreement, Some(1.0));
+    assert_eq!(by("nearest").stats.mean_distance, own.mean_distance);
+    assert!(by("continuous").agreement.is_none());
+    let a = by("critic").agreement.unwrap();
+    assert!((0.0..=1.0).contains(&a));
+    // A DQN folder that is not one is a clear error.
+    let err = ladder(&bin, &lib, &[cont.clone()], &LadderConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("not a DQN agent folder"), "{err}");
+}
