@@ -107,9 +107,9 @@ impl PipelineConfig {
                 seeds: vec![0, 1],
                 harvest_episodes: 10,
                 explore_steps: 20_000,
-                binary_steps: 40_000,
+                binary_steps: 30_000,
                 dqn: DqnTrainConfig {
-                    total_steps: 20_000,
+                    total_steps: 15_000,
                     dqn: crate::dqn::DqnConfig {
                         demo_steps: 5_000,
                         ..dqn.dqn.clone()

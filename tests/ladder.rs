@@ -62,7 +62,7 @@ fn ladder_rungs_run_what_they_name() {
     let a = by("critic").agreement.unwrap();
     assert!((0.0..=1.0).contains(&a));
     // A DQN folder that is not one is a clear error.
-    let err = ladder(&bin, &lib, &[cont.clone()], &LadderConfig::default())
+    let err = ladder(&bin, &lib, std::slice::from_ref(&cont), &LadderConfig::default())
         .unwrap_err()
         .to_string();
     assert!(err.contains("not a DQN agent folder"), "{err}");
