@@ -308,6 +308,13 @@ enum PatternsCmd {
     Stats {
         /// Library file.
         library: PathBuf,
+        /// Also the statistics of a sample of this many steps drawn from the library
+        /// (rarefaction; the paper's sample is one 1000-step episode).
+        #[arg(long)]
+        at_steps: Option<u64>,
+        /// Unit of `--at-steps`.
+        #[arg(long, value_enum, default_value = "control-step")]
+        per: harvest::StepUnit,
         /// One JSON object.
         #[arg(long)]
         json: bool,
@@ -743,13 +750,41 @@ fn cmd_patterns(c: PatternsCmd) -> Result<()> {
                 lib.len()
             );
         }
-        PatternsCmd::Stats { library, json } => {
+        PatternsCmd::Stats {
+            library,
+            at_steps,
+            per,
+            json,
+        } => {
             let lib = PatternLibrary::load(&library)?;
             let st = lib.stats();
+            let at = at_steps
+                .map(|n| lib.at_steps(n, per))
+                .transpose()
+                .with_context(|| format!("{}: --at-steps", library.display()))?;
             if json {
-                println!("{}", serde_json::to_string(&st)?);
+                let mut v = serde_json::to_value(&st)?;
+                if let Some(a) = &at {
+                    for (k, x) in serde_json::to_value(a)?.as_object().into_iter().flatten() {
+                        v[k] = x.clone();
+                    }
+                }
+                println!("{v}");
             } else {
                 println!("{}", harvest::table::stats_text(&st));
+                if let Some(a) = at {
+                    let unit = match a.unit {
+                        harvest::StepUnit::ControlStep => "control steps",
+                        harvest::StepUnit::Decision => "decisions",
+                    };
+                    println!(
+                        "in a sample of {} {unit} ({} decisions): {:.1} unique patterns expected, top-8 share {:.1}%",
+                        a.at_steps,
+                        a.decisions,
+                        a.unique_at_steps,
+                        100.0 * a.top8_share_at_steps
+                    );
+                }
             }
         }
         PatternsCmd::Paper { out } => {

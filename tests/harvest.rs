@@ -294,3 +294,88 @@ fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
     let err = harvest::harvest_runs(&[dir.path().join("missing")], &HarvestConfig::default()).unwrap_err();
     assert!(err.to_string().contains("missing"), "{err}");
 }
+
+/// Hurlbert's formula against brute force: every sample of n steps of a small library, without
+/// replacement, enumerated as index subsets.
+#[test]
+fn rarefaction_matches_enumeration_of_every_sample() {
+    use musclepat::harvest::rarefaction::{expected_top_share, expected_unique};
+    let counts = [4u64, 2, 1, 1, 3];
+    let steps: Vec<usize> = counts
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &c)| std::iter::repeat_n(i, c as usize))
+        .collect();
+    let total = steps.len();
+    for n in 1..=total {
+        let (mut sum, mut samples) = (0.0f64, 0u64);
+        for mask in 0u32..(1 << total) {
+            if mask.count_ones() as usize != n {
+                continue;
+            }
+            let mut seen = [false; 5];
+            for (j, &s) in steps.iter().enumerate() {
+                if mask >> j & 1 == 1 {
+                    seen[s] = true;
+                }
+            }
+            sum += seen.iter().filter(|&&x| x).count() as f64;
+            samples += 1;
+        }
+        let brute = sum / samples as f64;
+        let exact = expected_unique(&counts, n as u64);
+        assert!((brute - exact).abs() < 1e-9, "n = {n}: enumeration {brute}, formula {exact}");
+    }
+    // The whole library is its own only sample; a sample of one step has one pattern.
+    assert_eq!(expected_top_share(&counts, total as u64, 8, 10).unwrap(), 1.0);
+    assert_eq!(expected_top_share(&counts, 1, 8, 10).unwrap(), 1.0);
+    // Top 1 of 2-step samples: 1/2 when the steps differ, 1 when they match.
+    let pairs = (total * (total - 1) / 2) as f64;
+    let same: f64 = counts.iter().map(|&c| (c * c.saturating_sub(1) / 2) as f64).sum();
+    let want = (same + 0.5 * (pairs - same)) / pairs;
+    let got = expected_top_share(&counts, 2, 1, 20_000).unwrap();
+    assert!((got - want).abs() < 0.01, "top-1 share of 2 steps: {got} vs {want}");
+}
+
+#[test]
+fn at_steps_converts_control_steps_by_the_action_repeat() {
+    let lib =
+        musclepat::harvest::PatternLibrary::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-pipeline.json"))
+            .unwrap();
+    let a = lib.at_steps(1000, musclepat::harvest::StepUnit::ControlStep).unwrap();
+    assert_eq!(a.decisions, 250, "the paper pipeline harvested with action repeat 4");
+    let b = lib.at_steps(250, musclepat::harvest::StepUnit::Decision).unwrap();
+    assert_eq!(a.unique_at_steps, b.unique_at_steps);
+    assert!(a.unique_at_steps < lib.len() as f64 && a.unique_at_steps > 1.0);
+    let top8 = musclepat::harvest::paper_top8().unwrap();
+    assert!(
+        top8.at_steps(1000, musclepat::harvest::StepUnit::ControlStep)
+            .unwrap_err()
+            .to_string()
+            .contains("partial")
+    );
+}
+
+#[test]
+fn committed_libraries_hold_no_absolute_path_and_harvests_record_relative_ones() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns");
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let lib = musclepat::harvest::PatternLibrary::load(&p).unwrap();
+        for s in lib.sources().values() {
+            for v in [Some(&s.id), Some(&s.path), s.checkpoint.as_ref()].into_iter().flatten() {
+                let bare = v.split_once(':').map_or(v.as_str(), |(_, rest)| rest);
+                assert!(!bare.starts_with('/'), "{}: absolute path {v:?}", p.display());
+            }
+        }
+    }
+    let cwd = std::env::current_dir().unwrap();
+    assert_eq!(
+        musclepat::harvest::portable(&cwd.join("runs/a/best")),
+        std::path::Path::new("runs/a/best")
+    );
+    assert_eq!(
+        musclepat::harvest::portable(std::path::Path::new("/elsewhere/x")),
+        std::path::Path::new("/elsewhere/x")
+    );
+}

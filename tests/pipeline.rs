@@ -135,6 +135,15 @@ fn shipped_pipeline_presets_build() {
     assert_eq!(physics(&paper.train.runner), physics(&held));
     assert_eq!(physics(&paper.dqn.runner), physics(&held));
     assert_eq!(physics(&quick.train.runner), physics(&RunnerConfig::default()));
+    // The DQN presets run on the env of the DDPG presets whose agents they start from.
+    use musclepat::{ddpg::TrainConfig, dqn::DqnTrainConfig};
+    for (dqn, ddpg) in [("dqn-quick", "quick"), ("dqn-paper", "paper"), ("dqn-quick", "quick-binary")] {
+        let d = DqnTrainConfig::load(&presets.join(format!("{dqn}.toml"))).unwrap();
+        let t = TrainConfig::load(&presets.join(format!("{ddpg}.toml"))).unwrap();
+        assert_eq!(d.runner, t.runner, "{dqn} vs {ddpg}");
+        assert_eq!(d.dqn.action_repeat, t.ddpg.action_repeat, "{dqn} vs {ddpg}");
+        assert_eq!(d.dqn.hidden, t.ddpg.critic_hidden, "{dqn} vs {ddpg}");
+    }
     let err = PipelineConfig::preset("huge", &presets).unwrap_err();
     assert!(format!("{err:#}").contains("huge"), "{err:#}");
 }

@@ -178,6 +178,33 @@ pub struct LibraryStats {
     pub partial: bool,
 }
 
+/// The unit a sample size is given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepUnit {
+    /// Env control steps (the paper's unit): with action repeat r, r of them per decision.
+    #[default]
+    ControlStep,
+    /// Agent decisions (what a library counts).
+    Decision,
+}
+
+/// A library's statistics rarefied to a sample of a given size
+/// ([`PatternLibrary::at_steps`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AtSteps {
+    /// The sample size asked for ...
+    pub at_steps: u64,
+    /// ... in this unit.
+    pub unit: StepUnit,
+    /// The same sample in decisions (the library's unit).
+    pub decisions: u64,
+    /// Expected unique patterns in a sample of that size (Hurlbert's formula, exact).
+    pub unique_at_steps: f64,
+    /// Expected share of the sample's 8 most frequent patterns (mean of 200 seeded samples).
+    pub top8_share_at_steps: f64,
+}
+
 /// How to widen a library into an action set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -478,6 +505,37 @@ impl PatternLibrary {
             intercept: coef[0],
             r_squared: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { 1.0 },
             points: n,
+        })
+    }
+
+    /// Statistics of a sample of `steps` drawn from this library ([`super::rarefaction`]).
+    /// In control steps, each decision holds for its sources' action repeat, which must then
+    /// be one value; a partial library has no sample to draw from.
+    pub fn at_steps(&self, steps: u64, unit: StepUnit) -> Result<AtSteps> {
+        if self.partial {
+            bail!("a partial library lists only some of its steps: it cannot be rarefied");
+        }
+        if steps == 0 {
+            bail!("a sample of 0 steps");
+        }
+        let repeat = match unit {
+            StepUnit::Decision => 1,
+            StepUnit::ControlStep => {
+                let repeats: BTreeSet<usize> = self.sources.values().map(|s| s.action_repeat.unwrap_or(1)).collect();
+                match repeats.len() {
+                    0 | 1 => repeats.into_iter().next().unwrap_or(1) as u64,
+                    _ => bail!("sources with action repeats {repeats:?}: give the sample in decisions"),
+                }
+            }
+        };
+        let decisions = steps.div_ceil(repeat).max(1);
+        let counts: Vec<u64> = self.counts.values().map(|e| e.count).collect();
+        Ok(AtSteps {
+            at_steps: steps,
+            unit,
+            decisions,
+            unique_at_steps: super::rarefaction::expected_unique(&counts, decisions),
+            top8_share_at_steps: super::rarefaction::expected_top_share(&counts, decisions, 8, 200)?,
         })
     }
 

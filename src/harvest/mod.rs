@@ -6,9 +6,10 @@
 
 pub mod library;
 pub mod pattern;
+pub mod rarefaction;
 pub mod table;
 
-pub use library::{Expansion, LibraryStats, PatternLibrary, Ranked, Saturation, Source, View};
+pub use library::{AtSteps, Expansion, LibraryStats, PatternLibrary, Ranked, Saturation, Source, StepUnit, View};
 pub use pattern::{Pattern, RUNNER_WIDTH, binarize, nearest};
 
 use crate::ddpg::train::{agent_dirs, build_env, load_agent};
@@ -143,14 +144,15 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
     let mut env = build_env(&tcfg)?;
     let names = env.action_names();
     let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of {}", job.dir.display(), tcfg.env))?;
-    let id = format!("run:{}", job.dir.display());
+    let dir = portable(&job.dir);
+    let id = format!("run:{}", dir.display());
     lib.add_source(Source {
-        checkpoint: Some(job.dir.join("checkpoint/model.safetensors").display().to_string()),
+        checkpoint: Some(dir.join("checkpoint/model.safetensors").display().to_string()),
         seed: Some(tcfg.seed),
         env: Some(tcfg.env.clone()),
         difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
         action_repeat: Some(tcfg.ddpg.action_repeat),
-        ..Source::new(id.clone(), "run", job.dir.display().to_string())
+        ..Source::new(id.clone(), "run", dir.display().to_string())
     })?;
     let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
     for e in job.episodes.clone() {
@@ -183,6 +185,15 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
     })
 }
 
+/// A path as a library records it: relative to the working directory where it lies under
+/// it, so a library made on one machine names the same files on another.
+pub fn portable(path: &Path) -> PathBuf {
+    match std::env::current_dir() {
+        Ok(cwd) if path.is_absolute() => path.strip_prefix(&cwd).map_or_else(|_| path.to_path_buf(), Path::to_path_buf),
+        _ => path.to_path_buf(),
+    }
+}
+
 /// Count patterns from CSV files of recorded excitations: one row per step, `width` numbers
 /// (a non-numeric first line is a header); each file is one episode of its own source.
 pub fn harvest_actions(files: &[PathBuf], threshold: f32) -> Result<PatternLibrary> {
@@ -200,8 +211,8 @@ pub fn harvest_actions(files: &[PathBuf], threshold: f32) -> Result<PatternLibra
                     .with_context(|| format!("{}: rows of {width} numbers", f.display()))?,
             ),
         };
-        let id = format!("actions:{}", f.display());
-        lib.add_source(Source::new(id.clone(), "actions", f.display().to_string()))?;
+        let id = format!("actions:{}", portable(f).display());
+        lib.add_source(Source::new(id.clone(), "actions", portable(f).display().to_string()))?;
         for (i, r) in rows.iter().enumerate() {
             if r.len() != lib.width() {
                 bail!("{}: row {} has {} numbers, expected {}", f.display(), i + 1, r.len(), lib.width());
