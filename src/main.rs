@@ -125,6 +125,16 @@ enum PlotCmd {
         #[arg(long, default_value = "plots/curves.png")]
         out: PathBuf,
     },
+    /// Expected unique patterns against sample size, per source and pooled, with the paper's
+    /// 214 patterns in ~1000 steps marked.
+    Rarefaction {
+        /// Library file.
+        #[arg(long)]
+        library: PathBuf,
+        /// Output file.
+        #[arg(long, default_value = "plots/rarefaction.png")]
+        out: PathBuf,
+    },
     /// The pattern table as Markdown and CSV.
     Table {
         /// Library file.
@@ -260,6 +270,10 @@ struct HarvestArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Count per decision, or per control step (each decision as often as it is held: the
+    /// paper's unit); recorded in the library's provenance.
+    #[arg(long, value_enum, default_value = "decision")]
+    per: harvest::StepUnit,
     /// Library file to write.
     #[arg(long)]
     out: PathBuf,
@@ -675,6 +689,7 @@ fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             difficulty: a.difficulty,
             threshold: a.threshold,
             threads: a.threads,
+            per: a.per,
         };
         let h = harvest::harvest_runs(&a.runs, &cfg)?;
         (h.library.clone(), Some(h))
@@ -762,8 +777,10 @@ fn cmd_patterns(c: PatternsCmd) -> Result<()> {
                 .map(|n| lib.at_steps(n, per))
                 .transpose()
                 .with_context(|| format!("{}: --at-steps", library.display()))?;
+            let per = lib.per_episode_stats();
             if json {
                 let mut v = serde_json::to_value(&st)?;
+                v["per_episode"] = serde_json::to_value(&per)?;
                 if let Some(a) = &at {
                     for (k, x) in serde_json::to_value(a)?.as_object().into_iter().flatten() {
                         v[k] = x.clone();
@@ -772,6 +789,26 @@ fn cmd_patterns(c: PatternsCmd) -> Result<()> {
                 println!("{v}");
             } else {
                 println!("{}", harvest::table::stats_text(&st));
+                match &per {
+                    Some(p) => println!(
+                        "per episode ({} episodes, {:.0} steps each): unique {:.1} ± {:.1}, folded {:.1} ± {:.1}, per-leg {:.1} ± {:.1}, singletons {:.1} ± {:.1}, top-8 share {:.1} ± {:.1}%, exponent {:.2} ± {:.2}",
+                        p.episodes,
+                        p.steps.mean,
+                        p.unique.mean,
+                        p.unique.std,
+                        p.folded_unique.mean,
+                        p.folded_unique.std,
+                        p.legs_unique.mean,
+                        p.legs_unique.std,
+                        p.singletons.mean,
+                        p.singletons.std,
+                        100.0 * p.top8_share.mean,
+                        100.0 * p.top8_share.std,
+                        p.pareto_exponent.mean,
+                        p.pareto_exponent.std
+                    ),
+                    None => println!("per episode: no per-episode counts in this library (harvested before them)"),
+                }
                 if let Some(a) = at {
                     let unit = match a.unit {
                         harvest::StepUnit::ControlStep => "control steps",
@@ -955,6 +992,10 @@ fn cmd_plot(c: PlotCmd) -> Result<()> {
                 max_steps: steps,
             };
             figures::raster::plot(&t, lib.as_ref(), &opts, &out)?;
+            out
+        }
+        PlotCmd::Rarefaction { library, out } => {
+            figures::rarefaction::plot(&PatternLibrary::load(&library)?, &out)?;
             out
         }
         PlotCmd::Curves { runs, out } => {

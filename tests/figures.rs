@@ -121,3 +121,20 @@ fn episode_figures_qrange_raster_gait_and_curves() {
     let err = format!("{:#}", figures::curves::plot(&[run], &dir.path().join("y.png")).unwrap_err());
     assert!(err.contains("train.csv"), "{err}");
 }
+
+#[test]
+fn rarefaction_figure_draws_every_source_and_refuses_a_partial_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = PatternLibrary::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-pipeline.json")).unwrap();
+    let svg = dir.path().join("r.svg");
+    figures::rarefaction::plot(&lib, &svg).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    for label in ["pooled", "seed_0/best", "seed_3/best", "paper: 214 patterns"] {
+        assert!(text.contains(label), "legend lacks {label}");
+    }
+    let png = dir.path().join("r.png");
+    figures::rarefaction::plot(&lib, &png).unwrap();
+    assert!(ink(&png, 1000, 640) > 0.02);
+    let err = figures::rarefaction::plot(&harvest::paper_top8().unwrap(), &dir.path().join("p.png")).unwrap_err();
+    assert!(err.to_string().contains("partial"), "{err}");
+}

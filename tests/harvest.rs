@@ -293,6 +293,55 @@ fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
     );
     let err = harvest::harvest_runs(&[dir.path().join("missing")], &HarvestConfig::default()).unwrap_err();
     assert!(err.to_string().contains("missing"), "{err}");
+
+    // Per-episode statistics: 4 episodes, their steps adding up to the library's.
+    let lib = &one.library;
+    let per = lib.per_episode_stats().expect("a new harvest keeps per-episode counts");
+    assert_eq!(per.episodes, 4);
+    assert!((per.steps.mean * 4.0 - lib.total_steps() as f64).abs() < 1e-9);
+    assert!(per.unique.mean <= lib.len() as f64 && per.unique.mean >= 1.0);
+    // They survive the file, and a file without them (an earlier version) has none.
+    let path = dir.path().join("lib.json");
+    lib.save(&path).unwrap();
+    let back = PatternLibrary::load(&path).unwrap();
+    assert_eq!(&back, lib);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut old = v.clone();
+    for p in old["patterns"].as_array_mut().unwrap() {
+        for sc in p["sources"].as_object_mut().unwrap().values_mut() {
+            sc.as_object_mut().unwrap().remove("per_episode");
+        }
+    }
+    assert!(PatternLibrary::from_json(&old.to_string()).unwrap().per_episode_stats().is_none());
+    // Counts that do not add up are refused, naming the field.
+    let mut bad = v.clone();
+    let sc = bad["patterns"][0]["sources"].as_object_mut().unwrap().values_mut().next().unwrap();
+    let ep = sc["per_episode"].as_object().unwrap().keys().next().unwrap().clone();
+    sc["per_episode"][&ep] = serde_json::json!(999_999);
+    let err = format!("{:#}", PatternLibrary::from_json(&bad.to_string()).unwrap_err());
+    assert!(err.contains("per_episode"), "{err}");
+
+    // Per control step: every decision counts as the 2 control steps it is held.
+    let ctl = harvest::harvest_runs(
+        &[dir.path().to_path_buf()],
+        &HarvestConfig {
+            episodes: 4,
+            difficulty: Some(2),
+            per: musclepat::harvest::StepUnit::ControlStep,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .library;
+    assert_eq!(ctl.total_steps(), 2 * lib.total_steps());
+    assert_eq!(ctl.len(), lib.len());
+    let src = ctl.sources().values().next().unwrap();
+    assert_eq!(src.unit, Some(musclepat::harvest::StepUnit::ControlStep));
+    let a = ctl.at_steps(40, musclepat::harvest::StepUnit::ControlStep).unwrap();
+    let b = lib.at_steps(40, musclepat::harvest::StepUnit::ControlStep).unwrap();
+    assert_eq!((a.decisions, b.decisions), (40, 20));
+    assert!(lib.merge(&ctl).unwrap_err().to_string().contains("per control step"));
 }
 
 /// Hurlbert's formula against brute force: every sample of n steps of a small library, without

@@ -8,6 +8,7 @@
 //! * [`raster`]: muscle-activation raster (18 rows x steps, grey scale; optional binarized view).
 //! * [`curves`]: return and distance vs env steps, mean and min-max band across seeds.
 //! * [`table`]: the paper-style pattern table as Markdown and CSV.
+//! * [`rarefaction`]: expected unique patterns against sample size, the paper's point marked.
 //! * [`gait`]: stick-figure filmstrip (PNG) and animated GIF of an episode.
 
 pub mod curves;
@@ -15,6 +16,7 @@ pub mod episode;
 pub mod gait;
 pub mod pareto;
 pub mod qrange;
+pub mod rarefaction;
 pub mod raster;
 pub mod table;
 

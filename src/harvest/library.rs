@@ -37,9 +37,13 @@ pub struct Source {
     /// Runner difficulty of the harvest episodes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub difficulty: Option<u32>,
-    /// Env steps each actor output was held (action repeat); counts are per decision.
+    /// Env steps each actor output was held (action repeat).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action_repeat: Option<usize>,
+    /// What one counted step is: a decision (absent: decision, as files before the field) or
+    /// a control step (each decision counted `action_repeat` times, the paper's unit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit: Option<StepUnit>,
     /// Episodes (or CSV files) harvested.
     pub episodes: u64,
     /// Steps (decisions) counted from this source.
@@ -58,6 +62,7 @@ impl Source {
             env: None,
             difficulty: None,
             action_repeat: None,
+            unit: None,
             episodes: 0,
             steps: 0,
         }
@@ -72,6 +77,10 @@ pub struct SourceCount {
     pub steps: u64,
     /// Episode indices (within the source) where it occurred.
     pub episodes: BTreeSet<u32>,
+    /// Steps in each of those episodes (harvests since per-episode statistics; empty in
+    /// files written before them).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub per_episode: BTreeMap<u32, u64>,
 }
 
 /// One pattern's counts.
@@ -178,8 +187,38 @@ pub struct LibraryStats {
     pub partial: bool,
 }
 
+/// A statistic's mean and standard deviation over episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanStd {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation (population).
+    pub std: f64,
+}
+
+/// [`LibraryStats`] over single episodes ([`PatternLibrary::per_episode_stats`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PerEpisode {
+    /// Episodes (a source's episode each).
+    pub episodes: usize,
+    /// Steps per episode.
+    pub steps: MeanStd,
+    /// Unique patterns.
+    pub unique: MeanStd,
+    /// Unique after folding mirrors.
+    pub folded_unique: MeanStd,
+    /// Unique per-leg patterns.
+    pub legs_unique: MeanStd,
+    /// Patterns seen once in the episode.
+    pub singletons: MeanStd,
+    /// Share of the episode's 8 most frequent patterns.
+    pub top8_share: MeanStd,
+    /// Rank-frequency exponent (episodes with 3 or more patterns).
+    pub pareto_exponent: MeanStd,
+}
+
 /// The unit a sample size is given in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StepUnit {
     /// Env control steps (the paper's unit): with action repeat r, r of them per decision.
@@ -197,7 +236,8 @@ pub struct AtSteps {
     pub at_steps: u64,
     /// ... in this unit.
     pub unit: StepUnit,
-    /// The same sample in decisions (the library's unit).
+    /// The same sample in the library's counted steps (decisions unless it counts control
+    /// steps).
     pub decisions: u64,
     /// Expected unique patterns in a sample of that size (Hurlbert's formula, exact).
     pub unique_at_steps: f64,
@@ -316,6 +356,11 @@ impl PatternLibrary {
     /// Count one step of raw outputs (binarized at the library's threshold) from `source`'s
     /// episode `episode`; also tallies saturation. Returns the pattern.
     pub fn record(&mut self, source: &str, episode: u32, outputs: &[f32]) -> Result<Pattern> {
+        self.record_steps(source, episode, outputs, 1)
+    }
+
+    /// [`Self::record`] counted as `steps` steps (a decision held for `steps` control steps).
+    pub fn record_steps(&mut self, source: &str, episode: u32, outputs: &[f32], steps: u64) -> Result<Pattern> {
         if outputs.len() != self.width() {
             bail!("{} outputs for a library of {} muscles", outputs.len(), self.width());
         }
@@ -324,7 +369,7 @@ impl PatternLibrary {
             .sources
             .get_mut(source)
             .with_context(|| format!("pattern library has no source {source:?}; add_source first"))?;
-        src.steps += 1;
+        src.steps += steps;
         src.episodes = src.episodes.max(u64::from(episode) + 1);
         let sat = self.saturation.get_or_insert_with(|| Saturation {
             outputs: 0,
@@ -336,7 +381,7 @@ impl PatternLibrary {
                 *n += 1;
             }
         }
-        self.add_count(p, source, episode, 1);
+        self.add_count(p, source, episode, steps);
         Ok(p)
     }
 
@@ -346,6 +391,7 @@ impl PatternLibrary {
         let sc = e.sources.entry(source.to_string()).or_default();
         sc.steps += n;
         sc.episodes.insert(episode);
+        *sc.per_episode.entry(episode).or_default() += n;
         self.total_steps += n;
     }
 
@@ -382,6 +428,16 @@ impl PatternLibrary {
                 other.threshold
             );
         }
+        let units: BTreeSet<StepUnit> = self
+            .sources
+            .values()
+            .chain(other.sources.values())
+            .filter(|s| s.kind == "run")
+            .map(|s| s.unit.unwrap_or(StepUnit::Decision))
+            .collect();
+        if units.len() > 1 {
+            bail!("cannot merge pattern libraries counted per decision and per control step");
+        }
         if !shared_sources && let Some(id) = other.sources.keys().find(|k| self.sources.contains_key(*k)) {
             bail!("both pattern libraries count source {id:?}: merging would count it twice");
         }
@@ -403,6 +459,9 @@ impl PatternLibrary {
                 let m = mine.sources.entry(k.clone()).or_default();
                 m.steps += sc.steps;
                 m.episodes.extend(sc.episodes.iter().copied());
+                for (ep, c) in &sc.per_episode {
+                    *m.per_episode.entry(*ep).or_default() += c;
+                }
             }
         }
         self.total_steps += other.total_steps;
@@ -508,6 +567,66 @@ impl PatternLibrary {
         })
     }
 
+    /// Each statistic of [`Self::stats`] over single episodes (one source's one episode), as
+    /// a mean and a standard deviation; None when the library has no per-episode counts (a
+    /// file from before them, or printed figures).
+    pub fn per_episode_stats(&self) -> Option<PerEpisode> {
+        let mut episodes: BTreeMap<(String, u32), Vec<(Pattern, u64)>> = BTreeMap::new();
+        for (p, e) in &self.counts {
+            for (id, sc) in &e.sources {
+                if sc.per_episode.is_empty() {
+                    return None;
+                }
+                for (&ep, &c) in &sc.per_episode {
+                    episodes.entry((id.clone(), ep)).or_default().push((*p, c));
+                }
+            }
+        }
+        if episodes.is_empty() {
+            return None;
+        }
+        let stats: Vec<LibraryStats> = episodes
+            .into_values()
+            .map(|rows| {
+                let mut one = Self::new(self.muscles.clone(), self.threshold).expect("valid muscles and threshold");
+                one.sources.insert("episode".into(), Source::new("episode", "episode", ""));
+                for (p, c) in rows {
+                    one.add_count(p, "episode", 0, c);
+                }
+                one.stats()
+            })
+            .collect();
+        let summary = |f: &dyn Fn(&LibraryStats) -> Option<f64>| {
+            let v: Vec<f64> = stats.iter().filter_map(f).collect();
+            let n = v.len().max(1) as f64;
+            let mean = v.iter().sum::<f64>() / n;
+            let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+            MeanStd { mean, std }
+        };
+        Some(PerEpisode {
+            episodes: stats.len(),
+            steps: summary(&|s| Some(s.total_steps as f64)),
+            unique: summary(&|s| Some(s.unique as f64)),
+            folded_unique: summary(&|s| Some(s.folded_unique as f64)),
+            legs_unique: summary(&|s| Some(s.legs_unique as f64)),
+            singletons: summary(&|s| Some(s.singletons as f64)),
+            top8_share: summary(&|s| Some(s.top8_share)),
+            pareto_exponent: summary(&|s| s.pareto_exponent),
+        })
+    }
+
+    /// Per-pattern step counts, of one source (`Some(id)`) or pooled.
+    pub fn counts_of(&self, source: Option<&str>) -> Vec<u64> {
+        self.counts
+            .values()
+            .map(|e| match source {
+                Some(id) => e.sources.get(id).map_or(0, |s| s.steps),
+                None => e.count,
+            })
+            .filter(|&c| c > 0)
+            .collect()
+    }
+
     /// Statistics of a sample of `steps` drawn from this library ([`super::rarefaction`]).
     /// In control steps, each decision holds for its sources' action repeat, which must then
     /// be one value; a partial library has no sample to draw from.
@@ -518,18 +637,17 @@ impl PatternLibrary {
         if steps == 0 {
             bail!("a sample of 0 steps");
         }
-        let repeat = match unit {
-            StepUnit::Decision => 1,
-            StepUnit::ControlStep => {
-                let repeats: BTreeSet<usize> = self.sources.values().map(|s| s.action_repeat.unwrap_or(1)).collect();
-                match repeats.len() {
-                    0 | 1 => repeats.into_iter().next().unwrap_or(1) as u64,
-                    _ => bail!("sources with action repeats {repeats:?}: give the sample in decisions"),
-                }
-            }
+        let counted: BTreeSet<StepUnit> = self.sources.values().map(|s| s.unit.unwrap_or(StepUnit::Decision)).collect();
+        let repeats: BTreeSet<usize> = self.sources.values().map(|s| s.action_repeat.unwrap_or(1)).collect();
+        // Library steps per requested step (decisions counted, control steps asked: 1/r).
+        let repeat = match (unit, counted.first().copied().unwrap_or(StepUnit::Decision)) {
+            (a, b) if a == b => 1,
+            _ if repeats.len() > 1 => bail!("sources with action repeats {repeats:?}: give the sample in the library's unit"),
+            (StepUnit::ControlStep, _) => repeats.first().copied().unwrap_or(1) as u64,
+            (StepUnit::Decision, _) => bail!("the library counts control steps: give the sample in control steps"),
         };
         let decisions = steps.div_ceil(repeat).max(1);
-        let counts: Vec<u64> = self.counts.values().map(|e| e.count).collect();
+        let counts = self.counts_of(None);
         Ok(AtSteps {
             at_steps: steps,
             unit,
@@ -626,6 +744,10 @@ impl PatternLibrary {
         let src = lib.sources.get_mut(&id).expect("just added");
         src.steps = total_steps;
         src.episodes = 1;
+        // Printed totals, not a harvest: no per-episode counts to claim.
+        for e in lib.counts.values_mut() {
+            e.sources.values_mut().for_each(|sc| sc.per_episode.clear());
+        }
         lib.note = note.to_string();
         Ok(lib)
     }
@@ -707,6 +829,18 @@ impl PatternLibrary {
             }
             if let Some(k) = r.sources.keys().find(|k| !lib.sources.contains_key(*k)) {
                 bail!("field `patterns[{i}].sources`: unknown source {k:?}");
+            }
+            for (k, sc) in &r.sources {
+                if sc.per_episode.is_empty() {
+                    continue;
+                }
+                let sum: u64 = sc.per_episode.values().sum();
+                if sum != sc.steps || !sc.per_episode.keys().eq(sc.episodes.iter()) {
+                    bail!(
+                        "field `patterns[{i}].sources.{k}.per_episode`: must count `steps` ({}) over exactly `episodes`",
+                        sc.steps
+                    );
+                }
             }
             if lib.counts.contains_key(&p) {
                 bail!("field `patterns[{i}].pattern`: {} listed twice", r.pattern);

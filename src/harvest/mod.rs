@@ -9,7 +9,7 @@ pub mod pattern;
 pub mod rarefaction;
 pub mod table;
 
-pub use library::{AtSteps, Expansion, LibraryStats, PatternLibrary, Ranked, Saturation, Source, StepUnit, View};
+pub use library::{AtSteps, Expansion, LibraryStats, MeanStd, PatternLibrary, PerEpisode, Ranked, Saturation, Source, StepUnit, View};
 pub use pattern::{Pattern, RUNNER_WIDTH, binarize, nearest};
 
 use crate::ddpg::train::{agent_dirs, build_env, load_agent};
@@ -32,6 +32,8 @@ pub struct HarvestConfig {
     pub threshold: f32,
     /// Worker threads (default: all cores).
     pub threads: Option<usize>,
+    /// Count per decision, or per control step (each decision `action_repeat` times).
+    pub per: StepUnit,
 }
 
 impl Default for HarvestConfig {
@@ -41,6 +43,7 @@ impl Default for HarvestConfig {
             difficulty: None,
             threshold: 0.5,
             threads: None,
+            per: StepUnit::Decision,
         }
     }
 }
@@ -152,6 +155,7 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
         env: Some(tcfg.env.clone()),
         difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
         action_repeat: Some(tcfg.ddpg.action_repeat),
+        unit: (cfg.per == StepUnit::ControlStep).then_some(StepUnit::ControlStep),
         ..Source::new(id.clone(), "run", dir.display().to_string())
     })?;
     let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
@@ -161,7 +165,12 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
             let t = Instant::now();
             let a = agent.act(&obs)?;
             let t1 = Instant::now();
-            lib.record(&id, e as u32, &a)
+            let weight = if cfg.per == StepUnit::ControlStep {
+                tcfg.ddpg.action_repeat as u64
+            } else {
+                1
+            };
+            lib.record_steps(&id, e as u32, &a, weight)
                 .with_context(|| format!("{}: episode {e}", job.dir.display()))?;
             let t2 = Instant::now();
             let s = env.step(&a)?;

@@ -25,13 +25,15 @@ pub fn expected_unique(counts: &[u64], n: u64) -> f64 {
         .iter()
         .filter(|&&c| c > 0)
         .map(|&c| {
-            // P(pattern absent) = prod_{k < n} (N - N_i - k) / (N - k); zero once n > N - N_i.
+            // P(pattern absent) = C(N - c, n) / C(N, n), zero once n > N - c; as a product of
+            // min(c, n) ratios: prod_{k < n} (N - c - k) / (N - k) = prod_{j < c} (N - n - j) / (N - j).
             if total - c < n {
                 return 1.0;
             }
+            let (m, shift) = if c < n { (c, n) } else { (n, c) };
             let mut absent = 1.0f64;
-            for k in 0..n {
-                absent *= (total - c - k) as f64 / (total - k) as f64;
+            for j in 0..m {
+                absent *= (total - shift - j) as f64 / (total - j) as f64;
                 if absent < 1e-300 {
                     absent = 0.0;
                     break;
