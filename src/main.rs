@@ -821,6 +821,11 @@ fn cmd_patterns(c: PatternsCmd) -> Result<()> {
                         a.unique_at_steps,
                         100.0 * a.top8_share_at_steps
                     );
+                    if a.unique_at_steps_by_source.len() > 1 {
+                        for (id, u) in &a.unique_at_steps_by_source {
+                            println!("  from {id} alone: {u:.1} unique patterns expected");
+                        }
+                    }
                 }
             }
         }

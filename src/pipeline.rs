@@ -431,6 +431,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             crate::figures::pareto::plot(&lib, view, &plots.join(format!("{name}.png")))?;
         }
         crate::figures::table::write(&lib, View::Raw, Some(20), &plots.join("patterns.md"))?;
+        crate::figures::rarefaction::plot(&lib, &plots.join("rarefaction.png"))?;
         let best = best_agent(&out.join("eval.json"), "ddpg")?;
         let first = out.join(&best);
         let t = crate::figures::episode::trace(&first, 0, Some(&lib), true)?;
@@ -585,12 +586,30 @@ fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
             .unwrap_or("n/a".into()),
         100.0 * st.saturation.unwrap_or(f64::NAN)
     );
+    if let Ok(at) = lib.at_steps(1000, crate::harvest::StepUnit::ControlStep) {
+        let per = lib.per_episode_stats();
+        s += &format!(
+            "On the paper's terms (its table covers about one 1000-step episode; docs/library-vs-paper.md):\n\n| | unique | top 8 |\n|---|---:|---:|\n| paper | 214 | 31.0% |\n| this library, rarefied to 1000 control steps ({} decisions) | {:.1} | {:.1}% |\n| this library, per episode (mean ± std over {} episodes) | {} | {} |\n\n",
+            at.decisions,
+            at.unique_at_steps,
+            100.0 * at.top8_share_at_steps,
+            per.as_ref().map_or(0, |p| p.episodes),
+            per.as_ref()
+                .map_or("-".into(), |p| format!("{:.1} ± {:.1}", p.unique.mean, p.unique.std)),
+            per.as_ref().map_or("-".into(), |p| format!(
+                "{:.1} ± {:.1}%",
+                100.0 * p.top8_share.mean,
+                100.0 * p.top8_share.std
+            )),
+        );
+    }
     s += &read_to_string(&out.join("plots/patterns.md"))?;
     s += "\n## Figures\n\n";
     for (f, cap) in [
         ("pareto.png", "Pattern frequencies and rank-frequency fit"),
         ("pareto_folded.png", "Mirrors folded"),
         ("pareto_legs.png", "Per-leg patterns"),
+        ("rarefaction.png", "Unique patterns against sample size, the paper's point marked"),
         ("qrange.png", "Q-value range over the library along an episode"),
         ("raster.png", "Muscle activations along the same episode"),
         ("gait.png", "Gait filmstrip (animated: plots/gait.gif)"),

@@ -35,6 +35,7 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
         "pareto.png",
         "pareto_folded.png",
         "pareto_legs.png",
+        "rarefaction.png",
         "qrange.png",
         "raster.png",
         "gait.png",

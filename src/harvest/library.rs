@@ -243,6 +243,8 @@ pub struct AtSteps {
     pub unique_at_steps: f64,
     /// Expected share of the sample's 8 most frequent patterns (mean of 200 seeded samples).
     pub top8_share_at_steps: f64,
+    /// Expected unique patterns in a sample of that size from each source alone.
+    pub unique_at_steps_by_source: BTreeMap<String, f64>,
 }
 
 /// How to widen a library into an action set.
@@ -615,16 +617,20 @@ impl PatternLibrary {
         })
     }
 
-    /// Per-pattern step counts, of one source (`Some(id)`) or pooled.
+    /// Per-pattern step counts, of one source (`Some(id)`) or pooled, largest first (an
+    /// order that does not depend on the map's, so seeded samples of it reproduce).
     pub fn counts_of(&self, source: Option<&str>) -> Vec<u64> {
-        self.counts
+        let mut v: Vec<u64> = self
+            .counts
             .values()
             .map(|e| match source {
                 Some(id) => e.sources.get(id).map_or(0, |s| s.steps),
                 None => e.count,
             })
             .filter(|&c| c > 0)
-            .collect()
+            .collect();
+        v.sort_unstable_by(|a, b| b.cmp(a));
+        v
     }
 
     /// Statistics of a sample of `steps` drawn from this library ([`super::rarefaction`]).
@@ -653,6 +659,16 @@ impl PatternLibrary {
             unit,
             decisions,
             unique_at_steps: super::rarefaction::expected_unique(&counts, decisions),
+            unique_at_steps_by_source: self
+                .sources
+                .keys()
+                .map(|id| {
+                    (
+                        id.clone(),
+                        super::rarefaction::expected_unique(&self.counts_of(Some(id)), decisions),
+                    )
+                })
+                .collect(),
             top8_share_at_steps: super::rarefaction::expected_top_share(&counts, decisions, 8, 200)?,
         })
     }

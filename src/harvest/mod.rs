@@ -163,14 +163,21 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
         let mut obs = env.reset(Some(HARVEST_SEED_BASE + e as u64));
         loop {
             let t = Instant::now();
-            let a = agent.act(&obs)?;
+            // The raw outputs are counted (their saturation too); a binary agent's env gets
+            // them binarized, the same pattern at the threshold 0.5.
+            let raw = agent.act_continuous(&obs)?;
+            let a = if agent.binary_actions() {
+                agent.binarize(&raw)
+            } else {
+                raw.clone()
+            };
             let t1 = Instant::now();
             let weight = if cfg.per == StepUnit::ControlStep {
                 tcfg.ddpg.action_repeat as u64
             } else {
                 1
             };
-            lib.record_steps(&id, e as u32, &a, weight)
+            lib.record_steps(&id, e as u32, &raw, weight)
                 .with_context(|| format!("{}: episode {e}", job.dir.display()))?;
             let t2 = Instant::now();
             let s = env.step(&a)?;
