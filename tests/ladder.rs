@@ -67,3 +67,50 @@ fn ladder_rungs_run_what_they_name() {
         .to_string();
     assert!(err.contains("not a DQN agent folder"), "{err}");
 }
+
+/// The pattern-agent recipe end to end on `quick` seed 0 (~15 minutes on one core): DDPG, binary
+/// fine-tuning, its one-episode harvest, a DQN over it; the pattern policy keeps >= 90% of the
+/// continuous actor's kept distance and the DQN's kept weights reach at least the DDPG agent's,
+/// without falling (docs/pattern-agents.md). `cargo test --release --test ladder -- --ignored`
+#[test]
+#[ignore]
+fn pattern_agent_keeps_the_gait() {
+    musclepat::init_threads();
+    let presets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let root = tempfile::tempdir().unwrap();
+    let ddpg_dir = root.path().join("ddpg");
+    ddpg::train(&TrainConfig::load(&presets.join("quick.toml")).unwrap(), &ddpg_dir, false, false).unwrap();
+    let kept = ddpg::evaluate_best(&ddpg_dir, 1).unwrap().mean_distance.unwrap();
+    let bin = root.path().join("bin");
+    let mut b = TrainConfig::load(&presets.join("quick-binary.toml")).unwrap();
+    b.init_from = Some(ddpg_dir.join("best"));
+    ddpg::train(&b, &bin, false, false).unwrap();
+    let pattern = ddpg::evaluate_best(&bin, 1).unwrap();
+    assert!(
+        pattern.mean_distance.unwrap() >= 0.9 * kept,
+        "pattern policy {pattern:?} vs continuous {kept}"
+    );
+    let lib = root.path().join("lib.json");
+    harvest_runs(
+        &[bin.join("best")],
+        &HarvestConfig {
+            episodes: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .library
+    .save(&lib)
+    .unwrap();
+    let mut d = musclepat::dqn::DqnTrainConfig::load(&presets.join("dqn-quick.toml")).unwrap();
+    d.library = Some(lib);
+    d.init_critic = Some(bin.join("best"));
+    d.demo = Some(bin.join("best"));
+    let q = root.path().join("dqn");
+    musclepat::dqn::train(&d, &q, false, false).unwrap();
+    let s = musclepat::dqn::evaluate_best(&q, 1).unwrap();
+    assert!(
+        s.mean_distance.unwrap() >= kept && s.falls == 0,
+        "DQN kept {s:?} vs DDPG kept {kept}"
+    );
+}
