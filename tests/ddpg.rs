@@ -376,3 +376,54 @@ fn overrides_set_unset_optional_fields_and_still_refuse_unknown_ones() {
     let err = small(0, 100).with_overrides(&["init_fromm=\"x\"".into()]).unwrap_err().to_string();
     assert!(err.contains("unknown setting \"init_fromm\""), "{err}");
 }
+
+#[test]
+fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let run = root.path().join("run");
+    let mut c = small(2, 1200);
+    c.eval_every = 400;
+    c.eval_episodes = 1;
+    ddpg::train(&c, &run, false, false).unwrap();
+    let out = root.path().join("cont");
+    let start = ddpg::train::ExploreStart::Best;
+    let plain = ddpg::ExploreConfig::default();
+    let done = ddpg::explore(&run, &out, 600, &plain, start, false).unwrap();
+    assert_eq!(done[0].1.steps, 600);
+    let out = out.join("run");
+    assert_eq!(done[0].0, out);
+    let cfg = TrainConfig::load(&out.join("config.toml")).unwrap();
+    assert_eq!(cfg.init_from, Some(run.join("best")));
+    assert_eq!(cfg.ddpg.noise.sigma, c.ddpg.noise.sigma_final, "the schedule's final noise");
+    // The same from an uninterrupted copy, and from a resume whose source is gone.
+    let a = root.path().join("a");
+    ddpg::train(&cfg, &a, false, false).unwrap();
+    assert_eq!(
+        file(&a.join("checkpoint/model.safetensors")),
+        file(&out.join("checkpoint/model.safetensors"))
+    );
+    let b = root.path().join("b");
+    ddpg::train(
+        &TrainConfig {
+            total_steps: 300,
+            ..cfg.clone()
+        },
+        &b,
+        false,
+        false,
+    )
+    .unwrap();
+    std::fs::write(b.join("config.toml"), toml::to_string_pretty(&cfg).unwrap()).unwrap();
+    std::fs::rename(run.join("best"), root.path().join("moved")).unwrap();
+    ddpg::train(&cfg, &b, true, false).unwrap();
+    assert_eq!(
+        file(&a.join("checkpoint/model.safetensors")),
+        file(&b.join("checkpoint/model.safetensors"))
+    );
+    // Without kept weights there is nothing to start from.
+    let err = ddpg::explore(&run, &root.path().join("x"), 10, &plain, start, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no best weights"), "{err}");
+}

@@ -121,7 +121,9 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
-    if let Some(src) = &cfg.init_from {
+    // A resumed run has its own checkpoint: the source need not be there any more.
+    let resuming = resume && ck.join("state.json").exists();
+    if let Some(src) = cfg.init_from.as_ref().filter(|_| !resuming) {
         agent
             .load(&ckpt_dir(src).join("model.safetensors"), true)
             .with_context(|| format!("init_from {}", src.display()))?;
@@ -129,7 +131,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     // A warm-started agent acts with its policy from the first step.
     let random_until = if cfg.init_from.is_some() { 0 } else { d.learning_starts };
 
-    if resume && ck.join("state.json").exists() {
+    if resuming {
         let saved = TrainConfig::load_saved(&dir.join("config.toml"))?;
         if saved != *cfg {
             bail!(
