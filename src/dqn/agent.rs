@@ -198,7 +198,8 @@ impl DqnAgent {
         self.lib_target.refresh(&self.target)
     }
 
-    /// Set Adam's learning rate (a schedule's value for this update).
+    /// Set the critic's Adam learning rate (a schedule's value for this update); the
+    /// per-muscle advantage's optimizer keeps its own.
     pub fn set_lr(&mut self, lr: f64) {
         self.opt.cfg.lr = lr;
     }

@@ -85,8 +85,9 @@ pub struct DqnConfig {
     pub reward_scale: f64,
     /// Repeat each action this many env steps.
     pub action_repeat: usize,
-    /// Anneal the learning rate linearly from `lr` to this over `total_steps` (a learning
-    /// rate that ends low keeps the final policy where training left it); None: constant.
+    /// Anneal the critic's learning rate linearly from `lr` to this over `total_steps` (a
+    /// rate that ends low keeps the final policy where training left it); the per-muscle
+    /// advantage network keeps `lr` (the measured pattern-agent runs); None: constant.
     pub lr_final: Option<f64>,
     /// With a demonstrator (`demo`), it acts for this many agent steps first
     /// (epsilon-greedy around its choice), filling the replay with its transitions.
