@@ -228,16 +228,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     // With validation on (`eval_every > 0`), the library and the DQN critic come from the
     // weights validation kept: long DDPG runs on the runner can collapse after their peak.
     // Exploration continues the final checkpoints (only they carry replay and optimizer state).
-    let ddpg_agents: Vec<PathBuf> = agent_dirs(&ddpg_dir)?
-        .into_iter()
-        .map(|a| {
-            if cfg.train.eval_every > 0 && a.join("best/config.toml").exists() {
-                a.join("best")
-            } else {
-                a
-            }
-        })
-        .collect();
+    let ddpg_agents = kept(&ddpg_dir, cfg.train.eval_every > 0)?;
     if !done(out, "harvest").exists() {
         let t0 = Instant::now();
         let h = crate::harvest::harvest_runs(
@@ -401,13 +392,17 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             }
         }
         // The DQN's sources over the DQN's library, each with the DQN agents it started.
-        let dqn_agents = agent_dirs(&dqn_dir)?;
-        for (i, src) in sources.iter().enumerate() {
+        // Each DQN agent's saved config names the source it started from.
+        let mut dqn_agents = Vec::new();
+        for d in agent_dirs(&dqn_dir)? {
+            let started = DqnTrainConfig::load_saved(&d.join("config.toml"))?.init_critic;
+            dqn_agents.push((d, started));
+        }
+        for src in &sources {
             let mine: Vec<PathBuf> = dqn_agents
                 .iter()
-                .enumerate()
-                .filter(|(j, _)| j % sources.len() == i)
-                .map(|(_, d)| d.clone())
+                .filter(|(_, started)| started.as_ref() == Some(src))
+                .map(|(d, _)| d.clone())
                 .collect();
             ladders.push(LadderRows {
                 source: relative(out, src),

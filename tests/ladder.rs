@@ -14,6 +14,16 @@ fn tiny_runner(seed: u64, steps: u64) -> TrainConfig {
     c
 }
 
+/// One harvest episode of `agent` into `lib` (at difficulty 0 it holds every pattern the
+/// agent's episode meets).
+fn harvest_one_episode(agent: &std::path::Path, lib: &std::path::Path) {
+    let cfg = HarvestConfig {
+        episodes: 1,
+        ..Default::default()
+    };
+    harvest_runs(&[agent.to_path_buf()], &cfg).unwrap().library.save(lib).unwrap();
+}
+
 #[test]
 fn ladder_rungs_run_what_they_name() {
     musclepat::init_threads();
@@ -28,17 +38,7 @@ fn ladder_rungs_run_what_they_name() {
     ddpg::train(&b, &bin, false, false).unwrap();
     // Difficulty 0 is deterministic: a one-episode harvest holds every pattern of the episode.
     let lib = root.path().join("lib.json");
-    harvest_runs(
-        std::slice::from_ref(&bin),
-        &HarvestConfig {
-            episodes: 1,
-            ..Default::default()
-        },
-    )
-    .unwrap()
-    .library
-    .save(&lib)
-    .unwrap();
+    harvest_one_episode(&bin, &lib);
     let rungs = ladder(
         &bin,
         &lib,
@@ -91,17 +91,7 @@ fn pattern_agent_keeps_the_gait() {
         "pattern policy {pattern:?} vs continuous {kept}"
     );
     let lib = root.path().join("lib.json");
-    harvest_runs(
-        &[bin.join("best")],
-        &HarvestConfig {
-            episodes: 1,
-            ..Default::default()
-        },
-    )
-    .unwrap()
-    .library
-    .save(&lib)
-    .unwrap();
+    harvest_one_episode(&bin.join("best"), &lib);
     let mut d = musclepat::dqn::DqnTrainConfig::load(&presets.join("dqn-quick.toml")).unwrap();
     d.library = Some(lib);
     d.init_critic = Some(bin.join("best"));
