@@ -1084,6 +1084,8 @@ fn eval_line(s: &ddpg::EvalStats) -> String {
 }
 
 fn main() -> Result<()> {
+    // `musclepat ... | head` ends quietly, as Unix tools do, instead of panicking on EPIPE.
+    sigpipe::reset();
     musclepat::init_threads();
     match Cli::parse().cmd {
         Cmd::Train(a) => cmd_train(a),
