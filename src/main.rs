@@ -199,6 +199,9 @@ struct ExploreArgs {
     /// exploration noise) instead of its last checkpoint.
     #[arg(long)]
     from_best: bool,
+    /// Overrides of the continued agents' config, e.g. `--set eval_every=10000` (repeatable).
+    #[arg(long = "set")]
+    sets: Vec<String>,
 }
 
 #[derive(Args)]
@@ -909,7 +912,7 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
     } else {
         ddpg::train::ExploreStart::Checkpoint
     };
-    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, start, true)? {
+    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, start, &a.sets, true)? {
         println!(
             "{}: {} steps, {} episodes, recent return {:.2}, {} library actions, {:.0} steps/s",
             dir.display(),

@@ -281,13 +281,14 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             ..Default::default()
         };
         let start = crate::ddpg::train::ExploreStart::Checkpoint;
-        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, progress)?;
+        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &[], progress)?;
         let b = crate::ddpg::explore(
             &ddpg_dir,
             &continue_dir,
             cfg.explore_steps,
             &ExploreConfig::default(),
             start,
+            &[],
             progress,
         )?;
         finish(out, "explore", serde_json::json!({"explore": a, "continue": b}), t0)?;

@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The project's RNG: seedable, serialisable (checkpoints store its state), fast.
 pub type Rng = ChaCha8Rng;
@@ -29,6 +29,50 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     std::fs::rename(&tmp, path).with_context(|| format!("renaming {} -> {}", tmp.display(), path.display()))?;
     Ok(())
+}
+
+/// Write a folder of files as one unit (a checkpoint, `best/`): `fill` writes them into a
+/// fresh hidden sibling, which then replaces `dir` by two renames. A crash at any instant
+/// leaves the old folder or the new one whole, never a mix ([`recover_folder`] finishes an
+/// interrupted swap).
+pub fn write_folder_atomic(dir: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let (new, old) = (swap_sibling(dir, "new")?, swap_sibling(dir, "old")?);
+    if new.exists() {
+        std::fs::remove_dir_all(&new).with_context(|| format!("removing {}", new.display()))?;
+    }
+    std::fs::create_dir_all(&new).with_context(|| format!("creating {}", new.display()))?;
+    fill(&new)?;
+    recover_folder(dir)?;
+    if dir.exists() {
+        std::fs::rename(dir, &old).with_context(|| format!("renaming {} -> {}", dir.display(), old.display()))?;
+    }
+    std::fs::rename(&new, dir).with_context(|| format!("renaming {} -> {}", new.display(), dir.display()))?;
+    if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        // The renames are durable once the parent folder is.
+        std::fs::File::open(parent).and_then(|f| f.sync_all()).ok();
+    }
+    recover_folder(dir)
+}
+
+/// Finish a [`write_folder_atomic`] that a crash interrupted: between its two renames only
+/// the old copy exists (it becomes `dir` again); after them a leftover old copy is removed.
+pub fn recover_folder(dir: &Path) -> Result<()> {
+    let old = swap_sibling(dir, "old")?;
+    if old.exists() {
+        if dir.exists() {
+            std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
+        } else {
+            std::fs::rename(&old, dir).with_context(|| format!("renaming {} -> {}", old.display(), dir.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn swap_sibling(dir: &Path, tag: &str) -> Result<PathBuf> {
+    let name = dir
+        .file_name()
+        .with_context(|| format!("{}: a folder path needs a name", dir.display()))?;
+    Ok(dir.with_file_name(format!(".{}.{tag}", name.to_string_lossy())))
 }
 
 /// Read a whole file, naming it on error.
@@ -80,7 +124,7 @@ pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
 }
 
 /// Apply `key.path=value` overrides to any config (TOML values; bare words are strings);
-/// an unknown key is an error naming it.
+/// an unknown key or a value of the wrong kind is an error naming the override.
 pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &T, sets: &[String]) -> Result<T> {
     let mut v = toml::Value::try_from(cfg)?;
     for s in sets {
@@ -99,7 +143,11 @@ pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &
                 table.insert(p.to_string(), parsed.clone());
                 // An unset optional field is absent from the serialized config: the config's
                 // own parser (unknown fields denied) tells it from a misspelt one.
-                if !known && let Err(e) = v.clone().try_into::<T>() {
+                // An override the config's parser refuses is named, whichever field it broke.
+                if let Err(e) = v.clone().try_into::<T>() {
+                    if known {
+                        anyhow::bail!("override {s:?}: {e}");
+                    }
                     anyhow::bail!("override {key:?}: unknown setting {p:?} ({e})");
                 }
                 break;

@@ -389,7 +389,7 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
     let out = root.path().join("cont");
     let start = ddpg::train::ExploreStart::Best;
     let plain = ddpg::ExploreConfig::default();
-    let done = ddpg::explore(&run, &out, 600, &plain, start, false).unwrap();
+    let done = ddpg::explore(&run, &out, 600, &plain, start, &[], false).unwrap();
     assert_eq!(done[0].1.steps, 600);
     let out = out.join("run");
     assert_eq!(done[0].0, out);
@@ -422,7 +422,7 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
         file(&b.join("checkpoint/model.safetensors"))
     );
     // Without kept weights there is nothing to start from.
-    let err = ddpg::explore(&run, &root.path().join("x"), 10, &plain, start, false)
+    let err = ddpg::explore(&run, &root.path().join("x"), 10, &plain, start, &[], false)
         .unwrap_err()
         .to_string();
     assert!(err.contains("no best weights"), "{err}");

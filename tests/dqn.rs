@@ -137,16 +137,23 @@ fn dqn_learns_cartpole_at_small_scale() {
     assert!(log.starts_with(musclepat::dqn::CSV_HEADER));
 }
 
-/// The check (about 30 s): the rl-zoo-sized run solves CartPole-v1, mean >= 475.
+/// The check (about 2 minutes): the preset's final weights, not only the kept ones,
+/// solve CartPole-v1 (mean >= 475 over 100 episodes) on seeds 0-3.
 /// `cargo test --release --test dqn -- --ignored`
 #[test]
 #[ignore]
 fn dqn_solves_cartpole() {
     musclepat::init_threads();
-    let dir = tempfile::tempdir().unwrap();
-    musclepat::dqn::train(&cartpole(1, 50_000), dir.path(), false, false).unwrap();
-    let s = musclepat::dqn::evaluate(dir.path(), 100).unwrap();
-    assert!(s.mean_return >= 475.0, "mean return {}", s.mean_return);
+    let dirs: Vec<_> = (0..4).map(|_| tempfile::tempdir().unwrap()).collect();
+    let seeds: Vec<u64> = (0..4).collect();
+    musclepat::util::per_core(&seeds, |&s| {
+        musclepat::dqn::train(&cartpole(s, 50_000), dirs[s as usize].path(), false, false)
+    })
+    .unwrap();
+    for (s, dir) in dirs.iter().enumerate() {
+        let r = musclepat::dqn::evaluate(dir.path(), 100).unwrap();
+        assert!(r.mean_return >= 475.0, "seed {s}: final weights' mean return {}", r.mean_return);
+    }
 }
 
 #[test]
@@ -278,7 +285,7 @@ fn runner_library_stages_at_toy_scale() {
         ..Default::default()
     };
     let out = root.path().join("explore");
-    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, musclepat::ddpg::train::ExploreStart::Checkpoint, false).unwrap();
+    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, musclepat::ddpg::train::ExploreStart::Checkpoint, &[], false).unwrap();
     assert_eq!(res.len(), 2);
     for (dir, r) in &res {
         assert_eq!(r.steps, 600, "{}", dir.display());

@@ -331,3 +331,39 @@ fn a_closed_stdout_ends_quietly_instead_of_panicking() {
     assert!(!err.contains("panicked"), "{err}");
     assert_ne!(out.status.code(), Some(101), "{err}");
 }
+
+#[test]
+fn a_folder_written_as_one_unit_survives_a_crash_between_its_renames() {
+    use musclepat::util::{recover_folder, write_folder_atomic};
+    let root = tempfile::tempdir().unwrap();
+    let ck = root.path().join("checkpoint");
+    let write = |step: &str| {
+        write_folder_atomic(&ck, |tmp| {
+            std::fs::write(tmp.join("model"), step)?;
+            std::fs::write(tmp.join("state"), step)?;
+            Ok(())
+        })
+    };
+    write("1").unwrap();
+    write("2").unwrap();
+    assert_eq!(std::fs::read_to_string(ck.join("model")).unwrap(), "2");
+    let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("checkpoint")], "no leftovers");
+    // A crash after the old copy moved aside and before the new one moved in.
+    std::fs::rename(&ck, root.path().join(".checkpoint.old")).unwrap();
+    std::fs::create_dir(root.path().join(".checkpoint.new")).unwrap();
+    std::fs::write(root.path().join(".checkpoint.new/model"), "3").unwrap();
+    recover_folder(&ck).unwrap();
+    assert_eq!(std::fs::read_to_string(ck.join("model")).unwrap(), "2");
+    assert_eq!(std::fs::read_to_string(ck.join("state")).unwrap(), "2");
+    // A crash in `fill` leaves the last whole copy in place; the next write replaces the half one.
+    let err = write_folder_atomic(&ck, |tmp| {
+        std::fs::write(tmp.join("model"), "4")?;
+        anyhow::bail!("killed")
+    });
+    assert!(err.is_err());
+    assert_eq!(std::fs::read_to_string(ck.join("model")).unwrap(), "2");
+    write("5").unwrap();
+    assert_eq!(std::fs::read_to_string(ck.join("state")).unwrap(), "5");
+    assert!(!root.path().join(".checkpoint.new").exists());
+}

@@ -6,7 +6,7 @@ use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
 use super::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, make};
-use crate::util::{Rng, read_to_string, rng, write_atomic};
+use crate::util::{Rng, read_to_string, recover_folder, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -77,6 +77,7 @@ pub fn agent_for(cfg: &TrainConfig) -> Result<(Agent, ActionRepeat)> {
 pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
     let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
     let (mut agent, _) = agent_for(&cfg)?;
+    recover_folder(&ckpt_dir(dir))?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg))
 }
@@ -121,6 +122,8 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
+    recover_folder(&ck)?;
+    recover_folder(&dir.join("best"))?;
     // A resumed run has its own checkpoint: the source need not be there any more.
     let resuming = resume && ck.join("state.json").exists();
     if let Some(src) = cfg.init_from.as_ref().filter(|_| !resuming) {
@@ -355,22 +358,23 @@ pub(crate) fn record_validation(
         return Ok(());
     }
     *best = Some(score);
-    save(&dir.join("best"))?;
-    // The score last: it names weights that are already on disk.
-    write_atomic(
-        &dir.join("best").join("score.json"),
-        serde_json::json!({"step": step, "score": score, "episodes": v.episodes})
-            .to_string()
-            .as_bytes(),
-    )
+    write_folder_atomic(&dir.join("best"), |tmp| {
+        save(tmp)?;
+        write_atomic(
+            &tmp.join("score.json"),
+            serde_json::json!({"step": step, "score": score, "episodes": v.episodes})
+                .to_string()
+                .as_bytes(),
+        )
+    })
 }
 
 fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
-    std::fs::create_dir_all(ck)?;
-    agent.save(&ck.join("model.safetensors"))?;
-    replay.save(&ck.join("replay.safetensors"))?;
-    // state.json last: a checkpoint counts only once all its parts are on disk.
-    write_atomic(&ck.join("state.json"), serde_json::to_string(st)?.as_bytes())
+    write_folder_atomic(ck, |tmp| {
+        agent.save(&tmp.join("model.safetensors"))?;
+        replay.save(&tmp.join("replay.safetensors"))?;
+        write_atomic(&tmp.join("state.json"), serde_json::to_string(st)?.as_bytes())
+    })
 }
 
 pub(crate) fn progress_visible(progress: bool) -> bool {
@@ -592,6 +596,7 @@ pub fn explore(
     steps: u64,
     explore: &super::ExploreConfig,
     start: ExploreStart,
+    overrides: &[String],
     progress: bool,
 ) -> Result<Vec<(PathBuf, TrainSummary)>> {
     let mut jobs = Vec::new();
@@ -612,6 +617,7 @@ pub fn explore(
                     from_step: 0,
                     ..explore.clone()
                 };
+                let cfg = cfg.with_overrides(overrides)?;
                 std::fs::create_dir_all(&dst).with_context(|| format!("creating {}", dst.display()))?;
                 write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
             }
@@ -637,6 +643,7 @@ pub fn explore(
                 ..explore.clone()
             };
             cfg.total_steps = st.step + steps;
+            let cfg = cfg.with_overrides(overrides)?;
             write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
             write_atomic(&dst_state, &std::fs::read(&src_state)?)?;
         }

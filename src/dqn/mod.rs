@@ -348,6 +348,7 @@ pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
         init_critic: None,
         ..cfg.clone()
     })?;
+    crate::util::recover_folder(&ckpt_dir(dir))?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg, set))
 }
@@ -388,6 +389,8 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
+    crate::util::recover_folder(&ck)?;
+    crate::util::recover_folder(&dir.join("best"))?;
     if resume && ck.join("state.json").exists() {
         let saved = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
         if saved != *cfg {
@@ -532,11 +535,12 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         }
         if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
             csv.flush()?;
-            std::fs::create_dir_all(&ck)?;
-            agent.save(&ck.join("model.safetensors"))?;
-            replay.save(&ck.join("replay.safetensors"))?;
             st.last_loss = loss.is_finite().then_some(loss);
-            write_atomic(&ck.join("state.json"), serde_json::to_string(&st)?.as_bytes())?;
+            crate::util::write_folder_atomic(&ck, |tmp| {
+                agent.save(&tmp.join("model.safetensors"))?;
+                replay.save(&tmp.join("replay.safetensors"))?;
+                write_atomic(&tmp.join("state.json"), serde_json::to_string(&st)?.as_bytes())
+            })?;
             last_ckpt = st.step;
             if stop_after.is_some_and(|s| st.step >= s) {
                 break;
