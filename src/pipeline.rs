@@ -28,8 +28,16 @@ pub struct PipelineConfig {
     pub harvest_episodes: usize,
     /// Extra agent steps of critic-guided exploration (and of the plain-continuation baseline).
     pub explore_steps: u64,
-    /// Library-action probability at the start of exploration (annealed to a fifth of it).
+    /// Library-action probability at the start of exploration ...
     pub explore_prob: f64,
+    /// ... annealed linearly over the run to this (None: a fifth of `explore_prob`).
+    pub explore_prob_final: Option<f64>,
+    /// Explore (and continue, the baseline) from each agent's validation-kept weights with a
+    /// fresh replay, instead of from its last checkpoint.
+    pub explore_from_best: bool,
+    /// Validate the exploring and continuing agents every this many steps (None: as the DDPG
+    /// stage does).
+    pub explore_eval_every: Option<u64>,
     /// Binary fine-tuning of each DDPG agent's kept weights for this many agent steps
     /// ([`binary_config`]): its kept weights are the pattern policies whose harvest is the
     /// DQN's library and which start and demonstrate for the DQN. 0: skipped, and the DQN
@@ -51,6 +59,9 @@ impl Default for PipelineConfig {
             harvest_episodes: 10,
             explore_steps: 20_000,
             explore_prob: 0.5,
+            explore_prob_final: None,
+            explore_from_best: false,
+            explore_eval_every: None,
             binary_steps: 0,
             dqn: DqnTrainConfig::default(),
             dqn_seeds: vec![0],
@@ -134,7 +145,13 @@ impl PipelineConfig {
                 },
                 seeds: vec![0, 1, 2, 3],
                 harvest_episodes: 50,
+                // Scenario A as it lifted the `quick` agents (docs/pattern-agents.md, section 4):
+                // from the kept weights, few library actions, none at the end.
                 explore_steps: 200_000,
+                explore_prob: 0.2,
+                explore_prob_final: Some(0.0),
+                explore_from_best: true,
+                explore_eval_every: Some(10_000),
                 binary_steps: 200_000,
                 // The DQN acts with the 214 most frequent patterns, the size of the paper's
                 // library: its update scores every pattern for each of the batch's next states
@@ -276,19 +293,24 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         let ex = ExploreConfig {
             library: Some(lib_path.clone()),
             prob: cfg.explore_prob,
-            prob_final: cfg.explore_prob / 5.0,
+            prob_final: cfg.explore_prob_final.unwrap_or(cfg.explore_prob / 5.0),
             anneal_steps: cfg.explore_steps,
             ..Default::default()
         };
-        let start = crate::ddpg::train::ExploreStart::Checkpoint;
-        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &[], progress)?;
+        let start = if cfg.explore_from_best {
+            crate::ddpg::train::ExploreStart::Best
+        } else {
+            crate::ddpg::train::ExploreStart::Checkpoint
+        };
+        let sets: Vec<String> = cfg.explore_eval_every.map(|e| format!("eval_every={e}")).into_iter().collect();
+        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &sets, progress)?;
         let b = crate::ddpg::explore(
             &ddpg_dir,
             &continue_dir,
             cfg.explore_steps,
             &ExploreConfig::default(),
             start,
-            &[],
+            &sets,
             progress,
         )?;
         finish(out, "explore", serde_json::json!({"explore": a, "continue": b}), t0)?;

@@ -13,6 +13,10 @@ fn toy() -> PipelineConfig {
     c.train.eval_episodes = 1;
     c.harvest_episodes = 2;
     c.explore_steps = 100;
+    // The paper preset's scenario A: from the kept weights, validated on its own schedule.
+    c.explore_from_best = true;
+    c.explore_eval_every = Some(50);
+    c.explore_prob_final = Some(0.0);
     c.binary_steps = 150;
     c.dqn.total_steps = 200;
     c.dqn.eval_every = 100;
@@ -59,6 +63,15 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
         "A1C1+library",
     ] {
         assert!(text.contains(&format!("| {agent} |")), "report lacks {agent}:\n{text}");
+    }
+    // Exploration and continuation started from the DDPG agents' kept weights, validated.
+    for arm in ["explore", "continue"] {
+        let c = std::fs::read_to_string(out.join(arm).join("seed_0/config.toml")).unwrap();
+        assert!(c.contains("ddpg/seed_0/best") && c.contains("eval_every = 50"), "{arm}: {c}");
+        assert!(
+            text.contains(&format!("| {arm}/seed_0/best |")),
+            "report lacks {arm}'s kept weights"
+        );
     }
     // The ladder: the continuous agents over their library, then the pattern policies over
     // theirs with the DQN agent each started.

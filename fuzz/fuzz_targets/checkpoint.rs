@@ -15,7 +15,12 @@ fn structured(data: &[u8]) -> Vec<u8> {
     let mut it = data.chunks(4);
     let mut buffers = Vec::new();
     while let (Some(h), true) = (it.next(), buffers.len() < 4) {
-        let h = [h.first().copied().unwrap_or(0), h.get(1).copied().unwrap_or(1), h.get(2).copied().unwrap_or(1), h.get(3).copied().unwrap_or(0)];
+        let h = [
+            h.first().copied().unwrap_or(0),
+            h.get(1).copied().unwrap_or(1),
+            h.get(2).copied().unwrap_or(1),
+            h.get(3).copied().unwrap_or(0),
+        ];
         let dtype = DTYPES[h[0] as usize % DTYPES.len()];
         let shape = vec![(h[1] % 8) as usize, (h[2] % 8) as usize];
         let n = shape.iter().product::<usize>() * dtype.size();
@@ -36,7 +41,11 @@ fuzz_target!(|data: &[u8]| {
     let tmp = tempfile::tempdir().unwrap();
     let run = common::copy_run(&t.ddpg, tmp.path());
     let bytes = if which & 1 == 0 { rest.to_vec() } else { structured(rest) };
-    let file = if which & 2 == 0 { "model.safetensors" } else { "replay.safetensors" };
+    let file = if which & 2 == 0 {
+        "model.safetensors"
+    } else {
+        "replay.safetensors"
+    };
     let path = run.join("checkpoint").join(file);
     std::fs::write(&path, &bytes).unwrap();
     let result = if file == "model.safetensors" {

@@ -40,7 +40,13 @@ pub fn templates() -> &'static Templates {
         dqn_cfg.dqn.hidden = vec![16, 16];
         let dqn = root.path().join("dqn");
         musclepat::dqn::train(&dqn_cfg, &dqn, false, false).unwrap();
-        Templates { _root: root, ddpg, ddpg_cfg, dqn, dqn_cfg }
+        Templates {
+            _root: root,
+            ddpg,
+            ddpg_cfg,
+            dqn,
+            dqn_cfg,
+        }
     })
 }
 

@@ -9,7 +9,10 @@ fuzz_target!(|data: &[u8]| {
     let path = dir.path().join("fuzzed-library.json");
     std::fs::write(&path, data).unwrap();
     match PatternLibrary::load(&path) {
-        Err(e) => assert!(format!("{e:#}").contains("fuzzed-library.json"), "error does not name the file: {e:#}"),
+        Err(e) => assert!(
+            format!("{e:#}").contains("fuzzed-library.json"),
+            "error does not name the file: {e:#}"
+        ),
         Ok(lib) => {
             let _ = lib.stats();
             for view in [View::Raw, View::Folded, View::Legs] {
