@@ -12,6 +12,7 @@ pub mod harvest;
 pub mod ladder;
 pub mod nn;
 pub mod pipeline;
+pub mod presets;
 pub mod util;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.

@@ -372,8 +372,9 @@ struct RunArgs {
     /// TOML config file (`train`: a `TrainConfig`; `dqn`: a `DqnTrainConfig`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Named preset from `presets/` (e.g. pendulum, quick; `dqn --env cartpole` defaults to
-    /// dqn-cartpole).
+    /// Named preset, compiled in from `presets/` (pendulum, quick, quick-binary, paper,
+    /// dqn-cartpole, dqn-quick, dqn-paper; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
+    /// `dqn --env cartpole` defaults to dqn-cartpole.
     #[arg(long)]
     preset: Option<String>,
     /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` or `--set dqn.lr=1e-3` (repeatable).
@@ -508,20 +509,10 @@ impl ObsArgs {
     }
 }
 
-fn preset_path(name: &str) -> Result<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("presets")
-        .join(format!("{name}.toml"));
-    if !p.exists() {
-        bail!("unknown preset {name:?} (looked for {})", p.display());
-    }
-    Ok(p)
-}
-
 fn cmd_train(a: TrainArgs) -> Result<()> {
     let mut cfg = match (&a.run.config, &a.run.preset) {
         (Some(p), _) => TrainConfig::load(p)?,
-        (None, Some(name)) => TrainConfig::load(&preset_path(name)?)?,
+        (None, Some(name)) => musclepat::presets::train(name)?,
         (None, None) => TrainConfig::default(),
     };
     if let Some(e) = a.env {
@@ -859,7 +850,7 @@ fn cmd_dqn(a: DqnArgs) -> Result<()> {
         .or_else(|| (a.env.as_deref() == Some("cartpole") && a.run.config.is_none()).then(|| "dqn-cartpole".to_string()));
     let mut cfg = match (&a.run.config, &preset) {
         (Some(p), _) => DqnTrainConfig::load(p)?,
-        (None, Some(name)) => DqnTrainConfig::load(&preset_path(name)?)?,
+        (None, Some(name)) => musclepat::presets::dqn(name)?,
         (None, None) => DqnTrainConfig::default(),
     };
     if let Some(e) = a.env {
@@ -1102,7 +1093,7 @@ fn main() -> Result<()> {
         Cmd::Ladder(a) => cmd_ladder(a),
         Cmd::Plot(c) => cmd_plot(c),
         Cmd::Pipeline { preset, out } => {
-            let cfg = musclepat::pipeline::PipelineConfig::preset(&preset, &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets"))?;
+            let cfg = musclepat::pipeline::PipelineConfig::shipped(&preset)?;
             let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{preset}-pipeline")));
             let report = musclepat::pipeline::run(&cfg, &out, true)?;
             println!("wrote {}", report.display());

@@ -72,9 +72,21 @@ impl Default for PipelineConfig {
 
 impl PipelineConfig {
     /// The named preset: `quick` (the README's main command, under 15 minutes on 2 cores) or
-    /// `paper` (hours), built on `presets/<name>.toml` for the DDPG stage.
+    /// `paper` (hours), built on the preset `<name>` for the DDPG stage and `dqn-quick` for
+    /// the DQN ([`crate::presets`]: shipped, or from `MUSCLEPAT_PRESETS`).
+    pub fn shipped(name: &str) -> Result<Self> {
+        let train = crate::presets::train(name).with_context(|| format!("pipeline preset {name:?}"))?;
+        Self::build(name, train, crate::presets::dqn("dqn-quick").context("pipeline DQN preset")?)
+    }
+
+    /// [`Self::shipped`], with the presets read from the folder `presets`.
     pub fn preset(name: &str, presets: &Path) -> Result<Self> {
         let train = TrainConfig::load(&presets.join(format!("{name}.toml"))).with_context(|| format!("pipeline preset {name:?}"))?;
+        let shipped = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).context("pipeline DQN preset")?;
+        Self::build(name, train, shipped)
+    }
+
+    fn build(name: &str, train: TrainConfig, shipped: DqnTrainConfig) -> Result<Self> {
         let mut dqn = DqnTrainConfig {
             env: "runner".into(),
             runner: train.runner.clone(),
@@ -90,7 +102,6 @@ impl PipelineConfig {
         dqn.dqn.reward_scale = train.ddpg.reward_scale;
         // The DQN of presets/dqn-quick.toml: warm-started critic and per-muscle advantage,
         // the pattern policy demonstrating (DQfD), little exploration.
-        let shipped = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).context("pipeline DQN preset")?;
         dqn.dqn = crate::dqn::DqnConfig {
             hidden: dqn.dqn.hidden.clone(),
             activation: dqn.dqn.activation,

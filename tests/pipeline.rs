@@ -161,3 +161,34 @@ fn shipped_pipeline_presets_build() {
     let err = PipelineConfig::preset("huge", &presets).unwrap_err();
     assert!(format!("{err:#}").contains("huge"), "{err:#}");
 }
+
+/// Every file in `presets/` is compiled in, as it is on disk, and builds its config.
+#[test]
+fn every_preset_is_shipped_in_the_binary() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| p.file_stem().unwrap().to_string_lossy().to_string())
+        .collect();
+    on_disk.sort();
+    let mut shipped: Vec<String> = musclepat::presets::SHIPPED.iter().map(|(n, _)| n.to_string()).collect();
+    shipped.sort();
+    assert_eq!(on_disk, shipped);
+    for (name, text) in musclepat::presets::SHIPPED {
+        assert_eq!(std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap(), text);
+        let built = if name.starts_with("dqn") {
+            musclepat::presets::dqn(name).map(|_| ())
+        } else {
+            musclepat::presets::train(name).map(|_| ())
+        };
+        built.unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    }
+    assert_eq!(
+        PipelineConfig::shipped("quick").unwrap(),
+        PipelineConfig::preset("quick", &dir).unwrap()
+    );
+    let err = musclepat::presets::train("nope").unwrap_err().to_string();
+    assert!(err.contains("unknown preset \"nope\"") && err.contains("quick-binary"), "{err}");
+}

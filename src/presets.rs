@@ -1,0 +1,46 @@
+//! The shipped presets (`presets/*.toml`), compiled into the library so that an installed
+//! binary finds them from any folder. `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml` instead
+//! (a user's own presets, or edited copies).
+use crate::ddpg::TrainConfig;
+use crate::dqn::DqnTrainConfig;
+use anyhow::{Context, Result, bail};
+use std::path::PathBuf;
+
+/// Name and TOML text of every shipped preset.
+pub const SHIPPED: [(&str, &str); 7] = [
+    ("pendulum", include_str!("../presets/pendulum.toml")),
+    ("quick", include_str!("../presets/quick.toml")),
+    ("quick-binary", include_str!("../presets/quick-binary.toml")),
+    ("paper", include_str!("../presets/paper.toml")),
+    ("dqn-cartpole", include_str!("../presets/dqn-cartpole.toml")),
+    ("dqn-quick", include_str!("../presets/dqn-quick.toml")),
+    ("dqn-paper", include_str!("../presets/dqn-paper.toml")),
+];
+
+/// The preset's TOML text and where it came from (for error messages).
+pub fn text(name: &str) -> Result<(String, String)> {
+    if let Some(dir) = std::env::var_os("MUSCLEPAT_PRESETS") {
+        let path = PathBuf::from(dir).join(format!("{name}.toml"));
+        let text = crate::util::read_to_string(&path).with_context(|| format!("preset {name:?} (MUSCLEPAT_PRESETS)"))?;
+        return Ok((text, path.display().to_string()));
+    }
+    match SHIPPED.iter().find(|(n, _)| *n == name) {
+        Some((_, t)) => Ok((t.to_string(), format!("shipped preset {name}"))),
+        None => {
+            let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+            bail!("unknown preset {name:?} (shipped: {})", names.join(", "))
+        }
+    }
+}
+
+/// A DDPG training preset.
+pub fn train(name: &str) -> Result<TrainConfig> {
+    let (text, source) = text(name)?;
+    toml::from_str(&text).with_context(|| format!("{source}: invalid training config"))
+}
+
+/// A DQN preset.
+pub fn dqn(name: &str) -> Result<DqnTrainConfig> {
+    let (text, source) = text(name)?;
+    toml::from_str(&text).with_context(|| format!("{source}: invalid DQN config"))
+}
