@@ -427,3 +427,42 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
         .to_string();
     assert!(err.contains("no best weights"), "{err}");
 }
+
+/// Found by `fuzz/run.sh checkpoint`: a replay whose `meta` had another rank panicked instead
+/// of naming the file; an impossible capacity or position would have panicked later.
+#[test]
+fn a_corrupt_replay_is_an_error_naming_the_file() {
+    use candle_core::{Device, Tensor};
+    let dir = tempfile::tempdir().unwrap();
+    let mut r = ddpg::ReplayBuffer::new(3, 1, 4);
+    for i in 0..3 {
+        r.push(&[i as f32; 3], &[0.5], 1.0, &[0.0; 3], false);
+    }
+    let path = dir.path().join("replay.safetensors");
+    r.save(&path).unwrap();
+    let good = ddpg::replay::load_tensors(&path).unwrap();
+    let bad_metas: [Tensor; 4] = [
+        // The fuzzer's case: rank 2, shape [0, 6].
+        Tensor::zeros((0, 6), candle_core::DType::F64, &Device::Cpu).unwrap(),
+        Tensor::from_slice(&[4.0f64], 1, &Device::Cpu).unwrap(),
+        Tensor::from_slice(&[4.0f64, 7.0], 2, &Device::Cpu).unwrap(),
+        Tensor::from_slice(&[2.0f64, 0.0], 2, &Device::Cpu).unwrap(),
+    ];
+    for (i, meta) in bad_metas.into_iter().enumerate() {
+        let mut m = good.clone();
+        m.insert("meta".into(), meta);
+        let p = dir.path().join(format!("bad{i}.safetensors"));
+        ddpg::replay::save_tensors(&m, &p).unwrap();
+        let err = format!(
+            "{:#}",
+            ddpg::ReplayBuffer::load(&p, 3, 1)
+                .err()
+                .unwrap_or_else(|| panic!("case {i} loaded"))
+        );
+        assert!(
+            err.contains(&format!("bad{i}.safetensors")) && err.contains("meta"),
+            "case {i}: {err}"
+        );
+    }
+    assert_eq!(ddpg::ReplayBuffer::load(&path, 3, 1).unwrap().len(), 3);
+}

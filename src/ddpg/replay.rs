@@ -127,12 +127,18 @@ impl ReplayBuffer {
             let t = m
                 .get(k)
                 .with_context(|| format!("{}: replay tensor {k:?} is missing", path.display()))?;
-            Ok(t.flatten_all()?.to_vec1()?)
+            t.flatten_all()
+                .and_then(|t| t.to_dtype(candle_core::DType::F32))
+                .and_then(|t| t.to_vec1())
+                .with_context(|| format!("{}: replay tensor {k:?} is unreadable", path.display()))
         };
         let meta: Vec<f64> = m
             .get("meta")
             .with_context(|| format!("{}: replay tensor \"meta\" is missing", path.display()))?
-            .to_vec1()?;
+            .flatten_all()
+            .and_then(|t| t.to_dtype(candle_core::DType::F64))
+            .and_then(|t| t.to_vec1())
+            .with_context(|| format!("{}: replay tensor \"meta\" is unreadable", path.display()))?;
         let (obs, act, rew, next_obs, done) = (get("obs")?, get("act")?, get("rew")?, get("next_obs")?, get("done")?);
         let len = rew.len();
         if obs.len() != len * obs_dim || next_obs.len() != len * obs_dim || act.len() != len * act_dim || done.len() != len {
@@ -141,12 +147,27 @@ impl ReplayBuffer {
                 path.display()
             );
         }
+        // meta = [capacity, write position]: whole numbers with len <= capacity, position < capacity.
+        let whole = |x: f64| x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x < 1e15;
+        let (cap, pos) = match meta.as_slice() {
+            [c, p] if whole(*c) && whole(*p) => (*c as usize, *p as usize),
+            _ => bail!(
+                "{}: replay tensor \"meta\" must be [capacity, position], got {meta:?}",
+                path.display()
+            ),
+        };
+        if cap == 0 || len > cap || pos >= cap || (len < cap && pos != len) {
+            bail!(
+                "{}: replay tensor \"meta\": capacity {cap}, position {pos} and {len} stored transitions do not fit together",
+                path.display()
+            );
+        }
         Ok(Self {
             obs_dim,
             act_dim,
-            cap: meta[0] as usize,
+            cap,
             len,
-            pos: meta[1] as usize,
+            pos,
             obs,
             act,
             rew,
