@@ -175,7 +175,6 @@ impl PipelineConfig {
                 },
                 dqn_seeds: vec![0, 1],
                 eval_episodes: 100,
-                ..Default::default()
             },
             other => bail!("unknown pipeline preset {other:?} (quick or paper)"),
         })
