@@ -17,7 +17,7 @@ use musclepat::dqn::DqnTrainConfig;
 use musclepat::pipeline::PipelineConfig;
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -42,13 +42,9 @@ struct Args {
 
 const SCENARIOS: [&str; 4] = ["ddpg", "dqn", "harvest", "pipeline"];
 
-fn presets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("presets")
-}
-
 /// `quick` on the runner, cut to a few seconds, checkpointing and validating often.
 fn ddpg_config() -> Result<TrainConfig> {
-    let mut c = TrainConfig::load(&presets().join("quick.toml"))?;
+    let mut c = musclepat::presets::train("quick")?;
     c.total_steps = 3000;
     c.checkpoint_every = 250;
     c.eval_every = 500;
@@ -59,7 +55,7 @@ fn ddpg_config() -> Result<TrainConfig> {
 }
 
 fn dqn_config() -> Result<DqnTrainConfig> {
-    let mut c = DqnTrainConfig::load(&presets().join("dqn-cartpole.toml"))?;
+    let mut c = musclepat::presets::dqn("dqn-cartpole")?;
     c.total_steps = 4000;
     c.checkpoint_every = 400;
     c.eval_every = 1000;
@@ -70,7 +66,7 @@ fn dqn_config() -> Result<DqnTrainConfig> {
 }
 
 fn pipeline_config() -> Result<PipelineConfig> {
-    let mut c = PipelineConfig::preset("quick", &presets())?;
+    let mut c = PipelineConfig::shipped("quick")?;
     c.train.total_steps = 600;
     c.train.checkpoint_every = 150;
     c.train.ddpg.learning_starts = 150;

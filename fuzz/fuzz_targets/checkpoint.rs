@@ -23,7 +23,7 @@ fn structured(data: &[u8]) -> Vec<u8> {
         ];
         let dtype = DTYPES[h[0] as usize % DTYPES.len()];
         let shape = vec![(h[1] % 8) as usize, (h[2] % 8) as usize];
-        let n = shape.iter().product::<usize>() * dtype.size();
+        let n = shape.iter().product::<usize>() * dtype.bitsize() / 8;
         buffers.push((NAMES[h[3] as usize % NAMES.len()].to_string(), dtype, shape, vec![h[3]; n]));
     }
     // Names unique: safetensors' own writer cannot hold a name twice (a file can: raw mode).

@@ -18,8 +18,7 @@ pub fn templates() -> &'static Templates {
     static T: OnceLock<Templates> = OnceLock::new();
     T.get_or_init(|| {
         let root = tempfile::tempdir().unwrap();
-        let presets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../presets");
-        let mut ddpg_cfg = TrainConfig::load(&presets.join("pendulum.toml")).unwrap();
+        let mut ddpg_cfg = musclepat::presets::train("pendulum").unwrap();
         ddpg_cfg.total_steps = 60;
         ddpg_cfg.checkpoint_every = 30;
         ddpg_cfg.eval_every = 0;
@@ -28,7 +27,7 @@ pub fn templates() -> &'static Templates {
         ddpg_cfg.ddpg.buffer_size = 100;
         let ddpg = root.path().join("ddpg");
         musclepat::ddpg::train(&ddpg_cfg, &ddpg, false, false).unwrap();
-        let mut dqn_cfg = DqnTrainConfig::load(&presets.join("dqn-cartpole.toml")).unwrap();
+        let mut dqn_cfg = musclepat::presets::dqn("dqn-cartpole").unwrap();
         dqn_cfg.total_steps = 60;
         dqn_cfg.checkpoint_every = 30;
         dqn_cfg.eval_every = 0;

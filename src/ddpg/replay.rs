@@ -123,22 +123,16 @@ impl ReplayBuffer {
     /// Load from a file written by [`save`](Self::save), checking dimensions.
     pub fn load(path: &Path, obs_dim: usize, act_dim: usize) -> Result<Self> {
         let m = load_tensors(path)?;
-        let get = |k: &str| -> Result<Vec<f32>> {
-            let t = m
-                .get(k)
-                .with_context(|| format!("{}: replay tensor {k:?} is missing", path.display()))?;
-            t.flatten_all()
-                .and_then(|t| t.to_dtype(candle_core::DType::F32))
+        fn read<T: candle_core::WithDType>(m: &HashMap<String, Tensor>, path: &Path, k: &str) -> Result<Vec<T>> {
+            m.get(k)
+                .with_context(|| format!("{}: replay tensor {k:?} is missing", path.display()))?
+                .flatten_all()
+                .and_then(|t| t.to_dtype(T::DTYPE))
                 .and_then(|t| t.to_vec1())
                 .with_context(|| format!("{}: replay tensor {k:?} is unreadable", path.display()))
-        };
-        let meta: Vec<f64> = m
-            .get("meta")
-            .with_context(|| format!("{}: replay tensor \"meta\" is missing", path.display()))?
-            .flatten_all()
-            .and_then(|t| t.to_dtype(candle_core::DType::F64))
-            .and_then(|t| t.to_vec1())
-            .with_context(|| format!("{}: replay tensor \"meta\" is unreadable", path.display()))?;
+        }
+        let get = |k: &str| read::<f32>(&m, path, k);
+        let meta: Vec<f64> = read(&m, path, "meta")?;
         let (obs, act, rew, next_obs, done) = (get("obs")?, get("act")?, get("rew")?, get("next_obs")?, get("done")?);
         let len = rew.len();
         if obs.len() != len * obs_dim || next_obs.len() != len * obs_dim || act.len() != len * act_dim || done.len() != len {

@@ -65,6 +65,16 @@ pub(crate) fn ckpt_dir(dir: &Path) -> PathBuf {
     dir.join("checkpoint")
 }
 
+/// Finish any folder write a crash interrupted in an agent folder (its checkpoint and, with
+/// `best`, its `best/`), so every reader sees whole folders ([`crate::util::recover_folder`]).
+pub(crate) fn recover_agent_folder(dir: &Path, best: bool) -> Result<()> {
+    recover_folder(&ckpt_dir(dir))?;
+    if best {
+        recover_folder(&dir.join("best"))?;
+    }
+    Ok(())
+}
+
 /// Build an agent shaped for a config (weights are random until loaded).
 pub fn agent_for(cfg: &TrainConfig) -> Result<(Agent, ActionRepeat)> {
     let env = build_env(cfg)?;
@@ -77,7 +87,7 @@ pub fn agent_for(cfg: &TrainConfig) -> Result<(Agent, ActionRepeat)> {
 pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
     let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
     let (mut agent, _) = agent_for(&cfg)?;
-    recover_folder(&ckpt_dir(dir))?;
+    recover_agent_folder(dir, false)?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg))
 }
@@ -122,8 +132,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
-    recover_folder(&ck)?;
-    recover_folder(&dir.join("best"))?;
+    recover_agent_folder(dir, true)?;
     // A resumed run has its own checkpoint: the source need not be there any more.
     let resuming = resume && ck.join("state.json").exists();
     if let Some(src) = cfg.init_from.as_ref().filter(|_| !resuming) {

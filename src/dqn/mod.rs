@@ -22,6 +22,7 @@ pub use q_library::LibraryQ;
 use crate::ddpg::replay::ReplayBuffer;
 use crate::ddpg::train::{
     EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar, progress_visible,
+    recover_agent_folder,
 };
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, make};
@@ -348,7 +349,7 @@ pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
         init_critic: None,
         ..cfg.clone()
     })?;
-    crate::util::recover_folder(&ckpt_dir(dir))?;
+    recover_agent_folder(dir, false)?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg, set))
 }
@@ -389,8 +390,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
-    crate::util::recover_folder(&ck)?;
-    crate::util::recover_folder(&dir.join("best"))?;
+    recover_agent_folder(dir, true)?;
     if resume && ck.join("state.json").exists() {
         let saved = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
         if saved != *cfg {
