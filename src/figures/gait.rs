@@ -122,3 +122,19 @@ pub fn gif(t: &Trace, every: usize, out: &Path) -> Result<()> {
     std::fs::rename(&tmp, out)?;
     Ok(())
 }
+
+/// One frame of the stick figure as packed RGB bytes (`height` rows of `width` pixels), the
+/// Python env's `render_mode="rgb_array"`.
+pub fn frame_rgb(sk: &Skeleton, title: &str, width: u32, height: u32) -> Result<Vec<u8>> {
+    if width < 32 || height < 32 {
+        bail!("gait frame: {width}x{height} pixels is too small (32x32 at least)");
+    }
+    super::init_font();
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        draw_pose(&root, sk, title)?;
+        root.present()?;
+    }
+    Ok(buf)
+}

@@ -770,9 +770,12 @@ impl PatternLibrary {
 
     /// Write as JSON, atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let file = self.to_file();
-        let text = serde_json::to_string_pretty(&file)?;
-        crate::util::write_atomic(path, text.as_bytes())
+        crate::util::write_atomic(path, self.to_json()?.as_bytes())
+    }
+
+    /// The library file's JSON text ([`Self::save`] writes exactly this).
+    pub fn to_json(&self) -> Result<String> {
+        Ok(serde_json::to_string_pretty(&self.to_file())?)
     }
 
     /// Read and validate a library file; errors name the file and the offending field.

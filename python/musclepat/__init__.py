@@ -1,0 +1,43 @@
+"""musclepat for Python: the 2017 Learning-to-Run env re-created in Rust as a Gymnasium env, and
+the muscle-pattern harvester.
+
+>>> import gymnasium as gym, musclepat
+>>> env = gym.make("musclepat/Runner-v0", difficulty=0)
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape
+(41,)
+"""
+
+import gymnasium as _gym
+
+from . import _core
+from ._core import PatternLibrary, rust_steps_per_second
+from .env import RunnerEnv, runner_config
+from .harvest import harvest_actions, harvest_policy
+from .vector import RunnerVectorEnv
+
+__all__ = [
+    "PatternLibrary",
+    "RunnerEnv",
+    "RunnerVectorEnv",
+    "harvest_actions",
+    "harvest_policy",
+    "runner_config",
+    "rust_steps_per_second",
+]
+
+N_MUSCLES = _core.N_MUSCLES
+MAX_STEPS = _core.MAX_STEPS
+
+for _id, _kwargs in [
+    ("musclepat/Runner-v0", {}),
+    ("musclepat/RunnerFeatures-v0", {"observation": "features"}),
+]:
+    if _id not in _gym.registry:
+        # The env truncates at 1000 steps itself: no TimeLimit wrapper.
+        _gym.register(
+            id=_id,
+            entry_point="musclepat.env:RunnerEnv",
+            vector_entry_point="musclepat.vector:RunnerVectorEnv",
+            kwargs=_kwargs,
+        )
