@@ -4,6 +4,10 @@
 use musclepat::env::runner::{CONTROL_DT, MAX_STEPS, N_MUSCLES};
 mod lockstep;
 
+// The allocator the CLI and the benches use: the runner allocates every step.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use lockstep::{Lockstep, Outcome};
 use musclepat::env::{Env, RunEnv, RunnerConfig};
 use musclepat::harvest::{PatternLibrary as Library, Source, View, muscle_names_for};
@@ -72,11 +76,7 @@ impl Runner {
     }
 
     /// One control step: `(observation, reward, terminated, truncated, info)`.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<EnvStep<'py>> {
+    fn step<'py>(&mut self, py: Python<'py>, action: PyReadonlyArray1<'py, f32>) -> PyResult<EnvStep<'py>> {
         let s = self.env.step(action.as_slice()?).map_err(value_error)?;
         let o = Outcome::of(&s);
         let info = PyDict::new(py);

@@ -1,6 +1,7 @@
-//! Runners stepped in lockstep: the calling thread steps the first shard of envs while helper
-//! threads step the others. Helpers spin for a moment between steps rather than sleep: on a VM
-//! waking a sleeping thread costs more than a whole runner step, and each step waits on it.
+//! Runners stepped in lockstep: the calling thread and each helper thread step their own shard
+//! of envs (which stay warm in that core's cache), then take what is left of the others' (an env
+//! that resets costs several steps, so fixed shards alone would wait on the slower one). Helpers spin for a moment between steps rather than sleep: on a VM waking a
+//! sleeping thread costs more than a whole runner step, and each step would wait on it.
 
 use musclepat::env::{Env, RunEnv, Step};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -38,115 +39,126 @@ impl Outcome {
     }
 }
 
-/// A contiguous run of envs with their inputs and outputs of the current step.
-struct Shard {
-    first: usize,
-    envs: Vec<RunEnv>,
-    needs_reset: Vec<bool>,
-    actions: Vec<f32>,
+/// One env with its input and output of the current step.
+struct Slot {
+    env: RunEnv,
+    needs_reset: bool,
+    action: Vec<f32>,
     obs: Vec<f32>,
-    out: Vec<Outcome>,
+    out: Outcome,
     error: Option<anyhow::Error>,
 }
 
-impl Shard {
-    /// Step every env (Gymnasium's `NEXT_STEP` autoreset: an env whose episode ended resets).
-    fn step(&mut self, width: usize, obs_size: usize) {
+impl Slot {
+    /// Step the env (Gymnasium's `NEXT_STEP` autoreset: an env whose episode ended resets).
+    fn step(&mut self) {
         self.error = None;
-        let rows = self.actions.chunks(width).zip(self.obs.chunks_mut(obs_size));
-        for (i, ((env, reset), (a, row))) in self.envs.iter_mut().zip(&mut self.needs_reset).zip(rows).enumerate() {
-            if *reset {
-                row.copy_from_slice(&env.reset(None));
-                *reset = false;
-                self.out[i] = Outcome::default();
-                continue;
+        if self.needs_reset {
+            self.obs = self.env.reset(None);
+            self.needs_reset = false;
+            self.out = Outcome::default();
+            return;
+        }
+        match self.env.step(&self.action) {
+            Ok(s) => {
+                self.out = Outcome::of(&s);
+                self.needs_reset = s.terminated || s.truncated;
+                self.obs = s.observation;
             }
-            match env.step(a) {
-                Ok(s) => {
-                    self.out[i] = Outcome::of(&s);
-                    *reset = s.terminated || s.truncated;
-                    row.copy_from_slice(&s.observation);
-                }
-                Err(e) => {
-                    self.error = Some(e.context(format!("env {}", self.first + i)));
-                    return;
-                }
-            }
+            Err(e) => self.error = Some(e),
         }
     }
 }
 
-#[derive(Default)]
 struct Signal {
     generation: AtomicU64,
+    /// Per shard, how many of its envs have been taken this step.
+    taken: Vec<AtomicUsize>,
     done: AtomicUsize,
     stop: AtomicBool,
 }
 
 /// `n` runners and the threads that step them.
 pub struct Lockstep {
-    shards: Vec<Arc<Mutex<Shard>>>,
+    slots: Arc<Vec<Mutex<Slot>>>,
     helpers: Vec<JoinHandle<()>>,
     signal: Arc<Signal>,
-    n: usize,
     width: usize,
     obs_size: usize,
 }
 
-fn lock(s: &Mutex<Shard>) -> MutexGuard<'_, Shard> {
-    // A helper never panics while holding its shard (it catches), so poison carries no torn state.
+fn lock(s: &Mutex<Slot>) -> MutexGuard<'_, Slot> {
+    // A runner never panics while its slot is held (helpers catch), so poison leaves no torn state.
     s.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// Step thread `t`'s shard, then whatever the other shards still hold.
+fn work(slots: &[Mutex<Slot>], signal: &Signal, t: usize) {
+    let shards = signal.taken.len();
+    let per = slots.len().div_ceil(shards);
+    for k in 0..shards {
+        let shard = (t + k) % shards;
+        let end = ((shard + 1) * per).min(slots.len());
+        loop {
+            let i = shard * per + signal.taken[shard].fetch_add(1, Ordering::AcqRel);
+            if i >= end {
+                break;
+            }
+            let mut s = lock(&slots[i]);
+            if catch_unwind(AssertUnwindSafe(|| s.step())).is_err() {
+                s.error = Some(anyhow::anyhow!("the runner panicked"));
+            }
+        }
+    }
+}
+
 impl Lockstep {
-    /// Split `envs` into `threads` shards (at most one per env); the caller's thread is one.
+    /// `threads` threads in all (at most one per env), the caller's among them.
     pub fn new(envs: Vec<RunEnv>, threads: usize) -> Self {
-        let n = envs.len();
         let width = envs[0].action_space().size();
         let obs_size = envs[0].observation_size();
-        let threads = threads.clamp(1, n);
-        let per = n.div_ceil(threads);
-        let mut shards = Vec::new();
-        let mut it = envs.into_iter();
-        let mut first = 0;
-        while first < n {
-            let envs: Vec<RunEnv> = it.by_ref().take(per).collect();
-            let k = envs.len();
-            shards.push(Arc::new(Mutex::new(Shard {
-                first,
-                envs,
-                needs_reset: vec![false; k],
-                actions: vec![0.0; k * width],
-                obs: vec![0.0; k * obs_size],
-                out: vec![Outcome::default(); k],
-                error: None,
-            })));
-            first += k;
-        }
-        let signal = Arc::new(Signal::default());
-        let helpers = shards[1..]
-            .iter()
-            .map(|shard| {
-                let (shard, signal) = (shard.clone(), signal.clone());
-                std::thread::spawn(move || helper(&shard, &signal, width, obs_size))
+        let threads = threads.clamp(1, envs.len());
+        let slots: Arc<Vec<Mutex<Slot>>> = Arc::new(
+            envs.into_iter()
+                .map(|env| {
+                    Mutex::new(Slot {
+                        env,
+                        needs_reset: false,
+                        action: vec![0.0; width],
+                        obs: vec![0.0; obs_size],
+                        out: Outcome::default(),
+                        error: None,
+                    })
+                })
+                .collect(),
+        );
+        let signal = Arc::new(Signal {
+            generation: AtomicU64::new(0),
+            taken: (0..threads).map(|_| AtomicUsize::new(0)).collect(),
+            done: AtomicUsize::new(0),
+            stop: AtomicBool::new(false),
+        });
+        let helpers = (1..threads)
+            .map(|t| {
+                let (slots, signal) = (slots.clone(), signal.clone());
+                std::thread::spawn(move || helper(&slots, &signal, t))
             })
             .collect();
         Self {
-            shards,
+            slots,
             helpers,
             signal,
-            n,
             width,
             obs_size,
         }
     }
 
     pub fn len(&self) -> usize {
-        self.n
+        self.slots.len()
     }
 
     pub fn threads(&self) -> usize {
-        self.shards.len()
+        self.helpers.len() + 1
     }
 
     pub fn observation_size(&self) -> usize {
@@ -155,14 +167,11 @@ impl Lockstep {
 
     /// Reset every env (`seeds[i]` for env `i`), on the calling thread; observations row by row.
     pub fn reset(&mut self, seeds: &[Option<u64>]) -> Vec<f32> {
-        let mut obs = Vec::with_capacity(self.n * self.obs_size);
-        let mut seeds = seeds.iter();
-        for shard in &self.shards {
-            let mut s = lock(shard);
-            s.needs_reset.fill(false);
-            for env in &mut s.envs {
-                obs.extend(env.reset(*seeds.next().unwrap_or(&None)));
-            }
+        let mut obs = Vec::with_capacity(self.len() * self.obs_size);
+        for (slot, seed) in self.slots.iter().zip(seeds) {
+            let mut s = lock(slot);
+            s.needs_reset = false;
+            obs.extend(s.env.reset(*seed));
         }
         obs
     }
@@ -170,18 +179,18 @@ impl Lockstep {
     /// Step every env with its row of `actions` (`n x width`): observations row by row and
     /// each env's outcome. An env's error names it.
     pub fn step(&mut self, actions: &[f32]) -> anyhow::Result<(Vec<f32>, Vec<Outcome>)> {
-        let (width, obs_size) = (self.width, self.obs_size);
-        for shard in &self.shards {
-            let mut s = lock(shard);
-            let (a, k) = (s.first * width, s.envs.len() * width);
-            s.actions.copy_from_slice(&actions[a..a + k]);
+        for (slot, a) in self.slots.iter().zip(actions.chunks(self.width)) {
+            lock(slot).action.copy_from_slice(a);
+        }
+        for taken in &self.signal.taken {
+            taken.store(0, Ordering::Release);
         }
         self.signal.done.store(0, Ordering::Release);
         self.signal.generation.fetch_add(1, Ordering::AcqRel);
         for h in &self.helpers {
             h.thread().unpark();
         }
-        lock(&self.shards[0]).step(width, obs_size);
+        work(&self.slots, &self.signal, 0);
         let mut spins = 0u32;
         while self.signal.done.load(Ordering::Acquire) < self.helpers.len() {
             spins += 1;
@@ -191,21 +200,21 @@ impl Lockstep {
                 std::thread::yield_now();
             }
         }
-        let mut obs = Vec::with_capacity(self.n * obs_size);
-        let mut out = Vec::with_capacity(self.n);
-        for shard in &self.shards {
-            let mut s = lock(shard);
+        let mut obs = Vec::with_capacity(self.len() * self.obs_size);
+        let mut out = Vec::with_capacity(self.len());
+        for (i, slot) in self.slots.iter().enumerate() {
+            let mut s = lock(slot);
             if let Some(e) = s.error.take() {
-                return Err(e);
+                return Err(e.context(format!("env {i}")));
             }
             obs.extend_from_slice(&s.obs);
-            out.extend_from_slice(&s.out);
+            out.push(s.out);
         }
         Ok((obs, out))
     }
 }
 
-fn helper(shard: &Mutex<Shard>, signal: &Signal, width: usize, obs_size: usize) {
+fn helper(slots: &[Mutex<Slot>], signal: &Signal, t: usize) {
     let mut seen = 0;
     loop {
         let idle = Instant::now();
@@ -224,11 +233,7 @@ fn helper(shard: &Mutex<Shard>, signal: &Signal, width: usize, obs_size: usize) 
                 std::thread::park_timeout(Duration::from_millis(5));
             }
         }
-        let mut s = lock(shard);
-        if catch_unwind(AssertUnwindSafe(|| s.step(width, obs_size))).is_err() {
-            s.error = Some(anyhow::anyhow!("env {}: the runner panicked", s.first));
-        }
-        drop(s);
+        work(slots, signal, t);
         signal.done.fetch_add(1, Ordering::AcqRel);
     }
 }
