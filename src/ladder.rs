@@ -8,14 +8,15 @@
 //! 4. `critic`: the agent's critic's greedy choice over the library, `argmax_p Q(s, p)`.
 //! 5. `dqn` / `dqn-best`: DQN agents over a library (final and validation-kept weights).
 //!
-//! Every rung runs the same protocol ([`crate::ddpg::train::evaluate_policy`]: deterministic,
+//! Every rung runs the same protocol ([`crate::run::evaluate_policy`]: deterministic,
 //! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
 //! its executed pattern equals the actor's binarized one.
 
-use crate::ddpg::train::{EvalStats, build_env, evaluate_policy, load_agent};
+use crate::ddpg::train::{build_env, load_agent};
 use crate::dqn::{self, LibraryQ, library_actions};
 use crate::env::Env;
 use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
+use crate::run::{EvalStats, evaluate_policy};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

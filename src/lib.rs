@@ -7,12 +7,14 @@
 pub mod ddpg;
 pub mod dqn;
 pub mod env;
+pub mod explore;
 pub mod figures;
 pub mod harvest;
 pub mod ladder;
 pub mod nn;
 pub mod pipeline;
 pub mod presets;
+pub mod run;
 pub mod util;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.

@@ -2,10 +2,11 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use musclepat::ddpg::{self, TrainConfig, train::agent_dirs};
+use musclepat::ddpg::{self, TrainConfig};
 use musclepat::dqn::{self, DqnTrainConfig};
 use musclepat::env::{self, RunnerConfig};
 use musclepat::harvest::{self, PatternLibrary, View};
+use musclepat::run::agent_dirs;
 use musclepat::util::{read_number_rows, rng, write_atomic};
 use rand::Rng as _;
 use std::path::PathBuf;
@@ -529,7 +530,8 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         cfg.init_from = Some(p);
     }
     let cfg = cfg.with_overrides(&a.run.sets)?;
-    let res = ddpg::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
+    // A config with `explore.library` explores over it (scenario A) from the start.
+    let res = musclepat::explore::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
     for (seed, r) in res {
         println!(
             "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",
@@ -899,11 +901,11 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
         from_step: 0,
     };
     let start = if a.from_best {
-        ddpg::train::ExploreStart::Best
+        musclepat::explore::ExploreStart::Best
     } else {
-        ddpg::train::ExploreStart::Checkpoint
+        musclepat::explore::ExploreStart::Checkpoint
     };
-    for (dir, r) in ddpg::explore(&a.run, &a.out, a.steps, &cfg, start, &a.sets, true)? {
+    for (dir, r) in musclepat::explore::explore(&a.run, &a.out, a.steps, &cfg, start, &a.sets, true)? {
         println!(
             "{}: {} steps, {} episodes, recent return {:.2}, {} library actions, {:.0} steps/s",
             dir.display(),
@@ -1056,7 +1058,7 @@ fn cmd_ace(a: AceArgs) -> Result<()> {
     Ok(())
 }
 
-fn eval_line(s: &ddpg::EvalStats) -> String {
+fn eval_line(s: &musclepat::run::EvalStats) -> String {
     format!(
         "mean {:.2} std {:.2} max {:.2} over {} episodes{}, {:.0} steps/s",
         s.mean_return,

@@ -6,10 +6,10 @@
 //! `ace`, `plot`) and leaves `stages/<stage>.json` when it finishes; a re-run skips finished
 //! stages and resumes the unfinished one from its checkpoints.
 
-use crate::ddpg::train::agent_dirs;
-use crate::ddpg::{EvalStats, ExploreConfig, TrainConfig};
+use crate::ddpg::{ExploreConfig, TrainConfig};
 use crate::dqn::DqnTrainConfig;
 use crate::harvest::{HarvestConfig, PatternLibrary, View};
+use crate::run::{EvalStats, agent_dirs};
 use crate::util::{read_to_string, write_atomic};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -149,7 +149,7 @@ impl PipelineConfig {
                 // hours and validation keeps each agent's best weights. That
                 // trades distance for time: before the preset's frame stack, single-agent runs
                 // peaked at 1.15M (difficulty 0) and 2.15-3.1M (difficulty 2) before collapsing;
-                // with it, difficulty-2 runs kept their best at 6.25M and 6.5M (README).
+                // with it, difficulty-2 runs kept their best at 6.25M and 6.5M (docs/locomotion.md).
                 train: TrainConfig {
                     total_steps: 2_500_000,
                     ..train
@@ -229,7 +229,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     if saved.exists() {
         // Through the saved-config reader: a pipeline of an earlier version keeps its physics,
         // so it is told apart from today's preset instead of resumed on another integrator.
-        let old: PipelineConfig = crate::util::load_saved_config(&saved)?;
+        let old: PipelineConfig = crate::run::load_saved_config(&saved)?;
         if old != *cfg {
             bail!(
                 "{}: a different pipeline ran here (another preset or settings, or an earlier version's physics; use the same, or a new --out)",
@@ -308,13 +308,13 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             ..Default::default()
         };
         let start = if cfg.explore_from_best {
-            crate::ddpg::train::ExploreStart::Best
+            crate::explore::ExploreStart::Best
         } else {
-            crate::ddpg::train::ExploreStart::Checkpoint
+            crate::explore::ExploreStart::Checkpoint
         };
         let sets: Vec<String> = cfg.explore_eval_every.map(|e| format!("eval_every={e}")).into_iter().collect();
-        let a = crate::ddpg::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &sets, progress)?;
-        let b = crate::ddpg::explore(
+        let a = crate::explore::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &sets, progress)?;
+        let b = crate::explore::explore(
             &ddpg_dir,
             &continue_dir,
             cfg.explore_steps,

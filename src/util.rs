@@ -80,30 +80,6 @@ pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
 }
 
-/// Read a config that a run saved (a run folder's `config.toml`, a pipeline's
-/// `pipeline.toml`). Every `runner` table in it passes through
-/// [`crate::env::runner::fill_legacy_physics`] first, so a run saved before a physics setting
-/// existed keeps evaluating and resuming on the physics it ran on.
-pub fn load_saved_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    fn fill(table: &mut toml::Table) {
-        for (key, value) in table.iter_mut() {
-            if let toml::Value::Table(t) = value {
-                if key == "runner" {
-                    crate::env::runner::fill_legacy_physics(t);
-                } else {
-                    fill(t);
-                }
-            }
-        }
-    }
-    let text = read_to_string(path)?;
-    let mut table: toml::Table = toml::from_str(&text).with_context(|| format!("{}: invalid config", path.display()))?;
-    fill(&mut table);
-    toml::Value::Table(table)
-        .try_into()
-        .with_context(|| format!("{}: invalid config", path.display()))
-}
-
 /// Read a CSV of numbers (with or without a header row) into rows.
 pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
     let text = read_to_string(path)?;

@@ -102,18 +102,21 @@ fn runner_shaping_is_learned_from_and_logged_apart() {
     assert!(rows > 5);
 }
 
-/// The `quick` preset learns a gait: its validation-kept weights run at least 3 m in 10 s
-/// (~10 minutes on one core).
-/// `cargo test --release -- --ignored quick_preset_learns_a_gait`
+/// The `quick` preset learns a gait on the seeds the README claims (0 and 3; the other 3 of 5
+/// do not reach 10 m, docs/locomotion.md): each seed's validation-kept weights run at least
+/// 10 m in 10 s at difficulty 0 (~10 minutes, one seed per core).
+/// `cargo test --release -- --ignored quick_preset_learns_a_gait_on_seeds_0_and_3`
 #[test]
 #[ignore]
-fn quick_preset_learns_a_gait() {
+fn quick_preset_learns_a_gait_on_seeds_0_and_3() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
-    ddpg::train(&quick_preset(), dir.path(), false, false).unwrap();
-    let s = ddpg::evaluate_best(dir.path(), 10).unwrap();
-    let d = s.mean_distance.unwrap();
-    assert!(d >= 3.0, "quick preset: mean distance {d:.2} m");
+    ddpg::train_many(&quick_preset(), &[0, 3], dir.path(), false, false).unwrap();
+    for seed in [0, 3] {
+        let s = ddpg::evaluate_best(&dir.path().join(format!("seed_{seed}")), 10).unwrap();
+        let d = s.mean_distance.unwrap();
+        assert!(d >= 10.0, "quick preset seed {seed}: mean distance {d:.2} m");
+    }
 }
 
 #[test]
@@ -387,9 +390,9 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
     c.eval_episodes = 1;
     ddpg::train(&c, &run, false, false).unwrap();
     let out = root.path().join("cont");
-    let start = ddpg::train::ExploreStart::Best;
+    let start = musclepat::explore::ExploreStart::Best;
     let plain = ddpg::ExploreConfig::default();
-    let done = ddpg::explore(&run, &out, 600, &plain, start, &[], false).unwrap();
+    let done = musclepat::explore::explore(&run, &out, 600, &plain, start, &[], false).unwrap();
     assert_eq!(done[0].1.steps, 600);
     let out = out.join("run");
     assert_eq!(done[0].0, out);
@@ -422,7 +425,7 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
         file(&b.join("checkpoint/model.safetensors"))
     );
     // Without kept weights there is nothing to start from.
-    let err = ddpg::explore(&run, &root.path().join("x"), 10, &plain, start, &[], false)
+    let err = musclepat::explore::explore(&run, &root.path().join("x"), 10, &plain, start, &[], false)
         .unwrap_err()
         .to_string();
     assert!(err.contains("no best weights"), "{err}");

@@ -285,7 +285,8 @@ fn runner_library_stages_at_toy_scale() {
         ..Default::default()
     };
     let out = root.path().join("explore");
-    let res = musclepat::ddpg::explore(&run, &out, 200, &ex, musclepat::ddpg::train::ExploreStart::Checkpoint, &[], false).unwrap();
+    let source_before = folder_bytes(&run);
+    let res = musclepat::explore::explore(&run, &out, 200, &ex, musclepat::explore::ExploreStart::Checkpoint, &[], false).unwrap();
     assert_eq!(res.len(), 2);
     for (dir, r) in &res {
         assert_eq!(r.steps, 600, "{}", dir.display());
@@ -294,8 +295,8 @@ fn runner_library_stages_at_toy_scale() {
         assert_eq!(cfg.explore.from_step, 400);
     }
     assert!(
-        run.join("seed_0/checkpoint/state.json").exists(),
-        "the source run is left as it was"
+        folder_bytes(&run) == source_before,
+        "the source run is left as it was, byte for byte"
     );
 
     // ACE: A1C0 is the plain actor; A2C2 with the library picks among 2 + |library|.
@@ -317,4 +318,23 @@ fn runner_library_stages_at_toy_scale() {
         musclepat::dqn::ace::evaluate_ace(&[run], &cfg(3, 1, None)).is_err(),
         "only 2 agents"
     );
+}
+
+/// Every file under `dir` with its bytes, sorted by path.
+fn folder_bytes(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p.clone(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    assert!(out.len() > 4, "{}: expected a run folder", dir.display());
+    out
 }

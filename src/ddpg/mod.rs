@@ -12,7 +12,7 @@ pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
 pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
-pub use train::{EvalActor, EvalStats, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, explore, train, train_many};
+pub use train::{EvalActor, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, train, train_many};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
@@ -166,7 +166,7 @@ pub struct ExploreConfig {
     /// Only its `top` most frequent patterns.
     pub top: Option<usize>,
     /// Library widening.
-    pub expansion: crate::harvest::Expansion,
+    pub expansion: crate::run::Expansion,
     /// Probability of a library action when exploration starts ...
     pub prob: f64,
     /// ... annealed linearly to this ...
@@ -182,7 +182,7 @@ impl Default for ExploreConfig {
         Self {
             library: None,
             top: None,
-            expansion: crate::harvest::Expansion::None,
+            expansion: crate::run::Expansion::None,
             prob: 0.5,
             prob_final: 0.1,
             anneal_steps: 100_000,
@@ -227,9 +227,9 @@ impl TrainConfig {
     }
 
     /// Read the config a run folder saved, with the physics of its version
-    /// ([`crate::util::load_saved_config`]).
+    /// ([`crate::run::load_saved_config`]).
     pub fn load_saved(path: &Path) -> Result<Self> {
-        crate::util::load_saved_config(path)
+        crate::run::load_saved_config(path)
     }
 
     /// Apply `key.path=value` overrides (see [`crate::util::apply_overrides`]).

@@ -6,12 +6,16 @@ use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
 use super::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, make};
-use crate::util::{Rng, read_to_string, recover_folder, rng, write_atomic, write_folder_atomic};
+use crate::run::{
+    EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar, progress_visible,
+    record_validation, recover_agent_folder, seed_path,
+};
+use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use std::io::{IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::io::Write;
+use std::path::Path;
 use std::time::Instant;
 
 /// Column names of `train.csv` (stable: scripts and `plot curves` read them).
@@ -51,28 +55,9 @@ pub struct TrainSummary {
     pub library_actions: u64,
 }
 
-/// Seed of the env for a given training episode (so a resumed run meets the same episodes).
-pub(crate) fn episode_seed(seed: u64, episode: u64) -> u64 {
-    seed.wrapping_mul(1_000_003).wrapping_add(episode)
-}
-
 /// The env of a training config, with its action repeat.
 pub fn build_env(cfg: &TrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.ddpg.action_repeat))
-}
-
-pub(crate) fn ckpt_dir(dir: &Path) -> PathBuf {
-    dir.join("checkpoint")
-}
-
-/// Finish any folder write a crash interrupted in an agent folder (its checkpoint and, with
-/// `best`, its `best/`), so every reader sees whole folders ([`crate::util::recover_folder`]).
-pub(crate) fn recover_agent_folder(dir: &Path, best: bool) -> Result<()> {
-    recover_folder(&ckpt_dir(dir))?;
-    if best {
-        recover_folder(&dir.join("best"))?;
-    }
-    Ok(())
 }
 
 /// Build an agent shaped for a config (weights are random until loaded).
@@ -92,8 +77,34 @@ pub fn load_agent(dir: &Path) -> Result<(Agent, TrainConfig)> {
     Ok((agent, cfg))
 }
 
+/// Picks some training actions in place of the actor: critic-guided exploration over a pattern
+/// library ([`crate::explore`]), asked with probability `explore.prob_at(step)` once learning
+/// has started.
+pub trait Explorer {
+    /// The action for `obs`, valued with the agent's current critic.
+    fn act(&mut self, agent: &Agent, obs: &[f32]) -> Result<Vec<f32>>;
+}
+
 /// Train one agent into `dir`. With `resume`, continue bit-for-bit from its last checkpoint.
+/// A config with `explore.library` trains through [`crate::explore::train`].
 pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
+    if let Some(lib) = &cfg.explore.library {
+        bail!(
+            "explore.library = {}: critic-guided exploration trains through musclepat::explore::train (`musclepat explore`)",
+            lib.display()
+        );
+    }
+    train_with(cfg, dir, resume, progress, None)
+}
+
+/// [`train`], with `explorer` choosing some of the actions (scenario A).
+pub fn train_with(
+    cfg: &TrainConfig,
+    dir: &Path,
+    resume: bool,
+    progress: bool,
+    mut explorer: Option<&mut dyn Explorer>,
+) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
@@ -116,19 +127,6 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         library_actions: 0,
         last_eval: 0,
         best_score: None,
-    };
-    // Scenario A: the library's patterns, valued by this agent's own critic.
-    let mut explore_q = match &cfg.explore.library {
-        Some(path) => {
-            let lib = crate::harvest::PatternLibrary::load(path)?;
-            let set = crate::dqn::library_actions(&lib, act_dim, cfg.explore.top, cfg.explore.expansion)
-                .with_context(|| format!("explore.library {}", path.display()))?;
-            Some((
-                crate::dqn::LibraryQ::new(&agent.critic, obs_dim, &set.critic_inputs)?,
-                set.critic_inputs,
-            ))
-        }
-        None => None,
     };
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
@@ -192,17 +190,15 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
         let (mut ep_ret, mut ep_shaped, mut ep_len) = (0.0f64, 0.0f64, 0u64);
         let s = loop {
             // 1. act: uniform before learning starts, then the policy plus exploration.
-            let library_turn = match &mut explore_q {
+            let library_turn = match &explorer {
                 Some(_) if st.step >= d.learning_starts => st.rng.random::<f64>() < cfg.explore.prob_at(st.step),
                 _ => false,
             };
             let action: Vec<f32> = if st.step < random_until {
                 low.iter().zip(&high).map(|(l, h)| st.rng.random_range(*l..=*h)).collect()
-            } else if library_turn && let Some((lq, pats)) = &mut explore_q {
-                // The critic changed since the last library turn: refresh its action half.
-                lq.refresh(&agent.critic)?;
+            } else if library_turn && let Some(x) = explorer.as_deref_mut() {
                 st.library_actions += 1;
-                pats[lq.best(&agent.critic, &obs)?.0].clone()
+                x.act(&agent, &obs)?
             } else if let Some(p) = &perturbed {
                 p.forward_row(&obs)?
             } else {
@@ -332,52 +328,6 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
     })
 }
 
-/// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`)
-/// and, when it beats the best score so far (mean distance where the env reports one, else mean
-/// return), update `best`, save the weights with `save(dir/best)` and then `best/score.json`.
-pub(crate) fn record_validation(
-    dir: &Path,
-    step: u64,
-    v: &EvalStats,
-    best: &mut Option<f64>,
-    save: impl FnOnce(&Path) -> Result<()>,
-) -> Result<()> {
-    let path = dir.join("validation.csv");
-    let mut text = if path.exists() {
-        read_to_string(&path)?
-    } else {
-        "step,mean_return,mean_distance,falls,episodes\n".to_string()
-    };
-    // A resumed run validates again at the steps after its checkpoint: keep one row per step.
-    let keep: Vec<&str> = text
-        .lines()
-        .filter(|l| l.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_none_or(|s| s < step))
-        .collect();
-    text = keep.join("\n") + "\n";
-    text += &format!(
-        "{step},{:.6},{},{},{}\n",
-        v.mean_return,
-        v.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
-        v.falls,
-        v.episodes
-    );
-    write_atomic(&path, text.as_bytes())?;
-    let score = v.mean_distance.unwrap_or(v.mean_return);
-    if best.is_some_and(|b| score <= b) {
-        return Ok(());
-    }
-    *best = Some(score);
-    write_folder_atomic(&dir.join("best"), |tmp| {
-        save(tmp)?;
-        write_atomic(
-            &tmp.join("score.json"),
-            serde_json::json!({"step": step, "score": score, "episodes": v.episodes})
-                .to_string()
-                .as_bytes(),
-        )
-    })
-}
-
 fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
     write_folder_atomic(ck, |tmp| {
         agent.save(&tmp.join("model.safetensors"))?;
@@ -386,127 +336,31 @@ fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) 
     })
 }
 
-pub(crate) fn progress_visible(progress: bool) -> bool {
-    progress && std::io::stderr().is_terminal()
-}
-
-pub(crate) fn progress_bar(total: u64, pos: u64, progress: bool) -> indicatif::ProgressBar {
-    if !progress_visible(progress) {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps {per_sec} {msg}").expect("template"));
-    bar.set_position(pos);
-    bar
-}
-
 /// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
-    crate::util::per_core(seeds, |&seed| {
-        let c = TrainConfig {
+    crate::util::per_core(&seed_configs(cfg, seeds), |c| {
+        train(c, &out.join(format!("seed_{}", c.seed)), resume, progress).map(|r| (c.seed, r))
+    })
+}
+
+/// One config per seed (`{seed}` in `init_from` filled in).
+pub fn seed_configs(cfg: &TrainConfig, seeds: &[u64]) -> Vec<TrainConfig> {
+    seeds
+        .iter()
+        .map(|&seed| TrainConfig {
             seed,
             init_from: cfg.init_from.as_ref().map(|p| seed_path(p, seed)),
             ..cfg.clone()
-        };
-        train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
-    })
+        })
+        .collect()
 }
 
-/// `path` with every `{seed}` replaced by `seed` (one source agent per seed).
-pub fn seed_path(path: &Path, seed: u64) -> PathBuf {
-    PathBuf::from(path.display().to_string().replace("{seed}", &seed.to_string()))
-}
-
-/// Evaluation of a deterministic policy on fresh seeds.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct EvalStats {
-    /// Episodes run.
-    pub episodes: usize,
-    /// Mean return.
-    pub mean_return: f64,
-    /// Standard deviation of the return.
-    pub std_return: f64,
-    /// Best return.
-    pub max_return: f64,
-    /// Mean distance (locomotion envs).
-    pub mean_distance: Option<f64>,
-    /// Best distance.
-    pub max_distance: Option<f64>,
-    /// Episodes ended by a fall before the time limit.
-    pub falls: usize,
-    /// Env steps per second during evaluation.
-    pub steps_per_s: f64,
-    /// Fraction of the policy's action entries within 0.05 of their bounds (DDPG actors; the
-    /// paper's observation that trained outputs become 0 or 1).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub saturation: Option<f64>,
-}
-
-/// Fresh evaluation seeds, disjoint from training episode seeds.
-pub const EVAL_SEED_BASE: u64 = 1 << 40;
-
-/// Validation seeds (model selection during training), disjoint from training, evaluation
-/// and harvest seeds.
-pub const VALIDATION_SEED_BASE: u64 = 1 << 39;
-
-/// Run `episodes` deterministic episodes of `policy` on `env` (evaluation seeds).
-pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {
-    evaluate_policy_from(env, episodes, EVAL_SEED_BASE, policy)
-}
-
-/// [`evaluate_policy`] on seeds `seed_base + episode`.
-pub fn evaluate_policy_from(
-    env: &mut dyn Env,
-    episodes: usize,
-    seed_base: u64,
-    mut policy: impl FnMut(&[f32]) -> Result<Vec<f32>>,
-) -> Result<EvalStats> {
-    if episodes == 0 {
-        bail!("evaluation needs at least one episode");
-    }
-    let (mut rets, mut dists, mut falls, mut steps) = (Vec::new(), Vec::new(), 0, 0u64);
-    let t0 = Instant::now();
-    for e in 0..episodes {
-        let mut obs = env.reset(Some(seed_base + e as u64));
-        let mut ret = 0.0;
-        loop {
-            let a = policy(&obs)?;
-            let s = env.step(&a)?;
-            ret += s.reward;
-            steps += 1;
-            obs = s.observation;
-            if s.terminated || s.truncated {
-                falls += usize::from(s.info.fell);
-                if let Some(d) = s.info.distance {
-                    dists.push(d);
-                }
-                break;
-            }
-        }
-        rets.push(ret);
-    }
-    let n = rets.len() as f64;
-    let mean = rets.iter().sum::<f64>() / n;
-    let std = (rets.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let (md, xd) = if dists.is_empty() {
-        (None, None)
-    } else {
-        (
-            Some(dists.iter().sum::<f64>() / dists.len() as f64),
-            Some(dists.iter().cloned().fold(f64::MIN, f64::max)),
-        )
-    };
-    Ok(EvalStats {
-        episodes,
-        mean_return: mean,
-        std_return: std,
-        max_return: rets.iter().cloned().fold(f64::MIN, f64::max),
-        mean_distance: md,
-        max_distance: xd,
-        falls,
-        steps_per_s: steps as f64 / t0.elapsed().as_secs_f64().max(1e-9),
-        saturation: None,
-    })
+/// The agent step of the checkpoint in agent folder `dir`.
+pub fn checkpoint_step(dir: &Path) -> Result<u64> {
+    let path = ckpt_dir(dir).join("state.json");
+    let st: TrainState =
+        serde_json::from_str(&read_to_string(&path)?).with_context(|| format!("{}: invalid training state", path.display()))?;
+    Ok(st.step)
 }
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
@@ -563,105 +417,4 @@ fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<E
     })?;
     stats.saturation = Some(near as f64 / total.max(1) as f64);
     Ok(stats)
-}
-
-/// Agent folders under a run: the folder itself if it holds `config.toml`, else its children.
-pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
-    if run.join("config.toml").exists() {
-        return Ok(vec![run.to_path_buf()]);
-    }
-    if !run.is_dir() {
-        bail!("{}: no such run folder", run.display());
-    }
-    let mut v: Vec<PathBuf> = std::fs::read_dir(run)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("config.toml").exists())
-        .collect();
-    v.sort();
-    if v.is_empty() {
-        bail!("{}: holds no agent (no config.toml in it or its subfolders)", run.display());
-    }
-    Ok(v)
-}
-
-/// Where [`explore`] continues an agent from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ExploreStart {
-    /// Its last checkpoint: weights, replay, optimizer and counters (the log continues).
-    Checkpoint,
-    /// Its validation-kept weights (`best/`): a new run from step 0 with a fresh replay
-    /// (`init_from`), exploring with the final noise of its schedule.
-    Best,
-}
-
-/// Critic-guided exploration (scenario A): continue every trained agent under `run` for
-/// `steps` more agent steps into `out/<agent folder name>`, exploring with `explore` (without a
-/// library this is plain continued DDPG, the baseline). From a checkpoint, the agents are
-/// copied first (config, log, checkpoint; `state.json` last), so `run` is left untouched;
-/// re-running resumes.
-pub fn explore(
-    run: &Path,
-    out: &Path,
-    steps: u64,
-    explore: &super::ExploreConfig,
-    start: ExploreStart,
-    overrides: &[String],
-    progress: bool,
-) -> Result<Vec<(PathBuf, TrainSummary)>> {
-    let mut jobs = Vec::new();
-    for src in agent_dirs(run)? {
-        let name = src.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "agent".into());
-        let dst = out.join(name);
-        if start == ExploreStart::Best {
-            let best = src.join("best");
-            if !ckpt_dir(&best).join("model.safetensors").exists() {
-                bail!("{}: no best weights to continue from (train with eval_every > 0)", src.display());
-            }
-            if !dst.join("config.toml").exists() {
-                let mut cfg = TrainConfig::load_saved(&best.join("config.toml"))?;
-                cfg.init_from = Some(best.clone());
-                cfg.total_steps = steps;
-                cfg.ddpg.noise.sigma = cfg.ddpg.noise.sigma_final;
-                cfg.explore = super::ExploreConfig {
-                    from_step: 0,
-                    ..explore.clone()
-                };
-                let cfg = cfg.with_overrides(overrides)?;
-                std::fs::create_dir_all(&dst).with_context(|| format!("creating {}", dst.display()))?;
-                write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
-            }
-            jobs.push(dst);
-            continue;
-        }
-        let dst_state = ckpt_dir(&dst).join("state.json");
-        if !dst_state.exists() {
-            let src_state = ckpt_dir(&src).join("state.json");
-            if !src_state.exists() {
-                bail!("{}: no checkpoint to continue from", src.display());
-            }
-            std::fs::create_dir_all(ckpt_dir(&dst)).with_context(|| format!("creating {}", dst.display()))?;
-            for f in ["train.csv", "checkpoint/model.safetensors", "checkpoint/replay.safetensors"] {
-                let bytes = std::fs::read(src.join(f)).with_context(|| format!("reading {}", src.join(f).display()))?;
-                write_atomic(&dst.join(f), &bytes)?;
-            }
-            let st: TrainState = serde_json::from_str(&read_to_string(&src_state)?)
-                .with_context(|| format!("{}: invalid training state", src_state.display()))?;
-            let mut cfg = TrainConfig::load_saved(&src.join("config.toml"))?;
-            cfg.explore = super::ExploreConfig {
-                from_step: st.step,
-                ..explore.clone()
-            };
-            cfg.total_steps = st.step + steps;
-            let cfg = cfg.with_overrides(overrides)?;
-            write_atomic(&dst.join("config.toml"), toml::to_string_pretty(&cfg)?.as_bytes())?;
-            write_atomic(&dst_state, &std::fs::read(&src_state)?)?;
-        }
-        jobs.push(dst);
-    }
-    crate::util::per_core(&jobs, |dir| {
-        let cfg = TrainConfig::load_saved(&dir.join("config.toml"))?;
-        // A run from `best/` has no state before its first checkpoint: `train` starts it anew.
-        let resume = ckpt_dir(dir).join("state.json").exists();
-        train(&cfg, dir, resume, progress).map(|r| (dir.clone(), r))
-    })
 }

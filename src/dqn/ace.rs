@@ -6,9 +6,10 @@
 //! proposals are averaged (A1C0 is the plain actor).
 
 use super::q_library::{LibraryQ, argmax};
-use crate::ddpg::train::{EvalStats, agent_dirs, build_env, evaluate_policy, load_agent};
+use crate::ddpg::train::{build_env, load_agent};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Mlp;
+use crate::run::{EvalStats, agent_dirs, evaluate_policy};
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
 use serde::Serialize;

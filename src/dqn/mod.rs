@@ -20,14 +20,14 @@ pub use demo::Demonstrator;
 pub use q_library::LibraryQ;
 
 use crate::ddpg::replay::ReplayBuffer;
-use crate::ddpg::train::{
-    EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar, progress_visible,
-    recover_agent_folder,
-};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, make};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Activation;
+use crate::run::{
+    ActionSet, EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar,
+    progress_visible, recover_agent_folder,
+};
 use crate::util::{Rng, read_to_string, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
@@ -210,9 +210,9 @@ impl DqnTrainConfig {
         toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))
     }
     /// Read the config a run folder saved, with the physics of its version
-    /// ([`crate::util::load_saved_config`]).
+    /// ([`crate::run::load_saved_config`]).
     pub fn load_saved(path: &Path) -> Result<Self> {
-        crate::util::load_saved_config(path)
+        crate::run::load_saved_config(path)
     }
     /// Apply `--set key=value` overrides.
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
@@ -225,17 +225,6 @@ pub fn is_dqn_run(dir: &Path) -> Result<bool> {
     let text = read_to_string(&dir.join("config.toml"))?;
     let v: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", dir.join("config.toml").display()))?;
     Ok(v.contains_key("dqn"))
-}
-
-/// An action set: what the critic sees for each action and what the env is given.
-#[derive(Debug, Clone)]
-pub struct ActionSet {
-    /// Critic inputs (patterns' excitations, or one-hot codes).
-    pub critic_inputs: Vec<Vec<f32>>,
-    /// Env actions.
-    pub env_actions: Vec<Vec<f32>>,
-    /// Names for logs and figures (pattern text, or `action_i`).
-    pub names: Vec<String>,
 }
 
 /// The action set of a config for an env: a library's patterns for a continuous env (their
@@ -529,7 +518,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
             let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| {
                 Ok(set.env_actions[agent.act(o)?].clone())
             })?;
-            crate::ddpg::train::record_validation(dir, st.step, &v, &mut st.best_score, |best| {
+            crate::run::record_validation(dir, st.step, &v, &mut st.best_score, |best| {
                 agent.save(&best.join("model.safetensors"))
             })?;
         }

@@ -3,7 +3,7 @@
 //! exploration and DQN runs share the columns `step`, `return`, `distance`.
 
 use super::{CAPTION, FONT, LABEL, PALETTE};
-use crate::ddpg::train::agent_dirs;
+use crate::run::agent_dirs;
 use anyhow::{Context, Result, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -1,10 +1,11 @@
 //! One recorded episode of a trained DDPG agent: what the figures of an episode draw.
 
-use crate::ddpg::train::{EVAL_SEED_BASE, build_env, load_agent};
+use crate::ddpg::train::{build_env, load_agent};
 use crate::dqn::LibraryQ;
 use crate::env::runner::Skeleton;
 use crate::env::{Env, RunEnv};
 use crate::harvest::PatternLibrary;
+use crate::run::EVAL_SEED_BASE;
 use anyhow::{Context, Result};
 use std::path::Path;
 

@@ -2,6 +2,7 @@
 //! and file format.
 
 use super::pattern::{Pattern, binarize};
+use crate::run::Expansion;
 use anyhow::{Context, Result, bail};
 use hashbrown::HashMap;
 use serde::{Deserialize, Serialize};
@@ -245,19 +246,6 @@ pub struct AtSteps {
     pub top8_share_at_steps: f64,
     /// Expected unique patterns in a sample of that size from each source alone.
     pub unique_at_steps_by_source: BTreeMap<String, f64>,
-}
-
-/// How to widen a library into an action set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Expansion {
-    /// The patterns as found.
-    #[default]
-    None,
-    /// Plus every pattern's mirror.
-    Mirrors,
-    /// Every combination of a per-leg pattern (pooled over both legs) on each leg.
-    LegProduct,
 }
 
 /// Counts of binary muscle patterns across runs.

@@ -9,11 +9,13 @@ pub mod pattern;
 pub mod rarefaction;
 pub mod table;
 
-pub use library::{AtSteps, Expansion, LibraryStats, MeanStd, PatternLibrary, PerEpisode, Ranked, Saturation, Source, StepUnit, View};
+pub use crate::run::Expansion;
+pub use library::{AtSteps, LibraryStats, MeanStd, PatternLibrary, PerEpisode, Ranked, Saturation, Source, StepUnit, View};
 pub use pattern::{Pattern, RUNNER_WIDTH, binarize, nearest};
 
-use crate::ddpg::train::{agent_dirs, build_env, load_agent};
+use crate::ddpg::train::{build_env, load_agent};
 use crate::env::Env;
+use crate::run::agent_dirs;
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::time::Instant;

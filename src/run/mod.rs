@@ -1,0 +1,18 @@
+//! The shared core of every learner: run folders and their layout, seeds, evaluation and
+//! validation (`best/`), progress, action sets. DDPG and DQN (and the stages after them) build on this;
+//! it imports no learner.
+
+pub mod action_set;
+pub mod eval;
+pub mod folder;
+pub mod progress;
+
+pub use action_set::{ActionSet, Expansion};
+pub use eval::{EVAL_SEED_BASE, EvalStats, VALIDATION_SEED_BASE, evaluate_policy, evaluate_policy_from, record_validation};
+pub use folder::{agent_dirs, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
+pub use progress::{progress_bar, progress_visible};
+
+/// Seed of the env for a given training episode (so a resumed run meets the same episodes).
+pub fn episode_seed(seed: u64, episode: u64) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(episode)
+}
