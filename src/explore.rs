@@ -3,10 +3,11 @@
 //! `argmax_p Q(s, p)`, instead of the actor's noisy action. A stage after the library and the
 //! DQN's Q over it: it hands the DDPG loop an [`Explorer`].
 
-use crate::ddpg::train::{Explorer, TrainSummary, agent_for, checkpoint_step, seed_configs, train_with};
+use crate::ddpg::train::{Explorer, TrainSummary, agent_for, seed_configs, train_with};
 use crate::ddpg::{Agent, ExploreConfig, TrainConfig};
 use crate::dqn::{LibraryQ, library_actions};
 use crate::harvest::PatternLibrary;
+use crate::run::offpolicy::checkpoint_step;
 use crate::run::{agent_dirs, ckpt_dir};
 use crate::util::write_atomic;
 use anyhow::{Context, Result, bail};

@@ -1,7 +1,9 @@
 //! DDPG (Lillicrap et al. 2015) with the 2017 seed teams' stabilisers, each a config switch.
 //!
-//! The algorithm reads top to bottom in [`train()`]; every hyper-parameter is one documented field
-//! of [`DdpgConfig`] or [`TrainConfig`].
+//! The algorithm reads top to bottom in `train.rs` (how it acts, stores and learns inside the
+//! shared loop, [`crate::run::offpolicy`]), as SB3's DDPG is "TD3 without the tricks": TD3's
+//! three are switches here. Every hyper-parameter is one documented field of [`DdpgConfig`] or
+//! [`TrainConfig`].
 
 pub mod agent;
 pub mod noise;

@@ -1,44 +1,23 @@
-//! The DDPG training loop, CleanRL-style: one function, top to bottom.
+//! DDPG training: what DDPG does inside the shared off-policy loop ([`offpolicy::train`]),
+//! read top to bottom in [`Ddpg`]'s `act`, `observe` and `learn`.
 
 use super::TrainConfig;
 use super::agent::{Agent, Losses};
 use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
 use super::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
-use crate::env::{ActionSpace, Env, make};
-use crate::run::{
-    EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar, progress_visible,
-    record_validation, recover_agent_folder, seed_path,
-};
-use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
+use crate::env::{ActionSpace, Env, Step, make};
+use crate::run::{EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder, seed_path};
+use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
-use std::time::Instant;
 
 /// Column names of `train.csv` (stable: scripts and `plot curves` read them).
 /// `return` is the env's true reward; `shaped_return` adds the reward shaping the agent
 /// learned from (equal without shaping).
 pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,actor_loss,shaped_return";
-
-/// Everything besides weights and replay that a bit-for-bit resume needs.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct TrainState {
-    step: u64,
-    episode: u64,
-    rng: Rng,
-    param_noise: ParamNoise,
-    csv_rows: u64,
-    #[serde(default)]
-    library_actions: u64,
-    /// Validation rounds done and the best score so far.
-    #[serde(default)]
-    last_eval: u64,
-    #[serde(default)]
-    best_score: Option<f64>,
-}
 
 /// Summary of a finished training run.
 #[derive(Debug, Clone, Serialize)]
@@ -103,7 +82,7 @@ pub fn train_with(
     dir: &Path,
     resume: bool,
     progress: bool,
-    mut explorer: Option<&mut dyn Explorer>,
+    explorer: Option<&mut dyn Explorer>,
 ) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
     let (mut agent, mut env) = agent_for(cfg)?;
@@ -115,225 +94,216 @@ pub fn train_with(
         bail!("reflection = true, but env {} has no mirror maps", cfg.env);
     }
     let (obs_dim, act_dim) = (env.observation_size(), low.len());
-    let mut replay = ReplayBuffer::new(obs_dim, act_dim, d.buffer_size);
-    let mut st = TrainState {
-        step: 0,
-        episode: 0,
-        rng: rng(cfg.seed, 3),
-        param_noise: ParamNoise {
-            std: d.noise.param_noise_std,
-        },
-        csv_rows: 0,
-        library_actions: 0,
-        last_eval: 0,
-        best_score: None,
-    };
-    let csv_path = dir.join("train.csv");
-    let ck = ckpt_dir(dir);
-    recover_agent_folder(dir, true)?;
     // A resumed run has its own checkpoint: the source need not be there any more.
-    let resuming = resume && ck.join("state.json").exists();
-    if let Some(src) = cfg.init_from.as_ref().filter(|_| !resuming) {
+    if let Some(src) = cfg.init_from.as_ref()
+        && !offpolicy::resumable(dir, resume)?
+    {
         agent
             .load(&ckpt_dir(src).join("model.safetensors"), true)
             .with_context(|| format!("init_from {}", src.display()))?;
     }
-    // A warm-started agent acts with its policy from the first step.
-    let random_until = if cfg.init_from.is_some() { 0 } else { d.learning_starts };
-
-    if resuming {
-        let saved = TrainConfig::load_saved(&dir.join("config.toml"))?;
-        if saved != *cfg {
-            bail!(
-                "{}: config differs from the run being resumed (use the saved config, or a new --out)",
-                dir.join("config.toml").display()
-            );
-        }
-        agent.load(&ck.join("model.safetensors"), true)?;
-        replay = ReplayBuffer::load(&ck.join("replay.safetensors"), obs_dim, act_dim)?;
-        let text = read_to_string(&ck.join("state.json"))?;
-        st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
-        // Drop log rows written after the checkpoint: they will be written again.
-        let log = read_to_string(&csv_path)?;
-        let kept: Vec<&str> = log.lines().take(1 + st.csv_rows as usize).collect();
-        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
-    } else {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
-        write_atomic(&csv_path, format!("{CSV_HEADER}\n").as_bytes())?;
-    }
-    let mut csv = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&csv_path)
-        .with_context(|| format!("opening {}", csv_path.display()))?;
-
-    let half: Vec<f64> = low.iter().zip(&high).map(|(l, h)| 0.5 * f64::from(h - l)).collect();
-    let mut noise = ActionNoise::new(act_dim);
-    let bar = progress_bar(cfg.total_steps, st.step, progress);
-    let t0 = Instant::now();
-    let step0 = st.step;
-    let mut last_ckpt = st.step;
-    let mut recent: Vec<f64> = Vec::new();
-    let mut losses = Losses {
-        qf_loss: f32::NAN,
-        actor_loss: f32::NAN,
+    let mut learner = Ddpg {
+        cfg,
+        half: low.iter().zip(&high).map(|(l, h)| 0.5 * f64::from(h - l)).collect(),
+        low,
+        high,
+        // A warm-started agent acts with its policy from the first step.
+        random_until: if cfg.init_from.is_some() { 0 } else { d.learning_starts },
+        replay: ReplayBuffer::new(obs_dim, act_dim, d.buffer_size),
+        noise: ActionNoise::new(act_dim),
+        param_noise: ParamNoise {
+            std: d.noise.param_noise_std,
+        },
+        perturbed: None,
+        explorer,
+        library_actions: 0,
+        mirror,
+        obs_dim,
+        losses: Losses {
+            qf_loss: f32::NAN,
+            actor_loss: f32::NAN,
+        },
+        ep_shaped: 0.0,
+        agent,
     };
-
-    while st.step < cfg.total_steps {
-        let mut obs = env.reset(Some(episode_seed(cfg.seed, st.episode)));
-        noise.reset();
-        let perturbed = if ParamNoise::choose(&d.noise, &mut st.rng) {
-            Some(agent.perturbed_actor(st.param_noise.std, &mut st.rng)?)
-        } else {
-            None
-        };
-        let (mut ep_ret, mut ep_shaped, mut ep_len) = (0.0f64, 0.0f64, 0u64);
-        let s = loop {
-            // 1. act: uniform before learning starts, then the policy plus exploration.
-            let library_turn = match &explorer {
-                Some(_) if st.step >= d.learning_starts => st.rng.random::<f64>() < cfg.explore.prob_at(st.step),
-                _ => false,
-            };
-            let action: Vec<f32> = if st.step < random_until {
-                low.iter().zip(&high).map(|(l, h)| st.rng.random_range(*l..=*h)).collect()
-            } else if library_turn && let Some(x) = explorer.as_deref_mut() {
-                st.library_actions += 1;
-                x.act(&agent, &obs)?
-            } else if let Some(p) = &perturbed {
-                p.forward_row(&obs)?
-            } else {
-                let a = agent.act(&obs)?;
-                let sigma = d.noise.sigma_at(st.step);
-                let n = noise.sample(&d.noise, sigma, &mut st.rng);
-                a.iter()
-                    .zip(&n)
-                    .zip(&half)
-                    .map(|((a, n), h)| (f64::from(*a) + n * h) as f32)
-                    .collect()
-            };
-            let action: Vec<f32> = action
-                .iter()
-                .zip(low.iter().zip(&high))
-                .map(|(a, (l, h))| a.clamp(*l, *h))
-                .collect();
-            let action = if d.binary_actions { agent.binarize(&action) } else { action };
-            // 2. step and store; only true terminations stop the bootstrap.
-            let s = env.step(&action)?;
-            // The agent learns from the shaped reward; the log and every evaluation report the
-            // true one.
-            let learned = s.reward + s.info.shaping;
-            replay.push(&obs, &action, (learned * d.reward_scale) as f32, &s.observation, s.terminated);
-            obs = s.observation.clone();
-            ep_ret += s.reward;
-            ep_shaped += learned;
-            ep_len += 1;
-            st.step += 1;
-            // 3. learn.
-            if st.step > d.learning_starts && replay.len() >= d.batch_size {
-                for _ in 0..d.updates_per_step {
-                    let batch = replay.sample(d.batch_size, &mut st.rng);
-                    losses = agent.update(&batch, mirror.as_ref(), &mut st.rng)?;
-                }
-            }
-            // 4. adapt the parameter-noise scale to a target distance in action space.
-            if let Some(p) = &perturbed
-                && st.step.is_multiple_of(d.noise.param_noise_adapt_every.max(1))
-                && replay.len() >= d.batch_size
-            {
-                let b = replay.sample(d.batch_size, &mut st.rng);
-                let x = candle_core::Tensor::from_slice(&b.obs, (b.n, obs_dim), &candle_core::Device::Cpu)?;
-                let fresh;
-                let probe = match d.noise.param_noise_probe {
-                    ParamNoiseProbe::Fresh => {
-                        fresh = agent.perturbed_actor(st.param_noise.std, &mut st.rng)?;
-                        &fresh
-                    }
-                    ParamNoiseProbe::Episode => p,
-                };
-                let diff = (agent.actor.forward(&x)? - probe.forward(&x)?)?
-                    .sqr()?
-                    .mean_all()?
-                    .to_scalar::<f32>()?;
-                let scale = half.iter().sum::<f64>() / half.len() as f64;
-                st.param_noise.adapt(f64::from(diff).sqrt() / scale, d.noise.param_noise_target);
-            }
-            if s.terminated || s.truncated || st.step >= cfg.total_steps {
-                break s;
-            }
-        };
-        st.episode += 1;
-        let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        writeln!(
-            csv,
-            "{},{},{:.6},{},{},{},{},{:.1},{},{},{:.6}",
-            st.step,
-            st.episode,
-            ep_ret,
-            ep_len,
-            u8::from(s.terminated),
-            u8::from(s.truncated || !s.terminated),
-            s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
-            sps,
-            losses.qf_loss,
-            losses.actor_loss,
-            ep_shaped
-        )?;
-        st.csv_rows += 1;
-        recent.push(ep_ret);
-        if recent.len() > 10 {
-            recent.remove(0);
-        }
-        let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
-        bar.set_position(st.step);
-        bar.set_message(format!("return {mean_recent:.1} qf_loss {:.3}", losses.qf_loss));
-        if !progress_visible(progress) && progress && st.episode.is_multiple_of(20) {
-            eprintln!(
-                "[{}] step {} episode {} charts/episodic_return {:.2} SPS {:.0}",
-                dir.display(),
-                st.step,
-                st.episode,
-                mean_recent,
-                sps
-            );
-        }
-        if cfg.eval_every > 0 && st.step / cfg.eval_every > st.last_eval {
-            st.last_eval = st.step / cfg.eval_every;
-            let mut venv = build_env(cfg)?;
-            let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| agent.act(o))?;
-            record_validation(dir, st.step, &v, &mut st.best_score, |best| {
-                // `best/` is an agent folder: every tool takes `--run .../best`.
-                agent.save(&ckpt_dir(best).join("model.safetensors"))?;
-                write_atomic(&best.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())
-            })?;
-        }
-        if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
-            csv.flush()?;
-            checkpoint(&ck, &agent, &replay, &st)?;
-            last_ckpt = st.step;
-        }
-    }
-    bar.finish_and_clear();
-    let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-    let recent_return = if recent.is_empty() {
-        f64::NAN
-    } else {
-        recent.iter().sum::<f64>() / recent.len() as f64
-    };
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());
+    let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
     Ok(TrainSummary {
-        steps: st.step,
-        episodes: st.episode,
-        recent_return,
-        sps,
-        library_actions: st.library_actions,
+        steps: s.steps,
+        episodes: s.episodes,
+        recent_return: s.recent_return,
+        sps: s.sps,
+        library_actions: learner.library_actions,
     })
 }
 
-fn checkpoint(ck: &Path, agent: &Agent, replay: &ReplayBuffer, st: &TrainState) -> Result<()> {
-    write_folder_atomic(ck, |tmp| {
-        agent.save(&tmp.join("model.safetensors"))?;
-        replay.save(&tmp.join("replay.safetensors"))?;
-        write_atomic(&tmp.join("state.json"), serde_json::to_string(st)?.as_bytes())
-    })
+/// DDPG's part of the off-policy loop: the agent, its replay and its exploration.
+struct Ddpg<'a, 'x> {
+    cfg: &'a TrainConfig,
+    agent: Agent,
+    replay: ReplayBuffer,
+    low: Vec<f32>,
+    high: Vec<f32>,
+    /// Half the action range per entry: the noise's scale.
+    half: Vec<f64>,
+    random_until: u64,
+    noise: ActionNoise,
+    param_noise: ParamNoise,
+    /// This episode's perturbed actor (parameter noise), if it was drawn.
+    perturbed: Option<crate::nn::Mlp>,
+    explorer: Option<&'x mut (dyn Explorer + 'x)>,
+    library_actions: u64,
+    mirror: Option<crate::env::MirrorMap>,
+    obs_dim: usize,
+    losses: Losses,
+    /// This episode's return as learned from (shaping included).
+    ep_shaped: f64,
+}
+
+/// DDPG's part of `state.json`.
+#[derive(Serialize, Deserialize)]
+struct DdpgState {
+    param_noise: ParamNoise,
+    #[serde(default)]
+    library_actions: u64,
+}
+
+impl offpolicy::Learner for Ddpg<'_, '_> {
+    type State = DdpgState;
+    const COLUMNS: &'static str = ",qf_loss,actor_loss,shaped_return";
+
+    fn begin_episode(&mut self, _step: u64, rng: &mut Rng) -> Result<()> {
+        self.noise.reset();
+        self.perturbed = if ParamNoise::choose(&self.cfg.ddpg.noise, rng) {
+            Some(self.agent.perturbed_actor(self.param_noise.std, rng)?)
+        } else {
+            None
+        };
+        self.ep_shaped = 0.0;
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &[f32], step: u64, rng: &mut Rng) -> Result<Vec<f32>> {
+        // Uniform before learning starts, then the policy plus exploration.
+        let d = &self.cfg.ddpg;
+        let library_turn = match &self.explorer {
+            Some(_) if step >= d.learning_starts => rng.random::<f64>() < self.cfg.explore.prob_at(step),
+            _ => false,
+        };
+        let action: Vec<f32> = if step < self.random_until {
+            self.low.iter().zip(&self.high).map(|(l, h)| rng.random_range(*l..=*h)).collect()
+        } else if library_turn && let Some(x) = self.explorer.as_deref_mut() {
+            self.library_actions += 1;
+            x.act(&self.agent, obs)?
+        } else if let Some(p) = &self.perturbed {
+            p.forward_row(obs)?
+        } else {
+            let a = self.agent.act(obs)?;
+            let sigma = d.noise.sigma_at(step);
+            let n = self.noise.sample(&d.noise, sigma, rng);
+            a.iter()
+                .zip(&n)
+                .zip(&self.half)
+                .map(|((a, n), h)| (f64::from(*a) + n * h) as f32)
+                .collect()
+        };
+        let action: Vec<f32> = action
+            .iter()
+            .zip(self.low.iter().zip(&self.high))
+            .map(|(a, (l, h))| a.clamp(*l, *h))
+            .collect();
+        Ok(if d.binary_actions { self.agent.binarize(&action) } else { action })
+    }
+
+    fn observe(&mut self, obs: &[f32], action: &[f32], s: &Step, _step: u64, _done: bool) -> Result<()> {
+        // The agent learns from the shaped reward; the log and every evaluation report the
+        // true one.
+        let learned = s.reward + s.info.shaping;
+        self.replay.push(
+            obs,
+            action,
+            (learned * self.cfg.ddpg.reward_scale) as f32,
+            &s.observation,
+            s.terminated,
+        );
+        self.ep_shaped += learned;
+        Ok(())
+    }
+
+    fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
+        let d = &self.cfg.ddpg;
+        if step > d.learning_starts && self.replay.len() >= d.batch_size {
+            for _ in 0..d.updates_per_step {
+                let batch = self.replay.sample(d.batch_size, rng);
+                self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
+            }
+        }
+        // Adapt the parameter-noise scale to a target distance in action space.
+        if let Some(p) = &self.perturbed
+            && step.is_multiple_of(d.noise.param_noise_adapt_every.max(1))
+            && self.replay.len() >= d.batch_size
+        {
+            let b = self.replay.sample(d.batch_size, rng);
+            let x = candle_core::Tensor::from_slice(&b.obs, (b.n, self.obs_dim), &candle_core::Device::Cpu)?;
+            let fresh;
+            let probe = match d.noise.param_noise_probe {
+                ParamNoiseProbe::Fresh => {
+                    fresh = self.agent.perturbed_actor(self.param_noise.std, rng)?;
+                    &fresh
+                }
+                ParamNoiseProbe::Episode => p,
+            };
+            let diff = (self.agent.actor.forward(&x)? - probe.forward(&x)?)?
+                .sqr()?
+                .mean_all()?
+                .to_scalar::<f32>()?;
+            let scale = self.half.iter().sum::<f64>() / self.half.len() as f64;
+            self.param_noise.adapt(f64::from(diff).sqrt() / scale, d.noise.param_noise_target);
+        }
+        Ok(())
+    }
+
+    fn policy(&mut self, obs: &[f32]) -> Result<Vec<f32>> {
+        self.agent.act(obs)
+    }
+
+    fn log_values(&self) -> String {
+        format!(",{},{},{:.6}", self.losses.qf_loss, self.losses.actor_loss, self.ep_shaped)
+    }
+
+    fn progress_message(&self) -> String {
+        format!("qf_loss {:.3}", self.losses.qf_loss)
+    }
+
+    fn save_checkpoint(&self, tmp: &Path) -> Result<()> {
+        self.agent.save(&tmp.join("model.safetensors"))?;
+        self.replay.save(&tmp.join("replay.safetensors"))
+    }
+
+    fn load_checkpoint(&mut self, ck: &Path) -> Result<()> {
+        self.agent.load(&ck.join("model.safetensors"), true)?;
+        self.replay = ReplayBuffer::load(&ck.join("replay.safetensors"), self.obs_dim, self.low.len())?;
+        Ok(())
+    }
+
+    fn save_best(&self, best: &Path) -> Result<()> {
+        // `best/` is an agent folder: every tool takes `--run .../best`.
+        self.agent.save(&ckpt_dir(best).join("model.safetensors"))?;
+        write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())
+    }
+
+    fn state(&self) -> DdpgState {
+        DdpgState {
+            param_noise: self.param_noise.clone(),
+            library_actions: self.library_actions,
+        }
+    }
+
+    fn restore(&mut self, state: DdpgState) {
+        self.param_noise = state.param_noise;
+        self.library_actions = state.library_actions;
+    }
 }
 
 /// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
@@ -353,14 +323,6 @@ pub fn seed_configs(cfg: &TrainConfig, seeds: &[u64]) -> Vec<TrainConfig> {
             ..cfg.clone()
         })
         .collect()
-}
-
-/// The agent step of the checkpoint in agent folder `dir`.
-pub fn checkpoint_step(dir: &Path) -> Result<u64> {
-    let path = ckpt_dir(dir).join("state.json");
-    let st: TrainState =
-        serde_json::from_str(&read_to_string(&path)?).with_context(|| format!("{}: invalid training state", path.display()))?;
-    Ok(st.step)
 }
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
@@ -417,4 +379,13 @@ fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<E
     })?;
     stats.saturation = Some(near as f64 / total.max(1) as f64);
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_csv_header_is_the_loops_columns_then_ddpgs() {
+        use crate::run::offpolicy::{CSV_COLUMNS, Learner};
+        assert_eq!(format!("{CSV_COLUMNS}{}", <super::Ddpg as Learner>::COLUMNS), super::CSV_HEADER);
+    }
 }

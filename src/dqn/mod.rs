@@ -3,12 +3,11 @@
 //!
 //! * [`q_library`]: `Q(s, p)` for a whole action set at once (split first layer).
 //! * [`agent`]: online/target critics, Double-DQN target, Huber loss, n-step returns.
-//! * [`train`] (this file): the training loop, CleanRL/SB3-style, with the same run-folder
-//!   conventions as DDPG (config.toml, train.csv, checkpoints, resume).
+//! * [`train`] (this file): how DQN acts, stores n-step returns and learns inside the shared
+//!   off-policy loop ([`crate::run::offpolicy`]), the one DDPG runs in too.
 //! * [`ace`]: inference-time selection among actors' proposals and library patterns.
 //!
-//! Critic-guided exploration of a DDPG agent (scenario A) lives in the DDPG loop
-//! (`ExploreConfig` in `crate::ddpg`).
+//! Critic-guided exploration of a DDPG agent (scenario A) is [`crate::explore`].
 
 pub mod ace;
 pub mod agent;
@@ -21,21 +20,16 @@ pub use q_library::LibraryQ;
 
 use crate::ddpg::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
-use crate::env::{ActionSpace, Env, RunnerConfig, make};
+use crate::env::{ActionSpace, Env, RunnerConfig, Step, make};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Activation;
-use crate::run::{
-    ActionSet, EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, progress_bar,
-    progress_visible, recover_agent_folder,
-};
-use crate::util::{Rng, read_to_string, rng, write_atomic};
+use crate::run::{ActionSet, EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder};
+use crate::util::{Rng, read_to_string, rng};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Column names of a DQN run's `train.csv`.
 pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,distance,sps,qf_loss,epsilon";
@@ -259,19 +253,6 @@ pub fn library_actions(lib: &PatternLibrary, act_dim: usize, top: Option<usize>,
     })
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct DqnState {
-    step: u64,
-    episode: u64,
-    rng: Rng,
-    csv_rows: u64,
-    last_loss: Option<f32>,
-    #[serde(default)]
-    last_eval: u64,
-    #[serde(default)]
-    best_score: Option<f64>,
-}
-
 /// Summary of a DQN run.
 #[derive(Debug, Clone, Serialize)]
 pub struct DqnSummary {
@@ -355,9 +336,8 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     if d.n_step == 0 || d.train_freq == 0 || d.target_update_interval == 0 {
         bail!("dqn.n_step, dqn.train_freq and dqn.target_update_interval must be at least 1");
     }
-    let (mut agent, mut env, set) = agent_for(cfg)?;
+    let (agent, mut env, set) = agent_for(cfg)?;
     let obs_dim = env.observation_size();
-    let n_act = set.env_actions.len();
     let demo = match (&cfg.demo, &cfg.library) {
         (Some(dir), Some(l)) => {
             let lib = PatternLibrary::load(l)?;
@@ -366,188 +346,168 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
         (None, _) => None,
     };
-    // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
-    let mut replay = ReplayBuffer::new(obs_dim, 2, d.buffer_size);
-    let mut st = DqnState {
-        step: 0,
-        episode: 0,
-        rng: rng(cfg.seed, 3),
-        csv_rows: 0,
-        last_loss: None,
-        last_eval: 0,
-        best_score: None,
+    let names = serde_json::to_string_pretty(&set.names)?.into_bytes();
+    let mut learner = Dqn {
+        cfg,
+        agent,
+        // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
+        replay: ReplayBuffer::new(obs_dim, 2, d.buffer_size),
+        set,
+        demo,
+        window: VecDeque::new(),
+        action: 0,
+        eps: d.exploration_initial_eps,
+        loss: f32::NAN,
+        obs_dim,
     };
-    let csv_path = dir.join("train.csv");
-    let ck = ckpt_dir(dir);
-    recover_agent_folder(dir, true)?;
-    if resume && ck.join("state.json").exists() {
-        let saved = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
-        if saved != *cfg {
-            bail!("{}: config differs from the run being resumed", dir.join("config.toml").display());
-        }
-        agent.load(&ck.join("model.safetensors"), true)?;
-        replay = ReplayBuffer::load(&ck.join("replay.safetensors"), obs_dim, 2)?;
-        let text = read_to_string(&ck.join("state.json"))?;
-        st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
-        let log = read_to_string(&csv_path)?;
-        let kept: Vec<&str> = log.lines().take(1 + st.csv_rows as usize).collect();
-        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
-    } else {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
-        write_atomic(&dir.join("actions.json"), serde_json::to_string_pretty(&set.names)?.as_bytes())?;
-        write_atomic(&csv_path, format!("{CSV_HEADER}\n").as_bytes())?;
-    }
-    let mut csv = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&csv_path)
-        .with_context(|| format!("opening {}", csv_path.display()))?;
-    let bar = progress_bar(cfg.total_steps, st.step, progress);
-    let t0 = Instant::now();
-    let step0 = st.step;
-    let mut last_ckpt = st.step;
-    let mut recent: Vec<f64> = Vec::new();
-    let mut loss = st.last_loss.unwrap_or(f32::NAN);
-    let decay_steps = (d.exploration_fraction * cfg.total_steps as f64).max(1.0);
-    let epsilon = |step: u64| {
-        let f = (step as f64 / decay_steps).min(1.0);
-        d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps)
-    };
-    let gamma = d.gamma as f32;
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, vec![("actions.json", names)]);
+    let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
+    Ok(DqnSummary {
+        steps: s.steps,
+        episodes: s.episodes,
+        recent_return: s.recent_return,
+        sps: s.sps,
+        actions: learner.set.env_actions.len(),
+    })
+}
 
-    while st.step < cfg.total_steps {
-        let mut obs = env.reset(Some(episode_seed(cfg.seed, st.episode)));
-        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
-        let mut window: VecDeque<(Vec<f32>, usize, f32)> = VecDeque::new();
-        let mut eps: f64;
-        let s = loop {
-            // 1. act: uniform before learning starts, then epsilon-greedy on Q over the set.
-            eps = epsilon(st.step);
-            let a = match &demo {
-                // The demonstrator acts first, epsilon-greedy around its own choice.
-                Some(dm) if st.step < d.demo_steps => {
-                    if st.rng.random::<f64>() < eps {
-                        st.rng.random_range(0..n_act)
-                    } else {
-                        dm.choose(&obs)?
-                    }
-                }
-                _ if st.step < d.learning_starts || st.rng.random::<f64>() < eps => st.rng.random_range(0..n_act),
-                _ => agent.act(&obs)?,
-            };
-            let s = env.step(&set.env_actions[a])?;
-            ep_ret += s.reward;
-            ep_len += 1;
-            st.step += 1;
-            // 2. n-step transitions; only true terminations stop the bootstrap.
-            window.push_back((obs, a, ((s.reward + s.info.shaping) * d.reward_scale) as f32));
-            let done = s.terminated || s.truncated || st.step >= cfg.total_steps;
-            while window.len() >= d.n_step || (done && !window.is_empty()) {
-                let k = window.len().min(d.n_step);
-                let ret = window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
-                let (o0, a0, _) = window.pop_front().expect("non-empty");
-                replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated);
-                if !done {
-                    break;
-                }
-            }
-            obs = s.observation.clone();
-            // 3. learn, and move the target.
-            if st.step > d.learning_starts && st.step.is_multiple_of(d.train_freq) && replay.len() >= d.batch_size {
-                if let Some(lr_final) = d.lr_final {
-                    let f = (st.step as f64 / cfg.total_steps.max(1) as f64).min(1.0);
-                    agent.set_lr(d.lr + f * (lr_final - d.lr));
-                }
-                for _ in 0..d.gradient_steps {
-                    let batch = replay.sample(d.batch_size, &mut st.rng);
-                    let (labels, next_labels) = match &demo {
-                        Some(dm) => (
-                            (d.margin_weight > 0.0).then(|| dm.choose_batch(&batch.obs, batch.n)).transpose()?,
-                            d.demo_targets.then(|| dm.choose_batch(&batch.next_obs, batch.n)).transpose()?,
-                        ),
-                        None => (None, None),
-                    };
-                    loss = agent.update(&batch, labels.as_deref(), next_labels.as_deref())?;
+/// DQN's part of the off-policy loop: Q over the action set, n-step returns, a target network.
+struct Dqn<'a> {
+    cfg: &'a DqnTrainConfig,
+    agent: DqnAgent,
+    replay: ReplayBuffer,
+    set: ActionSet,
+    demo: Option<Demonstrator>,
+    /// The last `n_step` (observation, action, reward) of the episode, for n-step returns.
+    window: VecDeque<(Vec<f32>, usize, f32)>,
+    /// The index of the action just taken.
+    action: usize,
+    /// Epsilon at the last step.
+    eps: f64,
+    loss: f32,
+    obs_dim: usize,
+}
+
+/// DQN's part of `state.json`.
+#[derive(Serialize, Deserialize)]
+struct DqnState {
+    last_loss: Option<f32>,
+}
+
+impl offpolicy::Learner for Dqn<'_> {
+    type State = DqnState;
+    const COLUMNS: &'static str = ",qf_loss,epsilon";
+
+    fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
+        self.window.clear();
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &[f32], step: u64, rng: &mut Rng) -> Result<Vec<f32>> {
+        // Uniform before learning starts, then epsilon-greedy on Q over the set.
+        let d = &self.cfg.dqn;
+        let decay_steps = (d.exploration_fraction * self.cfg.total_steps as f64).max(1.0);
+        let f = (step as f64 / decay_steps).min(1.0);
+        self.eps = d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps);
+        let n_act = self.set.env_actions.len();
+        self.action = match &self.demo {
+            // The demonstrator acts first, epsilon-greedy around its own choice.
+            Some(dm) if step < d.demo_steps => {
+                if rng.random::<f64>() < self.eps {
+                    rng.random_range(0..n_act)
+                } else {
+                    dm.choose(obs)?
                 }
             }
-            if st.step.is_multiple_of(d.target_update_interval) {
-                agent.sync_target()?;
-            }
-            if done {
-                break s;
-            }
+            _ if step < d.learning_starts || rng.random::<f64>() < self.eps => rng.random_range(0..n_act),
+            _ => self.agent.act(obs)?,
         };
-        st.episode += 1;
-        let sps = (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        writeln!(
-            csv,
-            "{},{},{:.6},{},{},{},{},{:.1},{},{:.4}",
-            st.step,
-            st.episode,
-            ep_ret,
-            ep_len,
-            u8::from(s.terminated),
-            u8::from(!s.terminated),
-            s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
-            sps,
-            loss,
-            eps
-        )?;
-        st.csv_rows += 1;
-        recent.push(ep_ret);
-        if recent.len() > 10 {
-            recent.remove(0);
-        }
-        let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
-        bar.set_position(st.step);
-        bar.set_message(format!("return {mean_recent:.1} qf_loss {loss:.3} eps {eps:.2}"));
-        if !progress_visible(progress) && progress && st.episode.is_multiple_of(20) {
-            eprintln!(
-                "[{}] step {} episode {} charts/episodic_return {:.2} charts/epsilon {:.3} SPS {:.0}",
-                dir.display(),
-                st.step,
-                st.episode,
-                mean_recent,
-                eps,
-                sps
-            );
-        }
-        if cfg.eval_every > 0 && st.step / cfg.eval_every > st.last_eval {
-            st.last_eval = st.step / cfg.eval_every;
-            let mut venv = build_env(cfg)?;
-            let v = evaluate_policy_from(&mut venv, cfg.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| {
-                Ok(set.env_actions[agent.act(o)?].clone())
-            })?;
-            crate::run::record_validation(dir, st.step, &v, &mut st.best_score, |best| {
-                agent.save(&best.join("model.safetensors"))
-            })?;
-        }
-        if st.step - last_ckpt >= cfg.checkpoint_every || st.step >= cfg.total_steps {
-            csv.flush()?;
-            st.last_loss = loss.is_finite().then_some(loss);
-            crate::util::write_folder_atomic(&ck, |tmp| {
-                agent.save(&tmp.join("model.safetensors"))?;
-                replay.save(&tmp.join("replay.safetensors"))?;
-                write_atomic(&tmp.join("state.json"), serde_json::to_string(&st)?.as_bytes())
-            })?;
-            last_ckpt = st.step;
-            if stop_after.is_some_and(|s| st.step >= s) {
+        Ok(self.set.env_actions[self.action].clone())
+    }
+
+    fn observe(&mut self, obs: &[f32], _action: &[f32], s: &Step, _step: u64, done: bool) -> Result<()> {
+        // n-step transitions: each window start gets the discounted sum of up to n rewards.
+        let (d, gamma) = (&self.cfg.dqn, self.cfg.dqn.gamma as f32);
+        self.window
+            .push_back((obs.to_vec(), self.action, ((s.reward + s.info.shaping) * d.reward_scale) as f32));
+        while self.window.len() >= d.n_step || (done && !self.window.is_empty()) {
+            let k = self.window.len().min(d.n_step);
+            let ret = self.window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
+            let (o0, a0, _) = self.window.pop_front().expect("non-empty");
+            self.replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated);
+            if !done {
                 break;
             }
         }
+        Ok(())
     }
-    bar.finish_and_clear();
-    Ok(DqnSummary {
-        steps: st.step,
-        episodes: st.episode,
-        recent_return: if recent.is_empty() {
-            f64::NAN
-        } else {
-            recent.iter().sum::<f64>() / recent.len() as f64
-        },
-        sps: (st.step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
-        actions: n_act,
-    })
+
+    fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
+        let d = &self.cfg.dqn;
+        if step > d.learning_starts && step.is_multiple_of(d.train_freq) && self.replay.len() >= d.batch_size {
+            if let Some(lr_final) = d.lr_final {
+                let f = (step as f64 / self.cfg.total_steps.max(1) as f64).min(1.0);
+                self.agent.set_lr(d.lr + f * (lr_final - d.lr));
+            }
+            for _ in 0..d.gradient_steps {
+                let batch = self.replay.sample(d.batch_size, rng);
+                let (labels, next_labels) = match &self.demo {
+                    Some(dm) => (
+                        (d.margin_weight > 0.0).then(|| dm.choose_batch(&batch.obs, batch.n)).transpose()?,
+                        d.demo_targets.then(|| dm.choose_batch(&batch.next_obs, batch.n)).transpose()?,
+                    ),
+                    None => (None, None),
+                };
+                self.loss = self.agent.update(&batch, labels.as_deref(), next_labels.as_deref())?;
+            }
+        }
+        if step.is_multiple_of(d.target_update_interval) {
+            self.agent.sync_target()?;
+        }
+        Ok(())
+    }
+
+    fn policy(&mut self, obs: &[f32]) -> Result<Vec<f32>> {
+        Ok(self.set.env_actions[self.agent.act(obs)?].clone())
+    }
+
+    fn log_values(&self) -> String {
+        format!(",{},{:.4}", self.loss, self.eps)
+    }
+
+    fn progress_message(&self) -> String {
+        format!("qf_loss {:.3} eps {:.2}", self.loss, self.eps)
+    }
+
+    fn log_line(&self) -> String {
+        format!(" charts/epsilon {:.3}", self.eps)
+    }
+
+    fn save_checkpoint(&self, tmp: &Path) -> Result<()> {
+        self.agent.save(&tmp.join("model.safetensors"))?;
+        self.replay.save(&tmp.join("replay.safetensors"))
+    }
+
+    fn load_checkpoint(&mut self, ck: &Path) -> Result<()> {
+        self.agent.load(&ck.join("model.safetensors"), true)?;
+        self.replay = ReplayBuffer::load(&ck.join("replay.safetensors"), self.obs_dim, 2)?;
+        Ok(())
+    }
+
+    fn save_best(&self, best: &Path) -> Result<()> {
+        self.agent.save(&best.join("model.safetensors"))
+    }
+
+    fn state(&self) -> DqnState {
+        DqnState {
+            last_loss: self.loss.is_finite().then_some(self.loss),
+        }
+    }
+
+    fn restore(&mut self, state: DqnState) {
+        self.loss = state.last_loss.unwrap_or(f32::NAN);
+    }
 }
 
 /// Train several seeds, one per core, into `out/seed_{s}`.
@@ -576,4 +536,13 @@ pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
     agent.load(&best, false)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
+}
+
+#[cfg(test)]
+mod loop_tests {
+    #[test]
+    fn the_csv_header_is_the_loops_columns_then_dqns() {
+        use crate::run::offpolicy::{CSV_COLUMNS, Learner};
+        assert_eq!(format!("{CSV_COLUMNS}{}", <super::Dqn as Learner>::COLUMNS), super::CSV_HEADER);
+    }
 }

@@ -1,10 +1,11 @@
 //! The shared core of every learner: run folders and their layout, seeds, evaluation and
-//! validation (`best/`), progress, action sets. DDPG and DQN (and the stages after them) build on this;
+//! validation (`best/`), progress, action sets, and the off-policy loop every learner runs in. DDPG and DQN (and the stages after them) build on this;
 //! it imports no learner.
 
 pub mod action_set;
 pub mod eval;
 pub mod folder;
+pub mod offpolicy;
 pub mod progress;
 
 pub use action_set::{ActionSet, Expansion};

@@ -1,0 +1,279 @@
+//! The off-policy training loop, written once (as Stable-Baselines3 writes its
+//! `OffPolicyAlgorithm`): the run folder and its resume, the episode loop, `train.csv`,
+//! progress, validation with `best/`, and checkpoints. A [`Learner`] (DDPG, DQN) supplies what
+//! differs: how it acts, what it stores, how it learns, what it saves.
+
+use super::{VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible, record_validation};
+use crate::env::{Env, Step};
+use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
+use anyhow::{Context, Result, bail};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+/// `train.csv` columns every learner writes first; its own follow ([`Learner::COLUMNS`]).
+/// `return` is the env's true reward, whatever the learner learns from.
+pub const CSV_COLUMNS: &str = "step,episode,return,length,terminated,truncated,distance,sps";
+
+/// What one off-policy learner does inside [`train`]. Each call receives the run's RNG, so
+/// the draws happen in one stream, in the order the calls come.
+pub trait Learner {
+    /// The learner's part of `state.json` (beside the loop's counters and RNG).
+    type State: Serialize + DeserializeOwned;
+    /// Its `train.csv` columns after [`CSV_COLUMNS`] (comma first).
+    const COLUMNS: &'static str;
+    /// An episode starts (after the env's reset).
+    fn begin_episode(&mut self, step: u64, rng: &mut Rng) -> Result<()>;
+    /// The env action for `obs` at agent step `step` (exploration included).
+    fn act(&mut self, obs: &[f32], step: u64, rng: &mut Rng) -> Result<Vec<f32>>;
+    /// The env answered `s` to `action` taken in `obs`; `step` counts it; `done` ends the episode.
+    fn observe(&mut self, obs: &[f32], action: &[f32], s: &Step, step: u64, done: bool) -> Result<()>;
+    /// Learn after agent step `step`.
+    fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()>;
+    /// The deterministic policy that validation evaluates.
+    fn policy(&mut self, obs: &[f32]) -> Result<Vec<f32>>;
+    /// Its `train.csv` values of the episode that just ended (comma first).
+    fn log_values(&self) -> String;
+    /// The progress bar's message after the recent return.
+    fn progress_message(&self) -> String;
+    /// Extra fields of the log line printed every 20 episodes.
+    fn log_line(&self) -> String {
+        String::new()
+    }
+    /// Write the weights and the replay into checkpoint folder `tmp`.
+    fn save_checkpoint(&self, tmp: &Path) -> Result<()>;
+    /// Read them back from checkpoint folder `ck` (resume).
+    fn load_checkpoint(&mut self, ck: &Path) -> Result<()>;
+    /// Write the kept weights into `best` (validation beat the best score so far).
+    fn save_best(&self, best: &Path) -> Result<()>;
+    /// The learner's part of `state.json`, at a checkpoint.
+    fn state(&self) -> Self::State;
+    /// Take it back on resume.
+    fn restore(&mut self, state: Self::State);
+}
+
+/// What the loop needs of a training config.
+pub struct LoopConfig<'a, C: Serialize> {
+    /// The whole config, saved as `config.toml` and compared on resume.
+    pub config: &'a C,
+    /// The saved config of the run being resumed.
+    pub load_saved: &'a dyn Fn(&Path) -> Result<C>,
+    /// Seed of the run's episodes and RNG.
+    pub seed: u64,
+    /// Agent steps in all.
+    pub total_steps: u64,
+    /// A checkpoint at the first episode end after every this many steps.
+    pub checkpoint_every: u64,
+    /// Validation every this many steps (0: off), with `eval_episodes` episodes.
+    pub eval_every: u64,
+    /// Validation episodes.
+    pub eval_episodes: usize,
+    /// A fresh env for validation.
+    pub make_env: &'a dyn Fn() -> Result<Box<dyn Env>>,
+    /// Stop at the first checkpoint at or after this step (a time slice of a longer run).
+    pub stop_after: Option<u64>,
+    /// Files a new run writes beside `config.toml` (name, bytes).
+    pub files: Vec<(&'static str, Vec<u8>)>,
+}
+
+/// The [`LoopConfig`] of a training config with the usual fields (`seed`, `total_steps`,
+/// `checkpoint_every`, `eval_every`, `eval_episodes`) and a `load_saved` of its type.
+#[macro_export]
+macro_rules! loop_config {
+    ($cfg:expr, $ty:ty, $make_env:expr, $stop_after:expr, $files:expr) => {
+        $crate::run::offpolicy::LoopConfig {
+            config: $cfg,
+            load_saved: &<$ty>::load_saved,
+            seed: $cfg.seed,
+            total_steps: $cfg.total_steps,
+            checkpoint_every: $cfg.checkpoint_every,
+            eval_every: $cfg.eval_every,
+            eval_episodes: $cfg.eval_episodes,
+            make_env: $make_env,
+            stop_after: $stop_after,
+            files: $files,
+        }
+    };
+}
+
+/// Everything besides weights and replay that a bit-for-bit resume needs.
+#[derive(Serialize, Deserialize)]
+struct State<S> {
+    step: u64,
+    episode: u64,
+    rng: Rng,
+    csv_rows: u64,
+    /// Validation rounds done and the best score so far.
+    #[serde(default)]
+    last_eval: u64,
+    #[serde(default)]
+    best_score: Option<f64>,
+    #[serde(flatten)]
+    learner: S,
+}
+
+/// How a training invocation ended.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopSummary {
+    /// Agent steps done.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Mean return of the last 10 training episodes.
+    pub recent_return: f64,
+    /// Agent steps per second over this invocation.
+    pub sps: f64,
+}
+
+/// The agent step of the checkpoint in agent folder `dir`.
+pub fn checkpoint_step(dir: &Path) -> Result<u64> {
+    #[derive(Deserialize)]
+    struct Counter {
+        step: u64,
+    }
+    let path = ckpt_dir(dir).join("state.json");
+    let c: Counter =
+        serde_json::from_str(&read_to_string(&path)?).with_context(|| format!("{}: invalid training state", path.display()))?;
+    Ok(c.step)
+}
+
+/// Whether `dir` holds a checkpoint to resume from (finishing an interrupted folder write first).
+pub fn resumable(dir: &Path, resume: bool) -> Result<bool> {
+    super::recover_agent_folder(dir, true)?;
+    Ok(resume && ckpt_dir(dir).join("state.json").exists())
+}
+
+/// Train `learner` on `env` into `dir`; with `resume`, continue bit-for-bit from its last
+/// checkpoint.
+pub fn train<L: Learner, C: Serialize + PartialEq>(
+    learner: &mut L,
+    env: &mut dyn Env,
+    c: &LoopConfig<'_, C>,
+    dir: &Path,
+    resume: bool,
+    progress: bool,
+) -> Result<LoopSummary> {
+    let csv_path = dir.join("train.csv");
+    let ck = ckpt_dir(dir);
+    let (mut step, mut episode, mut rng, mut csv_rows, mut last_eval, mut best_score) = (0, 0, rng(c.seed, 3), 0, 0, None);
+    if resumable(dir, resume)? {
+        let saved = (c.load_saved)(&dir.join("config.toml"))?;
+        if saved != *c.config {
+            bail!(
+                "{}: config differs from the run being resumed (use the saved config, or a new --out)",
+                dir.join("config.toml").display()
+            );
+        }
+        learner.load_checkpoint(&ck)?;
+        let text = read_to_string(&ck.join("state.json"))?;
+        let st: State<L::State> =
+            serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
+        (step, episode, rng, csv_rows, last_eval, best_score) = (st.step, st.episode, st.rng, st.csv_rows, st.last_eval, st.best_score);
+        learner.restore(st.learner);
+        // Drop log rows written after the checkpoint: they will be written again.
+        let log = read_to_string(&csv_path)?;
+        let kept: Vec<&str> = log.lines().take(1 + csv_rows as usize).collect();
+        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
+    } else {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_atomic(&dir.join("config.toml"), toml::to_string_pretty(c.config)?.as_bytes())?;
+        for (name, bytes) in &c.files {
+            write_atomic(&dir.join(name), bytes)?;
+        }
+        write_atomic(&csv_path, format!("{CSV_COLUMNS}{}\n", L::COLUMNS).as_bytes())?;
+    }
+    let mut csv = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&csv_path)
+        .with_context(|| format!("opening {}", csv_path.display()))?;
+    let bar = progress_bar(c.total_steps, step, progress);
+    let t0 = Instant::now();
+    let step0 = step;
+    let mut last_ckpt = step;
+    let mut recent: Vec<f64> = Vec::new();
+
+    while step < c.total_steps {
+        let mut obs = env.reset(Some(episode_seed(c.seed, episode)));
+        learner.begin_episode(step, &mut rng)?;
+        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
+        let s = loop {
+            // 1. act; 2. step, and store (only true terminations stop the bootstrap); 3. learn.
+            let action = learner.act(&obs, step, &mut rng)?;
+            let s = env.step(&action)?;
+            ep_ret += s.reward;
+            ep_len += 1;
+            step += 1;
+            let done = s.terminated || s.truncated || step >= c.total_steps;
+            learner.observe(&obs, &action, &s, step, done)?;
+            obs = s.observation.clone();
+            learner.learn(step, &mut rng)?;
+            if done {
+                break s;
+            }
+        };
+        episode += 1;
+        let sps = (step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        writeln!(
+            csv,
+            "{step},{episode},{ep_ret:.6},{ep_len},{},{},{},{sps:.1}{}",
+            u8::from(s.terminated),
+            u8::from(!s.terminated),
+            s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
+            learner.log_values()
+        )?;
+        csv_rows += 1;
+        recent.push(ep_ret);
+        if recent.len() > 10 {
+            recent.remove(0);
+        }
+        let mean_recent = recent.iter().sum::<f64>() / recent.len() as f64;
+        bar.set_position(step);
+        bar.set_message(format!("return {mean_recent:.1} {}", learner.progress_message()));
+        if !progress_visible(progress) && progress && episode.is_multiple_of(20) {
+            eprintln!(
+                "[{}] step {step} episode {episode} charts/episodic_return {mean_recent:.2}{} SPS {sps:.0}",
+                dir.display(),
+                learner.log_line()
+            );
+        }
+        if c.eval_every > 0 && step / c.eval_every > last_eval {
+            last_eval = step / c.eval_every;
+            let mut venv = (c.make_env)()?;
+            let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
+            record_validation(dir, step, &v, &mut best_score, |best| learner.save_best(best))?;
+        }
+        if step - last_ckpt >= c.checkpoint_every || step >= c.total_steps {
+            csv.flush()?;
+            let st = State {
+                step,
+                episode,
+                rng: rng.clone(),
+                csv_rows,
+                last_eval,
+                best_score,
+                learner: learner.state(),
+            };
+            write_folder_atomic(&ck, |tmp| {
+                learner.save_checkpoint(tmp)?;
+                write_atomic(&tmp.join("state.json"), serde_json::to_string(&st)?.as_bytes())
+            })?;
+            last_ckpt = step;
+            if c.stop_after.is_some_and(|s| step >= s) {
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    Ok(LoopSummary {
+        steps: step,
+        episodes: episode,
+        recent_return: if recent.is_empty() {
+            f64::NAN
+        } else {
+            recent.iter().sum::<f64>() / recent.len() as f64
+        },
+        sps: (step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+    })
+}
