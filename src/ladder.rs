@@ -70,7 +70,7 @@ pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig
             bail!("{}: not a DQN agent folder (its config has no [dqn] table)", d.display());
         }
         jobs.push(("dqn", d.clone()));
-        if d.join("best/model.safetensors").exists() {
+        if crate::run::best_weights(d).is_some() {
             jobs.push(("dqn-best", d.clone()));
         }
     }
@@ -115,7 +115,7 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
         "dqn" | "dqn-best" => {
             let (mut q, qcfg, qset) = dqn::load_agent(dir)?;
             if rung == "dqn-best" {
-                q.load(&dir.join("best/model.safetensors"), false)?;
+                q.load(&crate::run::best_weights(dir).context("no best weights")?, false)?;
             }
             if qcfg.runner.observation != tcfg.runner.observation || qcfg.dqn.action_repeat != tcfg.ddpg.action_repeat {
                 bail!(

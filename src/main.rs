@@ -7,8 +7,7 @@ use musclepat::dqn::{self, DqnTrainConfig};
 use musclepat::env::{self, RunnerConfig};
 use musclepat::harvest::{self, PatternLibrary, View};
 use musclepat::run::agent_dirs;
-use musclepat::util::{read_number_rows, rng, write_atomic};
-use rand::Rng as _;
+use musclepat::util::{read_number_rows, write_atomic};
 use std::path::PathBuf;
 
 #[global_allocator]
@@ -185,10 +184,10 @@ struct ExploreArgs {
     #[arg(long)]
     steps: u64,
     /// Probability of a library action at the start ...
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = ddpg::ExploreConfig::default().prob)]
     prob: f64,
     /// ... annealed to this ...
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = ddpg::ExploreConfig::default().prob_final)]
     prob_final: f64,
     /// ... over this many steps (default: --steps).
     #[arg(long)]
@@ -248,7 +247,7 @@ struct AceArgs {
     #[arg(long)]
     top: Option<usize>,
     /// Test episodes.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
     /// One JSON object.
     #[arg(long)]
@@ -263,13 +262,13 @@ struct HarvestArgs {
     #[arg(long = "from-actions", num_args = 1.., conflicts_with = "runs")]
     from_actions: Vec<PathBuf>,
     /// Episodes per agent (fresh seeds, no exploration noise).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = harvest::HarvestConfig::default().episodes)]
     episodes: usize,
     /// Runner difficulty of the harvest episodes (default: each run's own).
     #[arg(long)]
     difficulty: Option<u32>,
     /// An output is "on" above this.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = harvest::HarvestConfig::default().threshold)]
     threshold: f32,
     /// Worker threads (default: all cores).
     #[arg(long)]
@@ -404,7 +403,7 @@ struct LadderArgs {
     #[arg(long, num_args = 1..)]
     dqn: Vec<PathBuf>,
     /// Evaluation episodes per rung.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
     /// Runner difficulty (default: each agent's own).
     #[arg(long)]
@@ -420,7 +419,7 @@ struct EvalArgs {
     #[arg(long)]
     run: PathBuf,
     /// Test episodes per agent.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
     /// One JSON object per line instead of a table.
     #[arg(long)]
@@ -622,46 +621,12 @@ fn cmd_env(c: EnvCmd) -> Result<()> {
             obs: obs_args,
         } => {
             let mut e = env::make(&name, &obs_args.runner(difficulty)?)?;
-            let space = e.action_space();
-            let rows = match &actions {
-                Some(p) => read_number_rows(p)?,
-                None => {
-                    let mut r = rng(seed, 7);
-                    (0..steps)
-                        .map(|_| match &space {
-                            env::ActionSpace::Box { low, high } => low.iter().zip(high).map(|(l, h)| r.random_range(*l..=*h)).collect(),
-                            env::ActionSpace::Discrete(n) => vec![r.random_range(0..*n) as f32],
-                        })
-                        .collect()
-                }
+            let (rows, source) = match &actions {
+                Some(p) => (read_number_rows(p)?, p.display().to_string()),
+                None => (env::rollout::random_actions(&e.action_space(), seed, steps), "random policy".into()),
             };
-            let mut obs = e.reset(Some(seed));
-            let mut taken = String::new();
-            let mut text = format!("step,{},reward,terminated,truncated\n", e.observation_names().join(","));
-            let fmt = |o: &[f32]| o.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
-            text += &format!("0,{},,,\n", fmt(&obs));
-            for (i, a) in rows.iter().enumerate() {
-                let s = e.step(a).with_context(|| {
-                    format!(
-                        "{}: row {}",
-                        actions.as_ref().map(|p| p.display().to_string()).unwrap_or("random policy".into()),
-                        i + 1
-                    )
-                })?;
-                obs = s.observation;
-                taken += &format!("{}\n", fmt(a));
-                text += &format!(
-                    "{},{},{},{},{}\n",
-                    i + 1,
-                    fmt(&obs),
-                    s.reward,
-                    u8::from(s.terminated),
-                    u8::from(s.truncated)
-                );
-                if s.terminated || s.truncated {
-                    break;
-                }
-            }
+            let r = env::rollout::rollout(e.as_mut(), seed, &rows, &source)?;
+            let (text, taken) = (r.observations_csv(), r.actions_csv());
             write_atomic(&out, text.as_bytes())?;
             println!("wrote {}", out.display());
             if let Some(p) = actions_out {

@@ -377,7 +377,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 kind: "dqn".into(),
                 stats: crate::dqn::evaluate(&a, cfg.eval_episodes)?,
             });
-            if a.join("best/model.safetensors").exists() {
+            if crate::run::best_weights(&a).is_some() {
                 rows.push(AgentRow {
                     name: format!("{name}/best"),
                     kind: "dqn-best".into(),

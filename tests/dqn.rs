@@ -135,6 +135,14 @@ fn dqn_learns_cartpole_at_small_scale() {
     assert!(s.mean_return >= 100.0, "mean return {} after 20k steps", s.mean_return);
     let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
     assert!(log.starts_with(musclepat::dqn::CSV_HEADER));
+    // `best/` is an agent folder, as a DDPG run's: it evaluates as the kept weights do.
+    let best = dir.path().join("best");
+    assert!(best.join("config.toml").exists() && best.join("checkpoint/model.safetensors").exists());
+    let (a, b) = (
+        musclepat::dqn::evaluate(&best, 3).unwrap(),
+        musclepat::dqn::evaluate_best(dir.path(), 3).unwrap(),
+    );
+    assert_eq!((a.mean_return, a.episodes, a.falls), (b.mean_return, b.episodes, b.falls));
 }
 
 /// The check (about 2 minutes): the preset's final weights, not only the kept ones,

@@ -23,8 +23,8 @@ use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, Step, make};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Activation;
-use crate::run::{ActionSet, EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder};
-use crate::util::{Rng, read_to_string, rng};
+use crate::run::{ActionSet, EvalStats, best_weights, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder};
+use crate::util::{Rng, read_to_string, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -496,7 +496,13 @@ impl offpolicy::Learner for Dqn<'_> {
     }
 
     fn save_best(&self, best: &Path) -> Result<()> {
-        self.agent.save(&best.join("model.safetensors"))
+        // `best/` is an agent folder, as DDPG's: every tool takes `--run .../best`.
+        self.agent.save(&ckpt_dir(best).join("model.safetensors"))?;
+        write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())?;
+        write_atomic(
+            &best.join("actions.json"),
+            serde_json::to_string_pretty(&self.set.names)?.as_bytes(),
+        )
     }
 
     fn state(&self) -> DqnState {
@@ -528,10 +534,9 @@ pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
 /// Evaluate the best weights kept by validation (`best/`), on the evaluation seeds (which
 /// validation never saw).
 pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
-    let best = dir.join("best/model.safetensors");
-    if !best.exists() {
+    let Some(best) = best_weights(dir) else {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
-    }
+    };
     let (mut agent, cfg, set) = load_agent(dir)?;
     agent.load(&best, false)?;
     let mut env = build_env(&cfg)?;

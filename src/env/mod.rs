@@ -8,6 +8,7 @@ use anyhow::{Result, bail};
 
 pub mod cartpole;
 pub mod pendulum;
+pub mod rollout;
 pub mod runner;
 pub mod wrappers;
 

@@ -33,6 +33,9 @@ pub struct EvalStats {
     pub saturation: Option<f64>,
 }
 
+/// Episodes of an evaluation unless asked otherwise (`eval`, `ladder`, `ace`).
+pub const EVAL_EPISODES: usize = 10;
+
 /// Fresh evaluation seeds, disjoint from training episode seeds.
 pub const EVAL_SEED_BASE: u64 = 1 << 40;
 

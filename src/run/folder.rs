@@ -21,6 +21,15 @@ pub fn recover_agent_folder(dir: &Path, best: bool) -> Result<()> {
     Ok(())
 }
 
+/// The validation-kept weights of agent folder `dir`: `best/` is an agent folder of its own
+/// (`best/checkpoint/model.safetensors`); DQN runs saved before that kept `best/model.safetensors`.
+pub fn best_weights(dir: &Path) -> Option<PathBuf> {
+    let best = dir.join("best");
+    [ckpt_dir(&best).join("model.safetensors"), best.join("model.safetensors")]
+        .into_iter()
+        .find(|p| p.exists())
+}
+
 /// Agent folders under a run: the folder itself if it holds `config.toml`, else its children.
 pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
     if run.join("config.toml").exists() {
