@@ -71,113 +71,18 @@ impl Default for PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// The named preset: `quick` (the README's main command, under 15 minutes on 2 cores) or
-    /// `paper` (hours), built on the preset `<name>` for the DDPG stage and `dqn-quick` for
-    /// the DQN ([`crate::presets`]: shipped, or from `MUSCLEPAT_PRESETS`).
+    /// The named preset, `presets/pipeline-<name>.toml`: `quick` (the README's main command,
+    /// under 15 minutes on 2 cores) or `paper` (hours) ([`crate::presets`]: shipped, or from
+    /// `MUSCLEPAT_PRESETS`).
     pub fn shipped(name: &str) -> Result<Self> {
-        let train = crate::presets::train(name).with_context(|| format!("pipeline preset {name:?}"))?;
-        Self::build(name, train, crate::presets::dqn("dqn-quick").context("pipeline DQN preset")?)
+        crate::presets::pipeline(name).with_context(|| format!("pipeline preset {name:?} (quick or paper)"))
     }
 
-    /// [`Self::shipped`], with the presets read from the folder `presets`.
+    /// [`Self::shipped`], read from the folder `presets`.
     pub fn preset(name: &str, presets: &Path) -> Result<Self> {
-        let train = TrainConfig::load(&presets.join(format!("{name}.toml"))).with_context(|| format!("pipeline preset {name:?}"))?;
-        let shipped = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).context("pipeline DQN preset")?;
-        Self::build(name, train, shipped)
-    }
-
-    fn build(name: &str, train: TrainConfig, shipped: DqnTrainConfig) -> Result<Self> {
-        let mut dqn = DqnTrainConfig {
-            env: "runner".into(),
-            runner: train.runner.clone(),
-            checkpoint_every: 10_000,
-            eval_every: 5_000,
-            ..Default::default()
-        };
-        // The DQN critic has the DDPG critic's shape, so it can start from it.
-        dqn.dqn.hidden = train.ddpg.critic_hidden.clone();
-        dqn.dqn.activation = train.ddpg.activation;
-        dqn.dqn.layer_norm = train.ddpg.layer_norm;
-        dqn.dqn.action_repeat = train.ddpg.action_repeat;
-        dqn.dqn.reward_scale = train.ddpg.reward_scale;
-        // The DQN of presets/dqn-quick.toml: warm-started critic and per-muscle advantage,
-        // the pattern policy demonstrating (DQfD), little exploration.
-        dqn.dqn = crate::dqn::DqnConfig {
-            hidden: dqn.dqn.hidden.clone(),
-            activation: dqn.dqn.activation,
-            layer_norm: dqn.dqn.layer_norm,
-            action_repeat: dqn.dqn.action_repeat,
-            reward_scale: dqn.dqn.reward_scale,
-            ..shipped.dqn
-        };
-        Ok(match name {
-            "quick" => Self {
-                // The quick preset's 600k decisions take ~10 minutes per agent; the whole
-                // pipeline must fit in 15 with the build, so its DDPG stage stops at 450k (the
-                // noise schedule shortened to match).
-                train: TrainConfig {
-                    total_steps: 450_000,
-                    ddpg: crate::ddpg::DdpgConfig {
-                        noise: crate::ddpg::NoiseConfig {
-                            anneal_steps: 300_000,
-                            ..train.ddpg.noise.clone()
-                        },
-                        ..train.ddpg.clone()
-                    },
-                    ..train
-                },
-                seeds: vec![0, 1],
-                harvest_episodes: 10,
-                explore_steps: 20_000,
-                binary_steps: 30_000,
-                dqn: DqnTrainConfig {
-                    total_steps: 15_000,
-                    dqn: crate::dqn::DqnConfig {
-                        demo_steps: 5_000,
-                        ..dqn.dqn.clone()
-                    },
-                    ..dqn
-                },
-                dqn_seeds: vec![0, 1],
-                eval_episodes: 10,
-                ..Default::default()
-            },
-            "paper" => Self {
-                // Four agents, two at a time. Each stops at 2.5M decisions (~34 minutes at
-                // ~1,250 agent steps/s with two running before the frame stack, ~41 minutes at
-                // ~1,020 with it) rather than the preset's 6.5M, so the study takes ~1.5-2
-                // hours and validation keeps each agent's best weights. That
-                // trades distance for time: before the preset's frame stack, single-agent runs
-                // peaked at 1.15M (difficulty 0) and 2.15-3.1M (difficulty 2) before collapsing;
-                // with it, difficulty-2 runs kept their best at 6.25M and 6.5M (docs/locomotion.md).
-                train: TrainConfig {
-                    total_steps: 2_500_000,
-                    ..train
-                },
-                seeds: vec![0, 1, 2, 3],
-                harvest_episodes: 50,
-                // Scenario A as it lifted the `quick` agents (docs/pattern-agents.md, section 4):
-                // from the kept weights, few library actions, none at the end.
-                explore_steps: 200_000,
-                explore_prob: 0.2,
-                explore_prob_final: Some(0.0),
-                explore_from_best: true,
-                explore_eval_every: Some(10_000),
-                binary_steps: 200_000,
-                // The DQN acts with the 214 most frequent patterns, the size of the paper's
-                // library: its update scores every pattern for each of the batch's next states
-                // (twice, Double DQN), so its cost grows with the library (the 7,055 patterns
-                // of the paper run would make 300k steps take hours).
-                dqn: DqnTrainConfig {
-                    total_steps: 100_000,
-                    top: Some(214),
-                    ..dqn
-                },
-                dqn_seeds: vec![0, 1],
-                eval_episodes: 100,
-            },
-            other => bail!("unknown pipeline preset {other:?} (quick or paper)"),
-        })
+        let path = presets.join(format!("pipeline-{name}.toml"));
+        let text = read_to_string(&path)?;
+        toml::from_str(&text).with_context(|| format!("{}: invalid pipeline config", path.display()))
     }
 }
 

@@ -3,11 +3,12 @@
 //! (a user's own presets, or edited copies).
 use crate::ddpg::TrainConfig;
 use crate::dqn::DqnTrainConfig;
+use crate::pipeline::PipelineConfig;
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// Name and TOML text of every shipped preset.
-pub const SHIPPED: [(&str, &str); 7] = [
+pub const SHIPPED: [(&str, &str); 9] = [
     ("pendulum", include_str!("../presets/pendulum.toml")),
     ("quick", include_str!("../presets/quick.toml")),
     ("quick-binary", include_str!("../presets/quick-binary.toml")),
@@ -15,6 +16,8 @@ pub const SHIPPED: [(&str, &str); 7] = [
     ("dqn-cartpole", include_str!("../presets/dqn-cartpole.toml")),
     ("dqn-quick", include_str!("../presets/dqn-quick.toml")),
     ("dqn-paper", include_str!("../presets/dqn-paper.toml")),
+    ("pipeline-quick", include_str!("../presets/pipeline-quick.toml")),
+    ("pipeline-paper", include_str!("../presets/pipeline-paper.toml")),
 ];
 
 /// The preset's TOML text and where it came from (for error messages).
@@ -43,4 +46,10 @@ pub fn train(name: &str) -> Result<TrainConfig> {
 pub fn dqn(name: &str) -> Result<DqnTrainConfig> {
     let (text, source) = text(name)?;
     toml::from_str(&text).with_context(|| format!("{source}: invalid DQN config"))
+}
+
+/// A pipeline preset (`pipeline-<name>`).
+pub fn pipeline(name: &str) -> Result<PipelineConfig> {
+    let (text, source) = text(&format!("pipeline-{name}"))?;
+    toml::from_str(&text).with_context(|| format!("{source}: invalid pipeline config"))
 }

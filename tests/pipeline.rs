@@ -158,6 +158,34 @@ fn shipped_pipeline_presets_build() {
         assert_eq!(d.dqn.action_repeat, t.ddpg.action_repeat, "{dqn} vs {ddpg}");
         assert_eq!(d.dqn.hidden, t.ddpg.critic_hidden, "{dqn} vs {ddpg}");
     }
+    // The pipeline presets are their stages' presets with the documented changes only, so
+    // editing presets/quick.toml without presets/pipeline-quick.toml fails here.
+    let train = |n: &str| TrainConfig::load(&presets.join(format!("{n}.toml"))).unwrap();
+    let mut q = train("quick");
+    q.total_steps = 450_000;
+    q.ddpg.noise.anneal_steps = 300_000;
+    assert_eq!(quick.train, q, "pipeline-quick's [train] is presets/quick.toml at 450k decisions");
+    let mut p = train("paper");
+    p.total_steps = 2_500_000;
+    assert_eq!(paper.train, p, "pipeline-paper's [train] is presets/paper.toml at 2.5M decisions");
+    let shipped_dqn = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).unwrap().dqn;
+    for (pipe, ddpg, demo_steps) in [(&quick, &q, 5_000), (&paper, &p, shipped_dqn.demo_steps)] {
+        let d = &pipe.dqn;
+        assert_eq!((&d.env, &d.runner), (&ddpg.env, &ddpg.runner));
+        let expected = musclepat::dqn::DqnConfig {
+            hidden: ddpg.ddpg.critic_hidden.clone(),
+            activation: ddpg.ddpg.activation,
+            layer_norm: ddpg.ddpg.layer_norm,
+            action_repeat: ddpg.ddpg.action_repeat,
+            reward_scale: ddpg.ddpg.reward_scale,
+            demo_steps,
+            ..shipped_dqn.clone()
+        };
+        assert_eq!(
+            d.dqn, expected,
+            "the pipeline's DQN is dqn-quick's on the DDPG stage's critic shape"
+        );
+    }
     let err = PipelineConfig::preset("huge", &presets).unwrap_err();
     assert!(format!("{err:#}").contains("huge"), "{err:#}");
 }
@@ -180,6 +208,8 @@ fn every_preset_is_shipped_in_the_binary() {
         assert_eq!(std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap(), text);
         let built = if name.starts_with("dqn") {
             musclepat::presets::dqn(name).map(|_| ())
+        } else if let Some(p) = name.strip_prefix("pipeline-") {
+            musclepat::presets::pipeline(p).map(|_| ())
         } else {
             musclepat::presets::train(name).map(|_| ())
         };
