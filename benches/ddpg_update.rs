@@ -1,6 +1,6 @@
 //! DDPG gradient updates per second: obs 41, actions 18, nets [64, 64], batch 64 and 256, one
 //! agent on one thread and two agents on two threads. Prints the PyTorch 2.15 reference measured
-//! on this machine type (shared/bench/torch_ddpg_update.py) beside each number.
+//! on this machine type (PyTorch timing the same update; docs/results.md) beside each number.
 //!
 //! Then the `quick` runner preset's update (obs 49 features, [64, 64] with layer norm and ELU,
 //! batch 64 plus its mirror image) with the fused layer-norm op beside the tensor-primitive

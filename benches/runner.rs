@@ -1,7 +1,7 @@
 //! Runner control steps per second: random excitations (each muscle redrawn with probability
 //! 0.2 per step, so the gait is not a pure chatter), difficulty 2, one thread, episodes reset
 //! as they end. Prints the measured rate beside the reference figures measured on this machine
-//! type (`shared/notes/measured-here.md`: the original OpenSim `RunEnv`, MuJoCo, MyoSuite) and
+//! type (the original OpenSim `RunEnv`, MuJoCo, MyoSuite; docs/results.md) and
 //! the time split between muscles and rapier. Also runs other settings, among them the held
 //! tension of earlier versions (`held_substeps2`), each with its speed against the default's in
 //! the same run (`ratio_vs_default`), the spread of joint speeds and its joint-angle error from

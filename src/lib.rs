@@ -19,7 +19,7 @@ pub mod util;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.
 ///
-/// Small networks run fastest single-threaded (see `shared/notes/measured-here.md`); the
+/// Small networks run fastest single-threaded (docs/results.md, "Measured"); the
 /// parallelism we use is one agent (or one env worker) per core. Respects values already set.
 pub fn init_threads() {
     for key in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {

@@ -25,10 +25,8 @@ pub enum ParamNoiseProbe {
     /// The episode's own perturbed copy, up to an episode of updates old (the default, and
     /// what every run in this repository used). The actor's learning counts as perturbation,
     /// so the distance stays above the target and the scale shrinks at nearly every
-    /// adaptation: to 1e-5..1e-8 after 600k runner decisions, 1e-34 after 4.3M. In effect it
-    /// anneals the parameter noise away, and on the runner that worked far better than
-    /// `fresh` (quick preset, seeds 0/1, 600k decisions: kept weights 15.4 / 13.7 m against
-    /// 2.0 / 7.9 m, the latter still rising at the end).
+    /// adaptation: in effect it anneals the parameter noise away, which on the runner worked
+    /// far better than `fresh` (docs/locomotion.md).
     #[default]
     Episode,
     /// A fresh perturbation of the current actor at each adaptation (Plappert et al. 2017,

@@ -1,7 +1,7 @@
 //! Adam (Kingma & Ba) on the f32 buffers of candle `Var`s, with state that checkpoints.
 //!
-//! One fused loop per parameter instead of candle-nn's ~16 tensor ops per parameter
-//! (measured-here notes), and its moments are plain vectors we can save and resume.
+//! One fused loop per parameter instead of candle-nn's many tensor ops per parameter, and its
+//! moments are plain vectors we can save and resume.
 
 use super::flat;
 use anyhow::{Context, Result, bail};

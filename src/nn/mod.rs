@@ -177,7 +177,7 @@ impl Mlp {
         let n = self.layers.len();
         let mut h = h.clone();
         // Bias through a matmul with a ones column: its backward is one more matmul instead of
-        // broadcast_add's reduction, ~17% of an update at batch 256 (measured-here notes).
+        // broadcast_add's reduction (the faster of the two in `benches/ddpg_update.rs`).
         let ones = Tensor::ones((h.dim(0)?, 1), DType::F32, h.device())?;
         for (i, l) in self.layers.iter().enumerate() {
             if i > 0 || !after_first {

@@ -6,7 +6,7 @@ use super::spline::SimmSpline;
 use serde_json::Value;
 use std::sync::OnceLock;
 
-/// The reference data, embedded so the runner never reads `../shared` at run time.
+/// The reference data, embedded so the runner reads no file at run time.
 pub const MODEL_JSON: &str = include_str!("l2r2017_model.json");
 
 /// A leg segment (or the pelvis) that a path point is fixed to.

@@ -325,13 +325,11 @@ fn passive_and_slope(m: &MuscleDef, ln: f64) -> (f64, f64) {
 pub enum FibreSolver {
     /// Illinois regula falsi ([`fibre_step_regula_falsi`]): no derivatives, ~5.6 evaluations
     /// per solve. The solver of every run saved before Newton became the default, and of the
-    /// `paper` preset (a learned gait is chaotic: at difficulty 0, one deterministic episode,
-    /// the 10 nm difference between the two roots turned two kept agents' 15.4 m and 15.9 m
-    /// runs into falls at 8.3 m and 13.0 m; at difficulty 2 the 100-episode mean stayed
-    /// within noise, 8.27 -> 9.17 m).
+    /// `paper` preset: a learned gait is chaotic, so the two solvers' tiny root difference can
+    /// turn a kept gait into a fall (docs/locomotion.md).
     RegulaFalsi,
     /// Newton with the exact derivative ([`fibre_step_newton`]), the default: the same root
-    /// to 1e-7 lopt in ~3 evaluations, ~1.2x the runner's speed, and the fibre's stiffness
+    /// in fewer evaluations (faster; docs/runner.md), and the fibre's stiffness
     /// that [`crate::env::MuscleCoupling::Implicit`] needs comes from its last evaluation.
     #[default]
     Newton,
