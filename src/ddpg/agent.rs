@@ -3,6 +3,7 @@
 use super::replay::{Batch, load_tensors, save_tensors};
 use super::{ActorHead, DdpgConfig};
 use crate::env::{ActionSpace, MirrorMap};
+use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::util::Rng;
 use anyhow::{Result, bail};
@@ -288,35 +289,12 @@ impl Agent {
     /// Save networks and optimizer state to one safetensors file (atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
         let mut m: HashMap<String, Tensor> = HashMap::new();
-        for (k, v) in self
-            .actor
-            .tensors("actor")
-            .into_iter()
-            .chain(self.critic.tensors("critic"))
-            .chain(self.actor_target.tensors("actor_target"))
-            .chain(self.critic_target.tensors("critic_target"))
-        {
-            m.insert(k, v);
-        }
+        m.extend(trio_tensors("actor", &self.actor, &self.actor_target, &self.actor_opt)?);
+        m.extend(trio_tensors("critic", &self.critic, &self.critic_target, &self.critic_opt)?);
         if let Some((c2, t2, opt)) = &self.twin {
-            for (k, v) in c2
-                .tensors("critic2")
-                .into_iter()
-                .chain(t2.tensors("critic2_target"))
-                .chain(opt.tensors("critic2_opt")?)
-            {
-                m.insert(k, v);
-            }
+            m.extend(trio_tensors("critic2", c2, t2, opt)?);
         }
-        for (k, v) in self
-            .actor_opt
-            .tensors("actor_opt")?
-            .into_iter()
-            .chain(self.critic_opt.tensors("critic_opt")?)
-        {
-            m.insert(k, v);
-        }
-        m.insert("updates".into(), Tensor::from_slice(&[self.updates as f64], 1, &Device::Cpu)?);
+        m.insert("updates".into(), counter_tensor(self.updates)?);
         save_tensors(&m, path)
     }
 
@@ -325,23 +303,25 @@ impl Agent {
     pub fn load(&mut self, path: &Path, with_optimizer: bool) -> Result<()> {
         let m = load_tensors(path)?;
         let src = path.display().to_string();
-        self.actor.load("actor", &m, &src)?;
-        self.critic.load("critic", &m, &src)?;
-        self.actor_target.load("actor_target", &m, &src)?;
-        self.critic_target.load("critic_target", &m, &src)?;
+        load_trio(
+            "actor",
+            (&self.actor, &self.actor_target, &mut self.actor_opt),
+            &m,
+            &src,
+            with_optimizer,
+        )?;
+        load_trio(
+            "critic",
+            (&self.critic, &self.critic_target, &mut self.critic_opt),
+            &m,
+            &src,
+            with_optimizer,
+        )?;
         if let Some((c2, t2, opt)) = &mut self.twin {
-            c2.load("critic2", &m, &src)?;
-            t2.load("critic2_target", &m, &src)?;
-            if with_optimizer {
-                opt.load("critic2_opt", &m, &src)?;
-            }
+            load_trio("critic2", (c2, t2, opt), &m, &src, with_optimizer)?;
         }
-        if with_optimizer {
-            self.actor_opt.load("actor_opt", &m, &src)?;
-            self.critic_opt.load("critic_opt", &m, &src)?;
-            if let Some(u) = m.get("updates") {
-                self.updates = u.to_vec1::<f64>()?[0] as u64;
-            }
+        if with_optimizer && let Some(u) = read_counter(&m, "updates")? {
+            self.updates = u;
         }
         Ok(())
     }

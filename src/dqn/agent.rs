@@ -5,6 +5,7 @@
 use super::DqnConfig;
 use super::q_library::LibraryQ;
 use crate::ddpg::replay::{Batch, load_tensors, save_tensors};
+use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::util::Rng;
 use anyhow::{Result, bail};
@@ -303,23 +304,11 @@ impl DqnAgent {
     /// Save critics and optimizer (atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
         let mut m: HashMap<String, Tensor> = HashMap::new();
-        for (k, v) in self.q.tensors("critic").into_iter().chain(self.target.tensors("critic_target")) {
-            m.insert(k, v);
-        }
-        for (k, v) in self.opt.tensors("critic_opt")? {
-            m.insert(k, v);
-        }
+        m.extend(trio_tensors("critic", &self.q, &self.target, &self.opt)?);
         if let Some(br) = &self.branch {
-            for (k, v) in
-                br.u.tensors("branch")
-                    .into_iter()
-                    .chain(br.target.tensors("branch_target"))
-                    .chain(br.opt.tensors("branch_opt")?)
-            {
-                m.insert(k, v);
-            }
+            m.extend(trio_tensors("branch", &br.u, &br.target, &br.opt)?);
         }
-        m.insert("updates".into(), Tensor::from_slice(&[self.updates as f64], 1, &Device::Cpu)?);
+        m.insert("updates".into(), counter_tensor(self.updates)?);
         save_tensors(&m, path)
     }
 
@@ -327,20 +316,12 @@ impl DqnAgent {
     pub fn load(&mut self, path: &Path, with_optimizer: bool) -> Result<()> {
         let m = load_tensors(path)?;
         let src = path.display().to_string();
-        self.q.load("critic", &m, &src)?;
-        self.target.load("critic_target", &m, &src)?;
+        load_trio("critic", (&self.q, &self.target, &mut self.opt), &m, &src, with_optimizer)?;
         if let Some(br) = &mut self.branch {
-            br.u.load("branch", &m, &src)?;
-            br.target.load("branch_target", &m, &src)?;
-            if with_optimizer {
-                br.opt.load("branch_opt", &m, &src)?;
-            }
+            load_trio("branch", (&br.u, &br.target, &mut br.opt), &m, &src, with_optimizer)?;
         }
-        if with_optimizer {
-            self.opt.load("critic_opt", &m, &src)?;
-            if let Some(u) = m.get("updates") {
-                self.updates = u.to_vec1::<f64>()?[0] as u64;
-            }
+        if with_optimizer && let Some(u) = read_counter(&m, "updates")? {
+            self.updates = u;
         }
         self.lib.refresh(&self.q)?;
         self.lib_target.refresh(&self.target)

@@ -12,6 +12,8 @@ use std::collections::HashMap;
 
 mod adam;
 mod fused;
+pub mod trio;
+
 pub use adam::{Adam, AdamConfig};
 pub use fused::{LN_EPS, set_reference_layer_norm};
 
