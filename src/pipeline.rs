@@ -75,7 +75,9 @@ impl PipelineConfig {
     /// under 15 minutes on 2 cores) or `paper` (hours) ([`crate::presets`]: shipped, or from
     /// `MUSCLEPAT_PRESETS`).
     pub fn shipped(name: &str) -> Result<Self> {
-        crate::presets::pipeline(name).with_context(|| format!("pipeline preset {name:?} (quick or paper)"))
+        let (text, source) =
+            crate::presets::text(&format!("pipeline-{name}")).with_context(|| format!("pipeline preset {name:?} (quick or paper)"))?;
+        toml::from_str(&text).with_context(|| format!("{source}: invalid pipeline config"))
     }
 
     /// [`Self::shipped`], read from the folder `presets`.

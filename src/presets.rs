@@ -3,7 +3,6 @@
 //! (a user's own presets, or edited copies).
 use crate::ddpg::TrainConfig;
 use crate::dqn::DqnTrainConfig;
-use crate::pipeline::PipelineConfig;
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
@@ -46,10 +45,4 @@ pub fn train(name: &str) -> Result<TrainConfig> {
 pub fn dqn(name: &str) -> Result<DqnTrainConfig> {
     let (text, source) = text(name)?;
     toml::from_str(&text).with_context(|| format!("{source}: invalid DQN config"))
-}
-
-/// A pipeline preset (`pipeline-<name>`).
-pub fn pipeline(name: &str) -> Result<PipelineConfig> {
-    let (text, source) = text(&format!("pipeline-{name}"))?;
-    toml::from_str(&text).with_context(|| format!("{source}: invalid pipeline config"))
 }

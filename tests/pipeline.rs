@@ -209,7 +209,7 @@ fn every_preset_is_shipped_in_the_binary() {
         let built = if name.starts_with("dqn") {
             musclepat::presets::dqn(name).map(|_| ())
         } else if let Some(p) = name.strip_prefix("pipeline-") {
-            musclepat::presets::pipeline(p).map(|_| ())
+            PipelineConfig::shipped(p).map(|_| ())
         } else {
             musclepat::presets::train(name).map(|_| ())
         };
