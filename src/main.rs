@@ -740,54 +740,9 @@ fn cmd_patterns(c: PatternsCmd) -> Result<()> {
                 .with_context(|| format!("{}: --at-steps", library.display()))?;
             let per = lib.per_episode_stats();
             if json {
-                let mut v = serde_json::to_value(&st)?;
-                v["per_episode"] = serde_json::to_value(&per)?;
-                if let Some(a) = &at {
-                    for (k, x) in serde_json::to_value(a)?.as_object().into_iter().flatten() {
-                        v[k] = x.clone();
-                    }
-                }
-                println!("{v}");
+                println!("{}", harvest::table::stats_json(&st, per.as_ref(), at.as_ref())?);
             } else {
-                println!("{}", harvest::table::stats_text(&st));
-                match &per {
-                    Some(p) => println!(
-                        "per episode ({} episodes, {:.0} steps each): unique {:.1} ± {:.1}, folded {:.1} ± {:.1}, per-leg {:.1} ± {:.1}, singletons {:.1} ± {:.1}, top-8 share {:.1} ± {:.1}%, exponent {:.2} ± {:.2}",
-                        p.episodes,
-                        p.steps.mean,
-                        p.unique.mean,
-                        p.unique.std,
-                        p.folded_unique.mean,
-                        p.folded_unique.std,
-                        p.legs_unique.mean,
-                        p.legs_unique.std,
-                        p.singletons.mean,
-                        p.singletons.std,
-                        100.0 * p.top8_share.mean,
-                        100.0 * p.top8_share.std,
-                        p.pareto_exponent.mean,
-                        p.pareto_exponent.std
-                    ),
-                    None => println!("per episode: no per-episode counts in this library (harvested before them)"),
-                }
-                if let Some(a) = at {
-                    let unit = match a.unit {
-                        harvest::StepUnit::ControlStep => "control steps",
-                        harvest::StepUnit::Decision => "decisions",
-                    };
-                    println!(
-                        "in a sample of {} {unit} ({} decisions): {:.1} unique patterns expected, top-8 share {:.1}%",
-                        a.at_steps,
-                        a.decisions,
-                        a.unique_at_steps,
-                        100.0 * a.top8_share_at_steps
-                    );
-                    if a.unique_at_steps_by_source.len() > 1 {
-                        for (id, u) in &a.unique_at_steps_by_source {
-                            println!("  from {id} alone: {u:.1} unique patterns expected");
-                        }
-                    }
-                }
+                print!("{}", harvest::table::stats_report(&st, per.as_ref(), at.as_ref()));
             }
         }
         PatternsCmd::Paper { out } => {
