@@ -6,6 +6,7 @@
 use crate::ddpg::train::{Explorer, TrainSummary, agent_for, seed_configs, train_with};
 use crate::ddpg::{Agent, ExploreConfig, TrainConfig};
 use crate::dqn::{LibraryQ, library_actions};
+use crate::env::Env;
 use crate::harvest::PatternLibrary;
 use crate::run::offpolicy::checkpoint_step;
 use crate::run::{agent_dirs, ckpt_dir};
@@ -29,7 +30,7 @@ impl LibraryExplorer {
         let lib = PatternLibrary::load(path)?;
         // The shapes only: the critic's weights are read afresh at every library turn.
         let (agent, env) = agent_for(cfg)?;
-        let (obs_dim, act_dim) = (crate::env::Env::observation_size(&env), crate::env::Env::action_space(&env).size());
+        let (obs_dim, act_dim) = (env.observation_size(), env.action_space().size());
         let set = library_actions(&lib, act_dim, cfg.explore.top, cfg.explore.expansion)
             .with_context(|| format!("explore.library {}", path.display()))?;
         Ok(Some(Self {
