@@ -1,14 +1,10 @@
 //! `musclepat._core`: the runner, a batch of runners stepped in Rust with the GIL released, and
 //! the pattern library. The Gymnasium classes around them are pure Python (`musclepat/`).
 
-use musclepat::env::runner::{CONTROL_DT, MAX_STEPS, N_MUSCLES};
 mod lockstep;
 
-// The allocator the CLI and the benches use: the runner allocates every step.
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 use lockstep::{Lockstep, Outcome};
+use musclepat::env::runner::{CONTROL_DT, MAX_STEPS, N_MUSCLES};
 use musclepat::env::{Env, RunEnv, RunnerConfig};
 use musclepat::harvest::{PatternLibrary as Library, Source, View, muscle_names_for};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -17,6 +13,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::time::Instant;
+
+// The allocator the CLI and the benches use: the runner allocates every step.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn value_error(e: anyhow::Error) -> PyErr {
     PyValueError::new_err(format!("{e:#}"))
