@@ -6,7 +6,8 @@ The policy is the Rust bench's (`benches/runner.rs`): random excitations, each m
 with probability 0.2 per step, difficulty 2, episodes reset as they end. Measured: the Rust
 loop over the same action rows (`rust_steps_per_second`), `RunnerEnv` stepped from Python, the
 same through `gymnasium.make` (its checker and order wrappers), and `RunnerVectorEnv` on one
-thread and on every core. Each figure is the median of `--repeats` passes.
+thread and on every core. Each figure, and each ratio (taken within one pass, so that both
+sides meet the same machine), is the median of `--repeats` passes.
 """
 
 import argparse
@@ -54,7 +55,7 @@ def vector(envs, actions):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=2.0, help="about this long per pass")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--envs", type=int, default=16, help="envs in the vector env")
     p.add_argument("--json", action="store_true", help="one JSON object per measurement")
     args = p.parse_args()
@@ -64,20 +65,31 @@ def main():
     flat = bench_actions(steps)[:, 0]
     batched = bench_actions(max(steps // args.envs, 1), args.envs, seed=8)
 
-    def median(f):
-        return statistics.median(f() for _ in range(args.repeats))
+    # One pass measures everything in turn, so each ratio compares figures taken moments
+    # apart (a VM's second core comes and goes); the medians are over passes.
+    passes = []
+    for _ in range(args.repeats):
+        passes.append(
+            {
+                "rust": musclepat.rust_steps_per_second(flat, cfg, 7),
+                "py": single(musclepat.RunnerEnv(difficulty=2), flat),
+                "made": single(gym.make("musclepat/Runner-v0", difficulty=2), flat),
+                "vec1": vector(musclepat.RunnerVectorEnv(args.envs, difficulty=2, threads=1), batched),
+                "vecn": vector(musclepat.RunnerVectorEnv(args.envs, difficulty=2, threads=cores), batched),
+            }
+        )
 
-    rust = median(lambda: musclepat.rust_steps_per_second(flat, cfg, 7))
-    py = median(lambda: single(musclepat.RunnerEnv(difficulty=2), flat))
-    made = median(lambda: single(gym.make("musclepat/Runner-v0", difficulty=2), flat))
-    vec1 = median(lambda: vector(musclepat.RunnerVectorEnv(args.envs, difficulty=2, threads=1), batched))
-    vecn = median(lambda: vector(musclepat.RunnerVectorEnv(args.envs, difficulty=2, threads=cores), batched))
+    def median(f):
+        return statistics.median(f(p) for p in passes)
+
+    rust, py, made = median(lambda p: p["rust"]), median(lambda p: p["py"]), median(lambda p: p["made"])
+    vec1, vecn = median(lambda p: p["vec1"]), median(lambda p: p["vecn"])
     rows = [
         ("rust_loop", rust, "steps/s", None, None),
-        ("python_runner_env", py, "steps/s", "python / rust", py / rust),
-        ("python_gym_make", made, "steps/s", "python / rust", made / rust),
-        (f"python_vector_{args.envs}envs_1thread", vec1, "steps/s", "vector / single env", vec1 / py),
-        (f"python_vector_{args.envs}envs_{cores}threads", vecn, "steps/s", "vector / single env", vecn / py),
+        ("python_runner_env", py, "steps/s", "python / rust", median(lambda p: p["py"] / p["rust"])),
+        ("python_gym_make", made, "steps/s", "python / rust", median(lambda p: p["made"] / p["rust"])),
+        (f"python_vector_{args.envs}envs_1thread", vec1, "steps/s", "vector / single env", median(lambda p: p["vec1"] / p["py"])),
+        (f"python_vector_{args.envs}envs_{cores}threads", vecn, "steps/s", "vector / single env", median(lambda p: p["vecn"] / p["py"])),
     ]
     targets = {"python_runner_env": 0.5, f"python_vector_{args.envs}envs_{cores}threads": 1.6}
     for name, value, unit, against, ratio in rows:
