@@ -3,7 +3,7 @@
 //! `argmax_p Q(s, p)`, instead of the actor's noisy action. A stage after the library and the
 //! DQN's Q over it: it hands the DDPG loop an [`Explorer`].
 
-use crate::ddpg::train::{Explorer, TrainSummary, agent_for, seed_configs, train_with};
+use crate::ddpg::train::{Explorer, TrainSummary, agent_for, train_seeds, train_with};
 use crate::ddpg::{Agent, ExploreConfig, TrainConfig};
 use crate::dqn::{LibraryQ, library_actions};
 use crate::env::Env;
@@ -59,9 +59,7 @@ pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Res
 
 /// [`train`] for several seeds, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
-    crate::util::per_core(&seed_configs(cfg, seeds), |c| {
-        train(c, &out.join(format!("seed_{}", c.seed)), resume, progress).map(|r| (c.seed, r))
-    })
+    train_seeds(cfg, seeds, out, |c, dir| train(c, dir, resume, progress))
 }
 
 /// Where [`explore`] continues an agent from.

@@ -77,14 +77,17 @@ impl PipelineConfig {
     pub fn shipped(name: &str) -> Result<Self> {
         let (text, source) =
             crate::presets::text(&format!("pipeline-{name}")).with_context(|| format!("pipeline preset {name:?} (quick or paper)"))?;
-        toml::from_str(&text).with_context(|| format!("{source}: invalid pipeline config"))
+        Self::from_toml(&text, &source)
     }
 
     /// [`Self::shipped`], read from the folder `presets`.
     pub fn preset(name: &str, presets: &Path) -> Result<Self> {
         let path = presets.join(format!("pipeline-{name}.toml"));
-        let text = read_to_string(&path)?;
-        toml::from_str(&text).with_context(|| format!("{}: invalid pipeline config", path.display()))
+        Self::from_toml(&read_to_string(&path)?, &path.display().to_string())
+    }
+
+    fn from_toml(text: &str, source: &str) -> Result<Self> {
+        toml::from_str(text).with_context(|| format!("{source}: invalid pipeline config"))
     }
 }
 

@@ -41,7 +41,7 @@ class RunnerVectorEnv(gym.vector.VectorEnv):
         cfg = runner_config(difficulty, observation, history, max_obstacles, config)
         self._core = _core.VecRunner(int(num_envs), cfg, threads)
         self.num_envs = self._core.num_envs
-        n = _core.Runner(cfg).observation_size
+        n = self._core.observation_size
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
         self.single_action_space = spaces.Box(0.0, 1.0, (_core.N_MUSCLES,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

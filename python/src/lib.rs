@@ -149,6 +149,11 @@ impl VecRunner {
         self.envs.threads()
     }
 
+    #[getter]
+    fn observation_size(&self) -> usize {
+        self.envs.observation_size()
+    }
+
     /// Reset every env; `seeds[i]` for env `i` (`None` continues its stream).
     fn reset<'py>(&mut self, py: Python<'py>, seeds: Vec<Option<u64>>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let n = self.envs.len();

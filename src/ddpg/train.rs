@@ -308,21 +308,26 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
 
 /// Train several seeds of one config, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &TrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, TrainSummary)>> {
-    crate::util::per_core(&seed_configs(cfg, seeds), |c| {
-        train(c, &out.join(format!("seed_{}", c.seed)), resume, progress).map(|r| (c.seed, r))
-    })
+    train_seeds(cfg, seeds, out, |c, dir| train(c, dir, resume, progress))
 }
 
-/// One config per seed (`{seed}` in `init_from` filled in).
-pub fn seed_configs(cfg: &TrainConfig, seeds: &[u64]) -> Vec<TrainConfig> {
-    seeds
+/// `train(config, folder)` for one config per seed (`{seed}` in `init_from` filled in), one
+/// agent per core, each into `out/seed_{s}`.
+pub fn train_seeds(
+    cfg: &TrainConfig,
+    seeds: &[u64],
+    out: &Path,
+    train: impl Fn(&TrainConfig, &Path) -> Result<TrainSummary> + Sync,
+) -> Result<Vec<(u64, TrainSummary)>> {
+    let configs: Vec<TrainConfig> = seeds
         .iter()
         .map(|&seed| TrainConfig {
             seed,
             init_from: cfg.init_from.as_ref().map(|p| seed_path(p, seed)),
             ..cfg.clone()
         })
-        .collect()
+        .collect();
+    crate::util::per_core(&configs, |c| train(c, &out.join(format!("seed_{}", c.seed))).map(|r| (c.seed, r)))
 }
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
