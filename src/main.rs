@@ -431,6 +431,11 @@ struct EvalArgs {
     /// DDPG: act with the Polyak-averaged target actor instead of the trained one.
     #[arg(long)]
     target_actor: bool,
+    /// Perturbed starts: each episode's start pose gets U(-x, x) radians on the pelvis tilt
+    /// and the six joint angles (`runner.reset_noise_scale`; Gymnasium's Walker2d uses
+    /// 0.005). Without it, the agent's own setting (0 unless trained otherwise).
+    #[arg(long)]
+    reset_noise: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -548,22 +553,25 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     } else {
         ddpg::EvalActor::Online
     };
+    let changes = musclepat::run::EvalEnv {
+        reset_noise_scale: a.reset_noise,
+    };
     for d in &dirs {
         let (kind, s) = if dqn::is_dqn_run(d)? {
             if a.target_actor {
                 bail!("{}: --target-actor is for DDPG agents; a DQN has no actor", d.display());
             }
             if a.best {
-                ("dqn-best", dqn::evaluate_best(d, a.episodes)?)
+                ("dqn-best", dqn::evaluate_best_in(d, a.episodes, &changes)?)
             } else {
-                ("dqn", dqn::evaluate(d, a.episodes)?)
+                ("dqn", dqn::evaluate_in(d, a.episodes, &changes)?)
             }
         } else if a.best {
             let kind = if a.target_actor { "ddpg-best-target" } else { "ddpg-best" };
-            (kind, ddpg::evaluate_best_actor(d, a.episodes, actor)?)
+            (kind, ddpg::evaluate_best_in(d, a.episodes, actor, &changes)?)
         } else {
             let kind = if a.target_actor { "ddpg-target" } else { "ddpg" };
-            (kind, ddpg::evaluate_actor(d, a.episodes, actor)?)
+            (kind, ddpg::evaluate_in(d, a.episodes, actor, &changes)?)
         };
         if a.json {
             let mut v = serde_json::to_value(&s)?;
@@ -571,6 +579,9 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             v["agent"] = kind.into();
             v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
             v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
+            if let Some(x) = a.reset_noise {
+                v["reset_noise_scale"] = x.into();
+            }
             println!("{v}");
         } else {
             println!("{} ({kind}): {}", d.display(), eval_line(&s));

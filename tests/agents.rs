@@ -12,3 +12,30 @@ fn shipped_quick_agents_run_their_distances() {
         assert!((d - metres).abs() < 0.005 && s.falls == 0, "{name}: {d:.3} m, {} falls", s.falls);
     }
 }
+
+/// The perturbed-start evaluation (`eval --reset-noise`): each episode starts from its own
+/// pose, so a gait is shown on more than one trajectory. agents/README.md gives the figures of
+/// 100 episodes; 10 are enough to see the start differ and the gait hold on most of them.
+#[test]
+fn shipped_quick_agents_survive_perturbed_starts() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents");
+    let perturbed = musclepat::run::EvalEnv {
+        reset_noise_scale: Some(0.005),
+    };
+    for name in ["quick-seed0", "quick-seed3"] {
+        let s = musclepat::ddpg::evaluate_in(&root.join(name), 10, musclepat::ddpg::EvalActor::Online, &perturbed).unwrap();
+        let (mean, max) = (s.mean_distance.unwrap(), s.max_distance.unwrap());
+        assert!(s.std_return > 0.0, "{name}: ten perturbed starts, one trajectory");
+        assert!(
+            mean >= 8.0 && max >= 15.0,
+            "{name}: {mean:.2} m mean, {max:.2} m best, {} falls",
+            s.falls
+        );
+    }
+    let bad = musclepat::run::EvalEnv {
+        reset_noise_scale: Some(-1.0),
+    };
+    let err = musclepat::ddpg::evaluate_in(&root.join("quick-seed0"), 1, musclepat::ddpg::EvalActor::Online, &bad).unwrap_err();
+    assert!(format!("{err:#}").contains("reset_noise_scale"), "{err:#}");
+}

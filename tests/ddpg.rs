@@ -469,3 +469,59 @@ fn a_corrupt_replay_is_an_error_naming_the_file() {
     }
     assert_eq!(ddpg::ReplayBuffer::load(&path, 3, 1).unwrap().len(), 3);
 }
+
+/// `train_freq` learns every n-th agent step: n = 3 makes a third of the critic's updates.
+#[test]
+fn train_freq_updates_every_nth_step() {
+    musclepat::init_threads();
+    let updates = |train_freq: usize| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = small(4, 400);
+        cfg.ddpg.learning_starts = 200;
+        assert!(cfg.ddpg.batch_size <= 200, "updates start at learning_starts");
+        cfg.ddpg.train_freq = train_freq;
+        ddpg::train(&cfg, dir.path(), false, false).unwrap();
+        let map = candle_core::safetensors::load(dir.path().join("checkpoint/model.safetensors"), &candle_core::Device::Cpu).unwrap();
+        map["critic_opt.t"].to_vec1::<f64>().unwrap()[0] as u64
+    };
+    // Steps 201..=400 learn: 200 updates, or the 67 of them that are multiples of 3.
+    assert_eq!(updates(1), 200);
+    assert_eq!(updates(3), 67);
+}
+
+/// `eval_reset_noise_scale` perturbs validation's starts and nothing else: training is the same
+/// byte for byte, and validation at difficulty 0 sees other trajectories.
+#[test]
+fn validation_reset_noise_changes_validation_only() {
+    musclepat::init_threads();
+    let run = |noise: Option<f64>| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml")).unwrap();
+        cfg.total_steps = 1200;
+        cfg.checkpoint_every = 1200;
+        cfg.eval_every = 600;
+        cfg.eval_episodes = 3;
+        cfg.eval_reset_noise_scale = noise;
+        cfg.ddpg.learning_starts = 300;
+        ddpg::train(&cfg, dir.path(), false, false).unwrap();
+        let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
+        (read("train.csv"), read("validation.csv"))
+    };
+    let (train_plain, val_plain) = run(None);
+    let (train_noisy, val_noisy) = run(Some(0.02));
+    let strip_sps = |t: &str| {
+        t.lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| *i != 7)
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip_sps(&train_plain), strip_sps(&train_noisy));
+    assert_ne!(val_plain, val_noisy);
+    assert_eq!(val_plain.lines().count(), val_noisy.lines().count());
+}

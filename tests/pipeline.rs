@@ -5,6 +5,7 @@ use musclepat::pipeline::{PipelineConfig, run};
 fn toy() -> PipelineConfig {
     let presets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets");
     let mut c = PipelineConfig::preset("quick", &presets).unwrap();
+    c.seeds = vec![0, 1];
     c.train.total_steps = 300;
     c.train.checkpoint_every = 100;
     c.train.ddpg.learning_starts = 100;
@@ -163,7 +164,6 @@ fn shipped_pipeline_presets_build() {
     let train = |n: &str| TrainConfig::load(&presets.join(format!("{n}.toml"))).unwrap();
     let mut q = train("quick");
     q.total_steps = 450_000;
-    q.ddpg.noise.anneal_steps = 300_000;
     assert_eq!(quick.train, q, "pipeline-quick's [train] is presets/quick.toml at 450k decisions");
     let mut p = train("paper");
     p.total_steps = 2_500_000;

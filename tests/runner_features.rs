@@ -168,3 +168,33 @@ fn shaping_is_reported_apart_and_never_changes_the_true_reward() {
     }
     assert!(fell, "random excitations should fall within 4 s");
 }
+
+#[test]
+fn reset_noise_perturbs_the_start_by_seed_and_keeps_the_course() {
+    let noisy = |scale: f64, difficulty: u32| {
+        RunEnv::new(RunnerConfig {
+            difficulty,
+            reset_noise_scale: scale,
+            ..Default::default()
+        })
+    };
+    // Off (the default): every seed starts from the one 2017 pose.
+    let mut plain = noisy(0.0, 0);
+    assert_eq!(plain.reset(Some(1)), plain.reset(Some(2)));
+    let mut env = noisy(0.005, 0);
+    let (a, b) = (env.reset(Some(1)), env.reset(Some(2)));
+    assert_ne!(a, b, "two seeds, two starts");
+    assert_eq!(a, env.reset(Some(1)), "one seed, one start");
+    let start = plain.reset(Some(1));
+    // The 2017 observation's first three entries are the pelvis tilt, x and y: the tilt moves by
+    // at most the scale.
+    let dtilt = (f64::from(a[0]) - f64::from(start[0])).abs();
+    assert!(dtilt > 0.0 && dtilt <= 0.005 + 1e-6, "tilt moved by {dtilt}");
+    // The noise is drawn after the obstacles: a seed's course is the same with or without it.
+    let (mut with, mut without) = (noisy(0.01, 1), noisy(0.0, 1));
+    with.reset(Some(7));
+    without.reset(Some(7));
+    let obstacles = |e: &RunEnv| format!("{:?}", e.obstacles());
+    assert_eq!(obstacles(&with), obstacles(&without));
+    assert!(!obstacles(&with).is_empty());
+}

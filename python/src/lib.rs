@@ -27,7 +27,11 @@ fn value_error(e: anyhow::Error) -> PyErr {
 fn runner_config(config_json: Option<&str>) -> PyResult<RunnerConfig> {
     match config_json {
         None => Ok(RunnerConfig::default()),
-        Some(text) => serde_json::from_str(text).map_err(|e| PyValueError::new_err(format!("runner config: {e}"))),
+        Some(text) => {
+            let cfg: RunnerConfig = serde_json::from_str(text).map_err(|e| PyValueError::new_err(format!("runner config: {e}")))?;
+            cfg.check().map_err(|e| PyValueError::new_err(format!("runner config: {e}")))?;
+            Ok(cfg)
+        }
     }
 }
 

@@ -14,7 +14,9 @@ pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
 pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
-pub use train::{EvalActor, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, train, train_many};
+pub use train::{
+    EvalActor, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, evaluate_best_in, evaluate_in, train, train_many,
+};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
@@ -64,7 +66,10 @@ pub struct DdpgConfig {
     pub buffer_size: usize,
     /// Uniform-random actions before learning starts (agent steps).
     pub learning_starts: u64,
-    /// Gradient updates per agent step.
+    /// Learn every this many agent steps (SB3's `train_freq`; default 1): 2 halves the updates
+    /// per decision and so nearly doubles the decisions per second of a learner-bound run.
+    pub train_freq: usize,
+    /// Gradient updates each time it learns (SB3's `gradient_steps`; default 1).
     pub updates_per_step: usize,
     /// Actor and target updates every this many critic updates (TD3-style delay; 1 = DDPG).
     pub policy_delay: usize,
@@ -111,6 +116,7 @@ impl Default for DdpgConfig {
             batch_size: 64,
             buffer_size: 1_000_000,
             learning_starts: 1000,
+            train_freq: 1,
             updates_per_step: 1,
             policy_delay: 1,
             twin_critics: false,
@@ -145,6 +151,11 @@ pub struct TrainConfig {
     pub eval_every: u64,
     /// Validation episodes per evaluation.
     pub eval_episodes: usize,
+    /// Validation's start-state noise in place of `runner.reset_noise_scale` (radians, see
+    /// [`RunnerConfig::reset_noise_scale`]); None: the training env's. At difficulty 0, with
+    /// noise and several episodes, the kept weights are those whose gait survives perturbed
+    /// starts rather than the best single deterministic episode.
+    pub eval_reset_noise_scale: Option<f64>,
     /// DDPG settings.
     pub ddpg: DdpgConfig,
     /// Critic-guided exploration over a pattern library (scenario A; off without a library).
@@ -214,6 +225,7 @@ impl Default for TrainConfig {
             checkpoint_every: 5_000,
             eval_every: 0,
             eval_episodes: 5,
+            eval_reset_noise_scale: None,
             ddpg: DdpgConfig::default(),
             explore: ExploreConfig::default(),
             init_from: None,

@@ -7,7 +7,7 @@ use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
 use super::replay::ReplayBuffer;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, Step, make};
-use crate::run::{EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder, seed_path};
+use crate::run::{EvalEnv, EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder, seed_path};
 use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
@@ -126,7 +126,15 @@ pub fn train_with(
         ep_shaped: 0.0,
         agent,
     };
-    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let validation = TrainConfig {
+        runner: EvalEnv {
+            reset_noise_scale: cfg.eval_reset_noise_scale,
+        }
+        .apply(&cfg.runner)
+        .context("eval_reset_noise_scale")?,
+        ..cfg.clone()
+    };
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
     let lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());
     let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
     Ok(TrainSummary {
@@ -233,7 +241,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.ddpg;
-        if step > d.learning_starts && self.replay.len() >= d.batch_size {
+        if step > d.learning_starts && step.is_multiple_of(d.train_freq.max(1) as u64) && self.replay.len() >= d.batch_size {
             for _ in 0..d.updates_per_step {
                 let batch = self.replay.sample(d.batch_size, rng);
                 self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
@@ -347,10 +355,16 @@ pub enum EvalActor {
 
 /// [`evaluate`] with the chosen actor.
 pub fn evaluate_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
-    let (mut agent, cfg) = load_agent(dir)?;
+    evaluate_in(dir, episodes, actor, &EvalEnv::default())
+}
+
+/// [`evaluate_actor`] on the agent's env changed by `changes` (e.g. perturbed starts).
+pub fn evaluate_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &EvalEnv) -> Result<EvalStats> {
+    let (mut agent, mut cfg) = load_agent(dir)?;
     if actor == EvalActor::Target {
         agent.act_with_target_actor()?;
     }
+    cfg.runner = changes.apply(&cfg.runner)?;
     evaluate_agent(&agent, &cfg, episodes)
 }
 
@@ -362,11 +376,16 @@ pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
 
 /// [`evaluate_best`] with the chosen actor.
 pub fn evaluate_best_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
+    evaluate_best_in(dir, episodes, actor, &EvalEnv::default())
+}
+
+/// [`evaluate_best_actor`] on the agent's env changed by `changes`.
+pub fn evaluate_best_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &EvalEnv) -> Result<EvalStats> {
     let best = dir.join("best");
     if !ckpt_dir(&best).join("model.safetensors").exists() {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
     }
-    evaluate_actor(&best, episodes, actor)
+    evaluate_in(&best, episodes, actor, changes)
 }
 
 fn evaluate_agent(agent: &Agent, cfg: &TrainConfig, episodes: usize) -> Result<EvalStats> {

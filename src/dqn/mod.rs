@@ -23,7 +23,7 @@ use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, Step, make};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Activation;
-use crate::run::{ActionSet, EvalStats, best_weights, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder};
+use crate::run::{ActionSet, EvalEnv, EvalStats, best_weights, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder};
 use crate::util::{Rng, read_to_string, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use rand::Rng as _;
@@ -526,7 +526,13 @@ pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool,
 
 /// Evaluate a trained DQN agent (greedy, final weights) with the common protocol.
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
-    let (agent, cfg, set) = load_agent(dir)?;
+    evaluate_in(dir, episodes, &EvalEnv::default())
+}
+
+/// [`evaluate`] on the agent's env changed by `changes` (e.g. perturbed starts).
+pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<EvalStats> {
+    let (agent, mut cfg, set) = load_agent(dir)?;
+    cfg.runner = changes.apply(&cfg.runner)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
@@ -534,11 +540,17 @@ pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
 /// Evaluate the best weights kept by validation (`best/`), on the evaluation seeds (which
 /// validation never saw).
 pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
+    evaluate_best_in(dir, episodes, &EvalEnv::default())
+}
+
+/// [`evaluate_best`] on the agent's env changed by `changes`.
+pub fn evaluate_best_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<EvalStats> {
     let Some(best) = best_weights(dir) else {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
     };
-    let (mut agent, cfg, set) = load_agent(dir)?;
+    let (mut agent, mut cfg, set) = load_agent(dir)?;
     agent.load(&best, false)?;
+    cfg.runner = changes.apply(&cfg.runner)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }

@@ -134,7 +134,10 @@ pub fn make(name: &str, runner: &RunnerConfig) -> Result<Box<dyn Env>> {
     Ok(match name {
         "pendulum" | "Pendulum-v1" => Box::new(Pendulum::new()),
         "cartpole" | "CartPole-v1" => Box::new(CartPole::new()),
-        "runner" | "RunEnv" => Box::new(RunEnv::new(runner.clone())),
+        "runner" | "RunEnv" => {
+            runner.check()?;
+            Box::new(RunEnv::new(runner.clone()))
+        }
         other => bail!("unknown env {other:?}; known: {}", ENV_NAMES.join(", ")),
     })
 }

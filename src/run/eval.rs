@@ -1,7 +1,7 @@
 //! Evaluation and validation: deterministic episodes of a policy on seeds disjoint from
 //! training, and the validation log with the `best/` weights it keeps.
 
-use crate::env::Env;
+use crate::env::{Env, RunnerConfig};
 use crate::util::{read_to_string, write_atomic, write_folder_atomic};
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
@@ -42,6 +42,27 @@ pub const EVAL_SEED_BASE: u64 = 1 << 40;
 /// Validation seeds (model selection during training), disjoint from training, evaluation
 /// and harvest seeds.
 pub const VALIDATION_SEED_BASE: u64 = 1 << 39;
+
+/// What an evaluation changes in the env an agent was trained on (`eval --reset-noise`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EvalEnv {
+    /// Start-state noise in place of the agent's own `runner.reset_noise_scale`: the
+    /// perturbed-start evaluation, which shows whether a difficulty-0 gait survives more than
+    /// the one deterministic trajectory.
+    pub reset_noise_scale: Option<f64>,
+}
+
+impl EvalEnv {
+    /// The agent's runner settings with this evaluation's changes.
+    pub fn apply(&self, runner: &RunnerConfig) -> Result<RunnerConfig> {
+        let mut r = runner.clone();
+        if let Some(x) = self.reset_noise_scale {
+            r.reset_noise_scale = x;
+        }
+        r.check()?;
+        Ok(r)
+    }
+}
 
 /// Run `episodes` deterministic episodes of `policy` on `env` (evaluation seeds).
 pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {

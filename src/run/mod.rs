@@ -9,7 +9,9 @@ pub mod offpolicy;
 pub mod progress;
 
 pub use action_set::{ActionSet, Expansion};
-pub use eval::{EVAL_EPISODES, EVAL_SEED_BASE, EvalStats, VALIDATION_SEED_BASE, evaluate_policy, evaluate_policy_from, record_validation};
+pub use eval::{
+    EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, evaluate_policy, evaluate_policy_from, record_validation,
+};
 pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};
 

@@ -31,6 +31,11 @@ pub struct RunnerConfig {
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
     pub shaping: Shaping,
+    /// Start-state noise: each reset adds `U(-x, x)` radians to the pelvis tilt and to each of
+    /// the six joint angles, drawn from the episode's seed (Gymnasium's MuJoCo
+    /// `reset_noise_scale`, whose Walker2d default is 0.005). Default 0: the 2017 start, the
+    /// same every episode, so that difficulty 0 is deterministic.
+    pub reset_noise_scale: f64,
 }
 
 impl Default for RunnerConfig {
@@ -45,6 +50,7 @@ impl Default for RunnerConfig {
             muscle_coupling: MuscleCoupling::Implicit,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
+            reset_noise_scale: 0.0,
         }
     }
 }
@@ -77,6 +83,15 @@ pub enum MuscleCoupling {
 }
 
 impl RunnerConfig {
+    /// Reject settings the runner cannot honour, naming the field.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let x = self.reset_noise_scale;
+        if !(x.is_finite() && x >= 0.0) {
+            anyhow::bail!("runner.reset_noise_scale must be a finite number >= 0, got {x}");
+        }
+        Ok(())
+    }
+
     /// The physics every agent trained before the implicit coupling became the default ran
     /// on: two substeps of held tension, fibres by regula falsi (other fields default).
     pub fn held_physics() -> Self {

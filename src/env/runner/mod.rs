@@ -319,7 +319,16 @@ impl Env for RunEnv {
         for (a, mus) in self.activation.iter_mut().zip(&m.muscles) {
             *a = mus.default_activation;
         }
-        self.build_world(m.default_pelvis, [[0.0; 3]; 2]);
+        let (mut pelvis, mut legs) = (m.default_pelvis, [[0.0; 3]; 2]);
+        let noise = self.cfg.reset_noise_scale;
+        if noise > 0.0 {
+            // Drawn after the obstacles, so that a seed's course is the same with or without it.
+            pelvis[0] += self.rng.random_range(-noise..=noise);
+            for q in legs.iter_mut().flatten() {
+                *q += self.rng.random_range(-noise..=noise);
+            }
+        }
+        self.build_world(pelvis, legs);
         self.excitation = [0.0; N_MUSCLES];
         self.work = 0.0;
         self.steps = 0;
