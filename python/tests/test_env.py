@@ -132,3 +132,18 @@ def test_record_video_writes_a_file(tmp_path):
         done = terminated or truncated
     env.close()
     assert list(videos.glob("*.mp4"))
+
+
+def test_reset_noise_scale_perturbs_the_start_by_seed():
+    # Gymnasium's MuJoCo walkers' reset_noise_scale, through the runner config.
+    plain = musclepat.RunnerEnv()
+    noisy = musclepat.RunnerEnv(config={"reset_noise_scale": 0.005})
+    start = plain.reset(seed=1)[0]
+    assert np.array_equal(start, plain.reset(seed=2)[0])
+    a, b = noisy.reset(seed=1)[0], noisy.reset(seed=2)[0]
+    assert not np.array_equal(a, b)
+    assert np.array_equal(a, noisy.reset(seed=1)[0])
+    # The 2017 observation's first entry is the pelvis tilt.
+    assert 0 < abs(a[0] - start[0]) <= 0.005 + 1e-6
+    with pytest.raises(ValueError, match="reset_noise_scale"):
+        musclepat.RunnerEnv(config={"reset_noise_scale": -0.1})
