@@ -17,8 +17,8 @@ fail() { say "FAIL: $*"; exit 1; }
 # --- 0. Slurm and munge from Debian's packages, the binary from this tree ---------------------
 if ! command -v sbatch >/dev/null || ! command -v munged >/dev/null; then
   say "installing slurm-wlm and munge"
-  install() { DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; }
-  if ! install && ! { apt-get update -q >/dev/null && install; }; then
+  install_slurm() { DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; }
+  if ! install_slurm && ! { apt-get update -q >/dev/null && install_slurm; }; then
     # CI sets this: a machine without Debian's packages skips (loudly) rather than fails.
     [ -n "${SKIP_IF_NO_SLURM:-}" ] && { say "SKIPPED: slurm-wlm and munge could not be installed"; exit 0; }
     fail "apt-get install slurm-wlm munge failed"
