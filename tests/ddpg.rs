@@ -487,6 +487,10 @@ fn train_freq_updates_every_nth_step() {
     // Steps 201..=400 learn: 200 updates, or the 67 of them that are multiples of 3.
     assert_eq!(updates(1), 200);
     assert_eq!(updates(3), 67);
+    let mut cfg = small(4, 10);
+    cfg.ddpg.train_freq = 0;
+    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false).unwrap_err();
+    assert!(err.to_string().contains("ddpg.train_freq"), "{err}");
 }
 
 /// `eval_reset_noise_scale` perturbs validation's starts and nothing else: training is the same

@@ -66,8 +66,8 @@ pub struct DdpgConfig {
     pub buffer_size: usize,
     /// Uniform-random actions before learning starts (agent steps).
     pub learning_starts: u64,
-    /// Learn every this many agent steps (SB3's `train_freq`; default 1): 2 halves the updates
-    /// per decision and so nearly doubles the decisions per second of a learner-bound run.
+    /// Learn every this many agent steps (SB3's `train_freq`; default 1, at least 1): 2 halves
+    /// the updates per decision.
     pub train_freq: usize,
     /// Gradient updates each time it learns (SB3's `gradient_steps`; default 1).
     pub updates_per_step: usize,

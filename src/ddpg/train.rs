@@ -85,6 +85,9 @@ pub fn train_with(
     explorer: Option<&mut dyn Explorer>,
 ) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
+    if d.train_freq == 0 {
+        bail!("ddpg.train_freq = 0: learning needs a step count of at least 1");
+    }
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
@@ -241,7 +244,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.ddpg;
-        if step > d.learning_starts && step.is_multiple_of(d.train_freq.max(1) as u64) && self.replay.len() >= d.batch_size {
+        if step > d.learning_starts && step.is_multiple_of(d.train_freq as u64) && self.replay.len() >= d.batch_size {
             for _ in 0..d.updates_per_step {
                 let batch = self.replay.sample(d.batch_size, rng);
                 self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
