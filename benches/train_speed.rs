@@ -2,7 +2,7 @@
 //! actions, replay, updates, validation): the `quick` preset as shipped beside the same recipe
 //! learning every second decision (`ddpg.train_freq = 2`), in one run, two agents at once, one
 //! per core, as `train --seeds` runs them. (docs/locomotion.md: `train_freq = 2` learned less
-//! per decision and per update, so the preset keeps 1.)
+//! per update on the one seed compared, so the preset keeps 1.)
 //!
 //! Each agent trains `DECISIONS` decisions after 1,000 random ones; the figure is its decisions
 //! per second over the whole run (`TrainSummary::sps`), the mean of the two agents.

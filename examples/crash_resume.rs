@@ -149,7 +149,7 @@ fn snapshot(dir: &Path) -> Result<(BTreeMap<String, Vec<u8>>, usize)> {
             let bytes = std::fs::read(&p)?;
             let rel = p.strip_prefix(root)?.to_string_lossy().to_string();
             let content = if name.ends_with(".csv") {
-                without_sps_column(&String::from_utf8_lossy(&bytes)).into_bytes()
+                musclepat::run::offpolicy::without_sps_column(&String::from_utf8_lossy(&bytes)).into_bytes()
             } else if name.ends_with(".json") {
                 match serde_json::from_slice::<serde_json::Value>(&bytes) {
                     Ok(mut v) => {
@@ -168,26 +168,6 @@ fn snapshot(dir: &Path) -> Result<(BTreeMap<String, Vec<u8>>, usize)> {
     let (mut map, mut debris) = (BTreeMap::new(), 0);
     walk(dir, dir, &mut map, &mut debris)?;
     Ok((map, debris))
-}
-
-fn without_sps_column(text: &str) -> String {
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else { return String::new() };
-    let Some(col) = header.split(',').position(|h| h == "sps") else {
-        return text.to_string();
-    };
-    std::iter::once(header)
-        .chain(lines)
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != col)
-                .map(|(_, f)| f)
-                .collect::<Vec<_>>()
-                .join(",")
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 fn strip_timing(v: &mut serde_json::Value) {

@@ -513,19 +513,8 @@ fn validation_reset_noise_changes_validation_only() {
     };
     let (train_plain, val_plain) = run(None);
     let (train_noisy, val_noisy) = run(Some(0.02));
-    let strip_sps = |t: &str| {
-        t.lines()
-            .map(|l| {
-                l.split(',')
-                    .enumerate()
-                    .filter(|(i, _)| *i != 7)
-                    .map(|(_, v)| v)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(strip_sps(&train_plain), strip_sps(&train_noisy));
+    use musclepat::run::offpolicy::without_sps_column;
+    assert_eq!(without_sps_column(&train_plain), without_sps_column(&train_noisy));
     assert_ne!(val_plain, val_noisy);
     assert_eq!(val_plain.lines().count(), val_noisy.lines().count());
 }

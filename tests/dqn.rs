@@ -187,20 +187,7 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
         );
     }
     // The log too, but for the wall-clock column (sps).
-    let rows = |d: &std::path::Path| {
-        std::fs::read_to_string(d.join("train.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                l.split(',')
-                    .enumerate()
-                    .filter(|(i, _)| *i != 7)
-                    .map(|(_, v)| v)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect::<Vec<_>>()
-    };
+    let rows = |d: &std::path::Path| musclepat::run::offpolicy::without_sps_column(&std::fs::read_to_string(d.join("train.csv")).unwrap());
     assert_eq!(rows(a.path()), rows(b.path()));
     // A config change is refused on resume.
     let mut other = cfg.clone();

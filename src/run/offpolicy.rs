@@ -17,6 +17,28 @@ use std::time::Instant;
 /// `return` is the env's true reward, whatever the learner learns from.
 pub const CSV_COLUMNS: &str = "step,episode,return,length,terminated,truncated,distance,sps";
 
+/// A CSV log (`train.csv`) without its wall-clock `sps` column, for comparing two runs that
+/// must be the same (resume, reproducibility); text without that column comes back unchanged.
+pub fn without_sps_column(text: &str) -> String {
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else { return String::new() };
+    let Some(col) = header.split(',').position(|h| h == "sps") else {
+        return text.to_string();
+    };
+    std::iter::once(header)
+        .chain(lines)
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != col)
+                .map(|(_, f)| f)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// What one off-policy learner does inside [`train`]. Each call receives the run's RNG, so
 /// the draws happen in one stream, in the order the calls come.
 pub trait Learner {
