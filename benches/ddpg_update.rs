@@ -1,6 +1,7 @@
 //! DDPG gradient updates per second: obs 41, actions 18, nets [64, 64], batch 64 and 256, one
-//! agent on one thread and two agents on two threads. Prints the PyTorch 2.15 reference measured
-//! on this machine type (PyTorch timing the same update; docs/results.md) beside each number.
+//! agent on one thread and two agents on two threads, on the dense path (`nn::dense`). Prints
+//! the same update through candle's autograd and the PyTorch 2.15 reference measured on this
+//! machine type (PyTorch timing the same update; docs/results.md) beside each number.
 //!
 //! Then the `quick` runner preset's update (obs 49 features, [64, 64] with layer norm and ELU,
 //! batch 64 plus its mirror image) with the fused layer-norm op beside the tensor-primitive
@@ -62,6 +63,9 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let secs = 3.0;
     for (batch, torch) in [(64usize, 604.0), (256, 394.0)] {
+        musclepat::ddpg::agent::set_reference_update(true);
+        let autograd = run(batch, secs, 0);
+        musclepat::ddpg::agent::set_reference_update(false);
         let one = run(batch, secs, 0);
         let two: f64 = std::thread::scope(|s| {
             let h: Vec<_> = (0..2).map(|i| s.spawn(move || run(batch, secs, i + 1))).collect();
@@ -70,7 +74,7 @@ fn main() {
         if json {
             println!(
                 "{}",
-                serde_json::json!({"name": format!("ddpg_update_b{batch}_1agent"), "value": one, "unit": "updates/s", "batch": batch, "agents": 1, "pytorch_reference": torch, "ratio_vs_pytorch": one / torch})
+                serde_json::json!({"name": format!("ddpg_update_b{batch}_1agent"), "value": one, "unit": "updates/s", "batch": batch, "agents": 1, "pytorch_reference": torch, "ratio_vs_pytorch": one / torch, "candle_autograd": autograd, "ratio_vs_candle_autograd": one / autograd})
             );
             println!(
                 "{}",
@@ -78,8 +82,9 @@ fn main() {
             );
         } else {
             println!(
-                "batch {batch:>3}: 1 agent {one:>7.0} updates/s  (PyTorch 2.15, 1 thread: {torch:.0}; ratio {:.2}x)",
-                one / torch
+                "batch {batch:>3}: 1 agent {one:>7.0} updates/s  (PyTorch 2.15, 1 thread: {torch:.0}; ratio {:.2}x; candle autograd: {autograd:.0}, {:.2}x)",
+                one / torch,
+                one / autograd
             );
             println!(
                 "batch {batch:>3}: 2 agents {two:>6.0} updates/s total ({:.2}x one agent)",

@@ -518,3 +518,56 @@ fn validation_reset_noise_changes_validation_only() {
     assert_ne!(val_plain, val_noisy);
     assert_eq!(val_plain.lines().count(), val_noisy.lines().count());
 }
+
+fn restarting(seed: u64, steps: u64) -> TrainConfig {
+    let mut cfg = small(seed, steps);
+    cfg.eval_every = 400;
+    cfg.eval_episodes = 1;
+    // A score no pendulum policy reaches: every attempt but the last is given up.
+    cfg.restart = musclepat::run::RestartConfig {
+        check_after: 800,
+        min_score: 1e9,
+        max_attempts: 3,
+    };
+    cfg
+}
+
+/// A failing attempt starts over with fresh weights at its first validation after the
+/// deadline, `restarts.csv` lists it, the last attempt runs to the end, and a run resumed
+/// across a restart is the uninterrupted run byte for byte.
+#[test]
+fn restarts_give_up_failing_attempts_and_resume_bit_for_bit() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    ddpg::train(&restarting(4, 2400), dir.path(), false, false).unwrap();
+    let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert!(log.starts_with(musclepat::run::offpolicy::RESTARTS_HEADER), "{log}");
+    assert_eq!(rows.len(), 2, "two attempts given up, the third kept: {log}");
+    let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    assert!((800..1200).contains(&steps[0]) && steps[1] - steps[0] >= 800, "{log}");
+    assert_eq!((rows[0][1], rows[1][1]), ("0", "1"));
+    // Up to the first restart the run is the run without restarts; after it, not.
+    let plain = tempfile::tempdir().unwrap();
+    let mut cfg = restarting(4, 2400);
+    cfg.restart = Default::default();
+    ddpg::train(&cfg, plain.path(), false, false).unwrap();
+    let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("train.csv")).unwrap();
+    let upto = |text: String, limit: u64| -> Vec<String> {
+        text.lines()
+            .skip(1)
+            .filter(|l| l.split(',').next().unwrap().parse::<u64>().unwrap() <= limit)
+            .map(|l| l.split(',').take(7).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(upto(csv(dir.path()), steps[0]), upto(csv(plain.path()), steps[0]));
+    assert_ne!(upto(csv(dir.path()), 2400), upto(csv(plain.path()), 2400));
+    resume_is_bit_for_bit(restarting(4, 2400));
+    // Restarts judge validation: without it they are an error naming both fields.
+    let mut no_validation = restarting(4, 2400);
+    no_validation.eval_every = 0;
+    let err = ddpg::train(&no_validation, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("restart.check_after") && err.contains("eval_every"), "{err}");
+}

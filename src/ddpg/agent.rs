@@ -3,6 +3,7 @@
 use super::replay::{Batch, load_tensors, save_tensors};
 use super::{ActorHead, DdpgConfig};
 use crate::env::{ActionSpace, MirrorMap};
+use crate::nn::dense::{Dense, Shape, cat_columns, soft_update, with_params};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::util::Rng;
@@ -11,6 +12,19 @@ use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, Normal};
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static REFERENCE_UPDATE: AtomicBool = AtomicBool::new(false);
+
+/// Run every update through candle's autograd, process-wide, even where the dense path
+/// gives the same bits faster; for benchmarks that print both side by side.
+pub fn set_reference_update(on: bool) {
+    REFERENCE_UPDATE.store(on, Ordering::Relaxed);
+}
+
+fn reference_update() -> bool {
+    REFERENCE_UPDATE.load(Ordering::Relaxed)
+}
 
 /// Losses of one update.
 #[derive(Debug, Clone, Copy, Default)]
@@ -211,6 +225,25 @@ impl Agent {
             b.done.extend_from_slice(&batch.done);
             b.n *= 2;
         }
+        if self.dense_update_applies() && !reference_update() {
+            return self.update_dense(&b);
+        }
+        self.update_candle(&b, rng)
+    }
+
+    /// Whether [`Self::update`] takes the dense path: plain DDPG on ReLU networks without layer
+    /// norm (every runner preset), where it gives candle's results bit for bit.
+    fn dense_update_applies(&self) -> bool {
+        Dense::supports(&self.actor)
+            && Dense::supports(&self.critic)
+            && self.twin.is_none()
+            && self.cfg.target_noise == 0.0
+            && !self.cfg.binary_actions
+    }
+
+    /// The update through candle's autograd, for every configuration.
+    fn update_candle(&mut self, b: &Batch, rng: &mut Rng) -> Result<Losses> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
         let n = b.n;
         let obs = t2(&b.obs, n, od)?;
         let act = t2(&b.act, n, ad)?;
@@ -271,6 +304,56 @@ impl Agent {
         Ok(losses)
     }
 
+    /// The same update as [`Self::update_candle`] on plain vectors and `gemm` (see
+    /// [`crate::nn::dense`]): each product and elementwise step as candle computes it.
+    fn update_dense(&mut self, b: &Batch) -> Result<Losses> {
+        let (od, ad, n) = (self.obs_dim, self.act_dim, b.n);
+        let mut actor = Dense::from_mlp(&self.actor)?;
+        let mut critic = Dense::from_mlp(&self.critic)?;
+        // The mean's gradient, 1/n, as candle's `affine(1 / n)` rounds it.
+        let inv_n = (1.0 / n as f64) as f32;
+
+        // Target: r + gamma (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
+        let actor_shape = Shape::of(&self.actor_target)?;
+        let next_act = with_params(&self.actor_target, |p| actor_shape.forward(p, &b.next_obs, n).out)?;
+        let next_in = cat_columns(&b.next_obs, od, &next_act, ad, n);
+        let critic_shape = Shape::of(&self.critic_target)?;
+        let q_next = with_params(&self.critic_target, |p| critic_shape.forward(p, &next_in, n).out)?;
+        let gamma = self.cfg.gamma as f32;
+        let target: Vec<f32> = (0..n).map(|i| b.rew[i] + ((q_next[i] * (1.0 - b.done[i])) * gamma + 0.0)).collect();
+        let tape = critic.forward(&cat_columns(&b.obs, od, &b.act, ad, n), n);
+        let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();
+        // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2.
+        let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
+        let grads = critic.backward(&tape, &grad_q, true, false);
+        self.critic_opt.step_flat(&mut critic.params, &grads.params)?;
+        critic.write_to(&self.critic)?;
+        let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
+        let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
+        self.updates += 1;
+        let mut losses = Losses {
+            qf_loss,
+            actor_loss: f32::NAN,
+        };
+
+        if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
+            let actor_tape = actor.forward(&b.obs, n);
+            let q_tape = critic.forward(&cat_columns(&b.obs, od, &actor_tape.out, ad, n), n);
+            // d (-mean q) / dq = -(1/n).
+            let grad_in = critic.backward(&q_tape, &vec![-inv_n; n], false, true).input;
+            let grad_act: Vec<f32> = grad_in.chunks_exact(od + ad).flat_map(|row| row[od..].iter().copied()).collect();
+            let grads = actor.backward(&actor_tape, &grad_act, true, false);
+            self.actor_opt.step_flat(&mut actor.params, &grads.params)?;
+            actor.write_to(&self.actor)?;
+            let q_pi = Tensor::from_vec(q_tape.out, (n, 1), &Device::Cpu)?;
+            losses.actor_loss = q_pi.mean_all()?.neg()?.to_scalar()?;
+            let tau = self.cfg.tau as f32;
+            soft_update(&self.actor_target, &actor.params, tau)?;
+            soft_update(&self.critic_target, &critic.params, tau)?;
+        }
+        Ok(losses)
+    }
+
     /// TD3's target-policy smoothing: clipped Gaussian noise (in half-ranges of each action)
     /// on the target actions, which are then clipped to the action box.
     fn smoothed(&self, act: &Tensor, rng: &mut Rng) -> Result<Tensor> {
@@ -324,5 +407,69 @@ impl Agent {
             self.updates = u;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ddpg::ReplayBuffer;
+    use crate::util::rng;
+    use rand::Rng as _;
+
+    /// Every weight and optimizer value of an agent, as bits (f32 widened to f64 exactly).
+    fn state_bits(a: &Agent) -> Vec<Vec<u64>> {
+        let nets = [&a.actor, &a.critic, &a.actor_target, &a.critic_target];
+        let mut tensors: Vec<Tensor> = nets.iter().flat_map(|m| m.tensors("n")).map(|(_, t)| t).collect();
+        for opt in [&a.actor_opt, &a.critic_opt] {
+            tensors.extend(opt.tensors("o").unwrap().into_iter().map(|(_, t)| t));
+        }
+        tensors
+            .iter()
+            .map(|t| {
+                let v = t.flatten_all().unwrap().to_dtype(candle_core::DType::F64).unwrap();
+                v.to_vec1::<f64>().unwrap().iter().map(|x| x.to_bits()).collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn dense_update_gives_candles_bits() {
+        let space = ActionSpace::Box {
+            low: vec![0.0; 18],
+            high: vec![1.0; 18],
+        };
+        let variants = [
+            DdpgConfig::default(),
+            DdpgConfig {
+                policy_delay: 2,
+                critic_weight_decay: 1e-2,
+                gamma: 0.9,
+                ..DdpgConfig::default()
+            },
+        ];
+        for cfg in variants {
+            let mut r = rng(4, 0);
+            let mut buf = ReplayBuffer::new(49, 18, 2000);
+            for _ in 0..2000 {
+                let o: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
+                let n: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
+                let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
+                buf.push(&o, &a, r.random_range(-1.0..10.0), &n, r.random_bool(0.05));
+            }
+            let mut dense = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
+            let mut reference = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
+            assert!(dense.dense_update_applies());
+            let mut sample_rng = rng(2, 0);
+            for step in 0..300 {
+                let batch = buf.sample(64, &mut sample_rng);
+                let a = dense.update(&batch, None, &mut rng(3, 0)).unwrap();
+                let b = reference.update_candle(&batch, &mut rng(3, 0)).unwrap();
+                assert_eq!(a.qf_loss.to_bits(), b.qf_loss.to_bits(), "critic loss at update {step}");
+                assert_eq!(a.actor_loss.to_bits(), b.actor_loss.to_bits(), "actor loss at update {step}");
+            }
+            assert_eq!(dense.updates(), reference.updates());
+            assert!(state_bits(&dense) == state_bits(&reference), "weights or optimizer state differ");
+        }
     }
 }

@@ -156,6 +156,11 @@ pub struct TrainConfig {
     /// noise and several episodes, the kept weights are those whose gait survives perturbed
     /// starts rather than the best single deterministic episode.
     pub eval_reset_noise_scale: Option<f64>,
+    /// Population-style restarts of an attempt that has not learned by a deadline (off by
+    /// default): fresh weights from the seed and the attempt number, an empty replay and the
+    /// noise schedule from its start; `best/` keeps the best weights of all attempts and
+    /// `restarts.csv` lists the attempts given up.
+    pub restart: crate::run::RestartConfig,
     /// DDPG settings.
     pub ddpg: DdpgConfig,
     /// Critic-guided exploration over a pattern library (scenario A; off without a library).
@@ -226,6 +231,7 @@ impl Default for TrainConfig {
             eval_every: 0,
             eval_episodes: 5,
             eval_reset_noise_scale: None,
+            restart: crate::run::RestartConfig::default(),
             ddpg: DdpgConfig::default(),
             explore: ExploreConfig::default(),
             init_from: None,

@@ -127,6 +127,7 @@ pub fn train_with(
             actor_loss: f32::NAN,
         },
         ep_shaped: 0.0,
+        origin: 0,
         agent,
     };
     let validation = TrainConfig {
@@ -138,7 +139,8 @@ pub fn train_with(
         ..cfg.clone()
     };
     let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
-    let lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());
+    let mut lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());
+    lc.restart = cfg.restart;
     let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
     Ok(TrainSummary {
         steps: s.steps,
@@ -148,6 +150,9 @@ pub fn train_with(
         library_actions: learner.library_actions,
     })
 }
+
+/// RNG streams of restarted attempts' initial weights: `RESTART_STREAM + attempt`.
+const RESTART_STREAM: u64 = 1000;
 
 /// DDPG's part of the off-policy loop: the agent, its replay and its exploration.
 struct Ddpg<'a, 'x> {
@@ -170,6 +175,9 @@ struct Ddpg<'a, 'x> {
     losses: Losses,
     /// This episode's return as learned from (shaping included).
     ep_shaped: f64,
+    /// The agent step this attempt started at (0 unless restarted): warm-up and the noise
+    /// schedule count from it.
+    origin: u64,
 }
 
 /// DDPG's part of `state.json`.
@@ -178,6 +186,13 @@ struct DdpgState {
     param_noise: ParamNoise,
     #[serde(default)]
     library_actions: u64,
+    /// The attempt's first step (restarts; absent while 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    origin: u64,
+}
+
+fn is_zero(x: &u64) -> bool {
+    *x == 0
 }
 
 impl offpolicy::Learner for Ddpg<'_, '_> {
@@ -199,7 +214,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         // Uniform before learning starts, then the policy plus exploration.
         let d = &self.cfg.ddpg;
         let library_turn = match &self.explorer {
-            Some(_) if step >= d.learning_starts => rng.random::<f64>() < self.cfg.explore.prob_at(step),
+            Some(_) if step - self.origin >= d.learning_starts => rng.random::<f64>() < self.cfg.explore.prob_at(step),
             _ => false,
         };
         let action: Vec<f32> = if step < self.random_until {
@@ -211,7 +226,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             p.forward_row(obs)?
         } else {
             let a = self.agent.act(obs)?;
-            let sigma = d.noise.sigma_at(step);
+            let sigma = d.noise.sigma_at(step - self.origin);
             let n = self.noise.sample(&d.noise, sigma, rng);
             a.iter()
                 .zip(&n)
@@ -244,7 +259,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.ddpg;
-        if step > d.learning_starts && step.is_multiple_of(d.train_freq as u64) && self.replay.len() >= d.batch_size {
+        if step - self.origin > d.learning_starts && step.is_multiple_of(d.train_freq as u64) && self.replay.len() >= d.batch_size {
             for _ in 0..d.updates_per_step {
                 let batch = self.replay.sample(d.batch_size, rng);
                 self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
@@ -308,12 +323,36 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         DdpgState {
             param_noise: self.param_noise.clone(),
             library_actions: self.library_actions,
+            origin: self.origin,
         }
     }
 
     fn restore(&mut self, state: DdpgState) {
         self.param_noise = state.param_noise;
         self.library_actions = state.library_actions;
+        if state.origin > 0 {
+            self.origin = state.origin;
+            self.random_until = state.origin + self.cfg.ddpg.learning_starts;
+        }
+    }
+
+    fn restart(&mut self, attempt: u64, step: u64) -> Result<()> {
+        let d = &self.cfg.ddpg;
+        // Attempt k's weights come from a stream of its own (attempt 0's is stream 0).
+        let space = ActionSpace::Box {
+            low: self.low.clone(),
+            high: self.high.clone(),
+        };
+        self.agent = Agent::new(self.obs_dim, &space, d, &mut rng(self.cfg.seed, RESTART_STREAM + attempt))?;
+        self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
+        self.noise = ActionNoise::new(self.low.len());
+        self.param_noise = ParamNoise {
+            std: d.noise.param_noise_std,
+        };
+        self.perturbed = None;
+        self.origin = step;
+        self.random_until = step + d.learning_starts;
+        Ok(())
     }
 }
 

@@ -65,34 +65,48 @@ impl Adam {
 
     /// One Adam step; parameters without a gradient in `grads` are left alone.
     pub fn step(&mut self, vars: &[&Var], grads: &GradStore) -> Result<()> {
-        self.t += 1;
-        let (b1, b2) = (self.cfg.beta1 as f32, self.cfg.beta2 as f32);
-        let bc1 = 1.0 - self.cfg.beta1.powi(self.t as i32);
-        let bc2 = 1.0 - self.cfg.beta2.powi(self.t as i32);
-        // Fold both bias corrections into one step size (the Adam paper's efficient form).
-        let step = (self.cfg.lr * bc2.sqrt() / bc1) as f32;
-        let eps = (self.cfg.eps * bc2.sqrt()) as f32;
-        let wd = self.cfg.weight_decay as f32;
+        let rule = self.advance();
         for (i, var) in vars.iter().enumerate() {
             let Some(g) = grads.get(var.as_tensor()) else { continue };
             let g = flat(g)?;
             let mut p = flat(var.as_tensor())?;
-            let (m, v) = (&mut self.m[i], &mut self.v[i]);
-            // Moments of weights that stop receiving gradient (dead ReLUs) decay geometrically
-            // into subnormal floats, where every multiply costs ~100x: flushing them to zero
-            // made a 66k-parameter step ~10x faster late in a DQN run. Zipped iterators, no
-            // index bounds checks, so the loop vectorises.
-            for (((pj, gj), mj), vj) in p.iter_mut().zip(&g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                let gj = gj + wd * *pj;
-                let mn = b1 * *mj + (1.0 - b1) * gj;
-                let vn = b2 * *vj + (1.0 - b2) * gj * gj;
-                *mj = if mn.abs() < 1e-30 { 0.0 } else { mn };
-                *vj = if vn < 1e-30 { 0.0 } else { vn };
-                *pj -= step * *mj / (vj.sqrt() + eps);
-            }
+            rule.apply(&mut p, &g, &mut self.m[i], &mut self.v[i]);
             var.set(&Tensor::from_vec(p, var.shape(), &Device::Cpu)?)?;
         }
         Ok(())
+    }
+
+    /// One Adam step on parameters held as plain vectors (every one has its gradient), with
+    /// the same arithmetic as [`Self::step`].
+    pub(crate) fn step_flat(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) -> Result<()> {
+        if params.len() != self.m.len() || grads.len() != self.m.len() {
+            bail!(
+                "Adam holds {} parameters, was given {} and {} gradients",
+                self.m.len(),
+                params.len(),
+                grads.len()
+            );
+        }
+        let rule = self.advance();
+        for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
+            rule.apply(p, g, &mut self.m[i], &mut self.v[i]);
+        }
+        Ok(())
+    }
+
+    /// Count the step and fold its bias corrections into one step size and epsilon.
+    fn advance(&mut self) -> Rule {
+        self.t += 1;
+        let bc1 = 1.0 - self.cfg.beta1.powi(self.t as i32);
+        let bc2 = 1.0 - self.cfg.beta2.powi(self.t as i32);
+        // The Adam paper's efficient form.
+        Rule {
+            b1: self.cfg.beta1 as f32,
+            b2: self.cfg.beta2 as f32,
+            step: (self.cfg.lr * bc2.sqrt() / bc1) as f32,
+            eps: (self.cfg.eps * bc2.sqrt()) as f32,
+            wd: self.cfg.weight_decay as f32,
+        }
     }
 
     /// Moments as tensors for a checkpoint (`{prefix}.m{i}`, `{prefix}.v{i}`, `{prefix}.t`).
@@ -132,5 +146,33 @@ impl Adam {
             .with_context(|| format!("{source}: optimizer tensor {key:?} is missing"))?;
         self.t = t.to_vec1::<f64>()?[0] as u64;
         Ok(())
+    }
+}
+
+/// One step's constants.
+#[derive(Clone, Copy)]
+struct Rule {
+    b1: f32,
+    b2: f32,
+    step: f32,
+    eps: f32,
+    wd: f32,
+}
+
+impl Rule {
+    fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let Rule { b1, b2, step, eps, wd } = *self;
+        // Moments of weights that stop receiving gradient (dead ReLUs) decay geometrically
+        // into subnormal floats, where every multiply costs ~100x: flushing them to zero
+        // made a 66k-parameter step ~10x faster late in a DQN run. Zipped iterators, no
+        // index bounds checks, so the loop vectorises.
+        for (((pj, gj), mj), vj) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let gj = gj + wd * *pj;
+            let mn = b1 * *mj + (1.0 - b1) * gj;
+            let vn = b2 * *vj + (1.0 - b2) * gj * gj;
+            *mj = if mn.abs() < 1e-30 { 0.0 } else { mn };
+            *vj = if vn < 1e-30 { 0.0 } else { vn };
+            *pj -= step * *mj / (vj.sqrt() + eps);
+        }
     }
 }

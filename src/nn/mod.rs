@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 mod adam;
+pub(crate) mod dense;
 mod fused;
 pub mod trio;
 
@@ -240,6 +241,14 @@ impl Mlp {
 
     /// Convenience: forward one input row, return the output row.
     pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>> {
+        if x.len() != self.in_dim {
+            bail!("network input has {} values, expected {}", x.len(), self.in_dim);
+        }
+        if dense::Dense::supports(self) {
+            // The same bits as the tensor path below, without a graph for one row.
+            let shape = dense::Shape::of(self)?;
+            return dense::with_params(self, |p| shape.forward(p, x, 1).out);
+        }
         let t = Tensor::from_slice(x, (1, x.len()), &Device::Cpu)?;
         Ok(self.forward(&t)?.flatten_all()?.to_vec1()?)
     }

@@ -124,9 +124,15 @@ pub fn evaluate_policy_from(
     })
 }
 
+/// The score validation ranks weights by: the mean distance where the env reports one, else
+/// the mean return.
+pub fn validation_score(v: &EvalStats) -> f64 {
+    v.mean_distance.unwrap_or(v.mean_return)
+}
+
 /// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`)
-/// and, when it beats the best score so far (mean distance where the env reports one, else mean
-/// return), update `best`, save the weights with `save(dir/best)` and then `best/score.json`.
+/// and, when it beats the best score so far ([`validation_score`]), update `best`, save the
+/// weights with `save(dir/best)` and then `best/score.json`.
 pub fn record_validation(
     dir: &Path,
     step: u64,
@@ -154,7 +160,7 @@ pub fn record_validation(
         v.episodes
     );
     write_atomic(&path, text.as_bytes())?;
-    let score = v.mean_distance.unwrap_or(v.mean_return);
+    let score = validation_score(v);
     if best.is_some_and(|b| score <= b) {
         return Ok(());
     }

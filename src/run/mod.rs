@@ -7,13 +7,16 @@ pub mod eval;
 pub mod folder;
 pub mod offpolicy;
 pub mod progress;
+pub mod restart;
 
 pub use action_set::{ActionSet, Expansion};
 pub use eval::{
     EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, evaluate_policy, evaluate_policy_from, record_validation,
+    validation_score,
 };
 pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};
+pub use restart::{Attempt, RestartConfig};
 
 /// Seed of the env for a given training episode (so a resumed run meets the same episodes).
 pub fn episode_seed(seed: u64, episode: u64) -> u64 {

@@ -3,7 +3,10 @@
 //! progress, validation with `best/`, and checkpoints. A [`Learner`] (DDPG, DQN) supplies what
 //! differs: how it acts, what it stores, how it learns, what it saves.
 
-use super::{VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible, record_validation};
+use super::{
+    Attempt, RestartConfig, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
+    record_validation, validation_score,
+};
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
@@ -74,6 +77,12 @@ pub trait Learner {
     fn state(&self) -> Self::State;
     /// Take it back on resume.
     fn restore(&mut self, state: Self::State);
+    /// Start over as attempt `attempt` at agent step `step` (see [`RestartConfig`]): fresh
+    /// weights, an empty replay, exploration from the beginning.
+    fn restart(&mut self, attempt: u64, step: u64) -> Result<()> {
+        let _ = step;
+        bail!("restart.check_after is set, but this learner cannot start over (attempt {attempt})")
+    }
 }
 
 /// What the loop needs of a training config.
@@ -98,6 +107,8 @@ pub struct LoopConfig<'a, C: Serialize> {
     pub stop_after: Option<u64>,
     /// Files a new run writes beside `config.toml` (name, bytes).
     pub files: Vec<(&'static str, Vec<u8>)>,
+    /// When an attempt that has not learned starts over (off unless the config sets it).
+    pub restart: RestartConfig,
 }
 
 /// The [`LoopConfig`] of a training config with the usual fields (`seed`, `total_steps`,
@@ -116,6 +127,7 @@ macro_rules! loop_config {
             make_env: $make_env,
             stop_after: $stop_after,
             files: $files,
+            restart: Default::default(),
         }
     };
 }
@@ -132,6 +144,9 @@ struct State<S> {
     last_eval: u64,
     #[serde(default)]
     best_score: Option<f64>,
+    /// The current attempt (restarts; absent while they are off).
+    #[serde(default, skip_serializing_if = "Attempt::is_initial")]
+    attempt: Attempt,
     #[serde(flatten)]
     learner: S,
 }
@@ -180,6 +195,13 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let csv_path = dir.join("train.csv");
     let ck = ckpt_dir(dir);
     let (mut step, mut episode, mut rng, mut csv_rows, mut last_eval, mut best_score) = (0, 0, rng(c.seed, 3), 0, 0, None);
+    let mut attempt = Attempt::default();
+    if c.restart.enabled() && c.eval_every == 0 {
+        bail!(
+            "restart.check_after = {}: restarts judge validation, so eval_every must be > 0",
+            c.restart.check_after
+        );
+    }
     if resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
@@ -193,7 +215,9 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         let st: State<L::State> =
             serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
         (step, episode, rng, csv_rows, last_eval, best_score) = (st.step, st.episode, st.rng, st.csv_rows, st.last_eval, st.best_score);
+        attempt = st.attempt;
         learner.restore(st.learner);
+        truncate_restarts(dir, attempt.index)?;
         // Drop log rows written after the checkpoint: they will be written again.
         let log = read_to_string(&csv_path)?;
         let kept: Vec<&str> = log.lines().take(1 + csv_rows as usize).collect();
@@ -265,6 +289,22 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             let mut venv = (c.make_env)()?;
             let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
             record_validation(dir, step, &v, &mut best_score, |best| learner.save_best(best))?;
+            if c.restart.enabled() {
+                let score = validation_score(&v);
+                attempt.best = Some(attempt.best.map_or(score, |b| b.max(score)));
+            }
+            if c.restart.should_restart(&attempt, step) {
+                record_restart(dir, step, &attempt)?;
+                attempt = Attempt {
+                    index: attempt.index + 1,
+                    start: step,
+                    best: None,
+                };
+                learner.restart(attempt.index, step)?;
+                if progress {
+                    eprintln!("[{}] step {step}: restart, attempt {}", dir.display(), attempt.index);
+                }
+            }
         }
         if step - last_ckpt >= c.checkpoint_every || step >= c.total_steps {
             csv.flush()?;
@@ -275,6 +315,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
                 csv_rows,
                 last_eval,
                 best_score,
+                attempt,
                 learner: learner.state(),
             };
             write_folder_atomic(&ck, |tmp| {
@@ -298,4 +339,31 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         },
         sps: (step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
     })
+}
+
+/// Header of `restarts.csv`: one row per attempt that was given up, its last step, its index
+/// and its best validation score.
+pub const RESTARTS_HEADER: &str = "step,attempt,best_score";
+
+fn record_restart(dir: &Path, step: u64, attempt: &Attempt) -> Result<()> {
+    let path = dir.join("restarts.csv");
+    let mut text = if path.exists() {
+        read_to_string(&path)?
+    } else {
+        format!("{RESTARTS_HEADER}\n")
+    };
+    let best = attempt.best.map(|b| format!("{b:.4}")).unwrap_or_default();
+    text += &format!("{step},{},{best}\n", attempt.index);
+    write_atomic(&path, text.as_bytes())
+}
+
+/// A resumed run keeps the restarts up to its checkpoint (`rows`); later ones happen again.
+fn truncate_restarts(dir: &Path, rows: u64) -> Result<()> {
+    let path = dir.join("restarts.csv");
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = read_to_string(&path)?;
+    let kept: Vec<&str> = text.lines().take(1 + rows as usize).collect();
+    write_atomic(&path, (kept.join("\n") + "\n").as_bytes())
 }
