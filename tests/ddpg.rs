@@ -526,27 +526,41 @@ fn restarting(seed: u64, steps: u64) -> TrainConfig {
     // A score no pendulum policy reaches: every attempt but the last is given up.
     cfg.restart = musclepat::run::RestartConfig {
         check_after: 800,
+        window: 400,
         min_score: 1e9,
         max_attempts: 3,
     };
     cfg
 }
 
-/// A failing attempt starts over with fresh weights at its first validation after the
-/// deadline, `restarts.csv` lists it, the last attempt runs to the end, and a run resumed
-/// across a restart is the uninterrupted run byte for byte.
+/// A failing attempt starts over with fresh weights at its deadline, `restarts.csv` lists it
+/// with the mean return of the episodes it was judged on, the last attempt runs to the end,
+/// and a run resumed across a restart is the uninterrupted run byte for byte.
 #[test]
 fn restarts_give_up_failing_attempts_and_resume_bit_for_bit() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
     ddpg::train(&restarting(4, 2400), dir.path(), false, false).unwrap();
     let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
     assert!(log.starts_with(musclepat::run::offpolicy::RESTARTS_HEADER), "{log}");
-    assert_eq!(rows.len(), 2, "two attempts given up, the third kept: {log}");
-    let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
-    assert!((800..1200).contains(&steps[0]) && steps[1] - steps[0] >= 800, "{log}");
-    assert_eq!((rows[0][1], rows[1][1]), ("0", "1"));
+    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    // Pendulum episodes are 200 steps: the deadlines fall on episode ends.
+    assert_eq!(
+        rows.iter().map(|r| (r[0], r[1])).collect::<Vec<_>>(),
+        [("800", "0"), ("1600", "1")],
+        "{log}"
+    );
+    // Judged on the two episodes ending in (400, 800]: their mean return, from train.csv.
+    let train = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+    let returns: Vec<f64> = train
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| matches!(f[0], "600" | "800"))
+        .map(|f| f[2].parse().unwrap())
+        .collect();
+    let mean: f64 = rows[0][2].parse().unwrap();
+    assert!((mean - (returns[0] + returns[1]) / 2.0).abs() < 1e-3, "{mean} vs {returns:?}");
     // Up to the first restart the run is the run without restarts; after it, not.
     let plain = tempfile::tempdir().unwrap();
     let mut cfg = restarting(4, 2400);
@@ -560,14 +574,7 @@ fn restarts_give_up_failing_attempts_and_resume_bit_for_bit() {
             .map(|l| l.split(',').take(7).collect::<Vec<_>>().join(","))
             .collect()
     };
-    assert_eq!(upto(csv(dir.path()), steps[0]), upto(csv(plain.path()), steps[0]));
+    assert_eq!(upto(csv(dir.path()), 800), upto(csv(plain.path()), 800));
     assert_ne!(upto(csv(dir.path()), 2400), upto(csv(plain.path()), 2400));
     resume_is_bit_for_bit(restarting(4, 2400));
-    // Restarts judge validation: without it they are an error naming both fields.
-    let mut no_validation = restarting(4, 2400);
-    no_validation.eval_every = 0;
-    let err = ddpg::train(&no_validation, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("restart.check_after") && err.contains("eval_every"), "{err}");
 }

@@ -308,7 +308,6 @@ impl Agent {
     /// [`crate::nn::dense`]): each product and elementwise step as candle computes it.
     fn update_dense(&mut self, b: &Batch) -> Result<Losses> {
         let (od, ad, n) = (self.obs_dim, self.act_dim, b.n);
-        let mut actor = Dense::from_mlp(&self.actor)?;
         let mut critic = Dense::from_mlp(&self.critic)?;
         // The mean's gradient, 1/n, as candle's `affine(1 / n)` rounds it.
         let inv_n = (1.0 / n as f64) as f32;
@@ -327,7 +326,6 @@ impl Agent {
         let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
         let grads = critic.backward(&tape, &grad_q, true, false);
         self.critic_opt.step_flat(&mut critic.params, &grads.params)?;
-        critic.write_to(&self.critic)?;
         let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
         let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
         self.updates += 1;
@@ -337,6 +335,7 @@ impl Agent {
         };
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
+            let mut actor = Dense::from_mlp(&self.actor)?;
             let actor_tape = actor.forward(&b.obs, n);
             let q_tape = critic.forward(&cat_columns(&b.obs, od, &actor_tape.out, ad, n), n);
             // d (-mean q) / dq = -(1/n).
@@ -344,13 +343,15 @@ impl Agent {
             let grad_act: Vec<f32> = grad_in.chunks_exact(od + ad).flat_map(|row| row[od..].iter().copied()).collect();
             let grads = actor.backward(&actor_tape, &grad_act, true, false);
             self.actor_opt.step_flat(&mut actor.params, &grads.params)?;
-            actor.write_to(&self.actor)?;
             let q_pi = Tensor::from_vec(q_tape.out, (n, 1), &Device::Cpu)?;
             losses.actor_loss = q_pi.mean_all()?.neg()?.to_scalar()?;
             let tau = self.cfg.tau as f32;
             soft_update(&self.actor_target, &actor.params, tau)?;
             soft_update(&self.critic_target, &critic.params, tau)?;
+            actor.write_to(&self.actor)?;
         }
+        // The updated critic's Vars are written last: until here it lives in `critic`.
+        critic.write_to(&self.critic)?;
         Ok(losses)
     }
 

@@ -237,9 +237,9 @@ impl Dense {
         Ok(Self { params, shape })
     }
 
-    /// Write the parameters back into `m` (the network they were copied from).
-    pub fn write_to(&self, m: &Mlp) -> Result<()> {
-        write_params(m, self.params.iter().map(|p| p.as_slice()))
+    /// Move the parameters back into `m` (the network they were copied from).
+    pub fn write_to(self, m: &Mlp) -> Result<()> {
+        write_params(m, self.params)
     }
 
     fn slices(&self) -> Vec<&[f32]> {
@@ -258,9 +258,9 @@ impl Dense {
 }
 
 /// Set `m`'s parameters (in [`Dense::params`] order) to `values`.
-pub(crate) fn write_params<'a>(m: &Mlp, values: impl IntoIterator<Item = &'a [f32]>) -> Result<()> {
+pub(crate) fn write_params(m: &Mlp, values: Vec<Vec<f32>>) -> Result<()> {
     for (v, p) in m.vars().into_iter().zip(values) {
-        v.set(&Tensor::from_slice(p, v.shape(), &Device::Cpu)?)?;
+        v.set(&Tensor::from_vec(p, v.shape(), &Device::Cpu)?)?;
     }
     Ok(())
 }
@@ -274,7 +274,7 @@ pub(crate) fn soft_update(target: &Mlp, online: &[Vec<f32>], tau: f32) -> Result
             .map(|(t, o)| t.iter().zip(o).map(|(x, y)| x + tau * (y - x)).collect::<Vec<f32>>())
             .collect::<Vec<_>>()
     })?;
-    write_params(target, averaged.iter().map(|p| p.as_slice()))
+    write_params(target, averaged)
 }
 
 /// Rows `[a_i, b_i]` of two row-major matrices with `n` rows, as `Tensor::cat(.., 1)`.

@@ -4,8 +4,8 @@
 //! differs: how it acts, what it stores, how it learns, what it saves.
 
 use super::{
-    Attempt, RestartConfig, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
-    record_validation, validation_score,
+    Attempt, RestartConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
+    record_validation,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
@@ -196,12 +196,6 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let ck = ckpt_dir(dir);
     let (mut step, mut episode, mut rng, mut csv_rows, mut last_eval, mut best_score) = (0, 0, rng(c.seed, 3), 0, 0, None);
     let mut attempt = Attempt::default();
-    if c.restart.enabled() && c.eval_every == 0 {
-        bail!(
-            "restart.check_after = {}: restarts judge validation, so eval_every must be > 0",
-            c.restart.check_after
-        );
-    }
     if resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
@@ -289,21 +283,18 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             let mut venv = (c.make_env)()?;
             let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
             record_validation(dir, step, &v, &mut best_score, |best| learner.save_best(best))?;
-            if c.restart.enabled() {
-                let score = validation_score(&v);
-                attempt.best = Some(attempt.best.map_or(score, |b| b.max(score)));
-            }
-            if c.restart.should_restart(&attempt, step) {
-                record_restart(dir, step, &attempt)?;
-                attempt = Attempt {
-                    index: attempt.index + 1,
-                    start: step,
-                    best: None,
-                };
-                learner.restart(attempt.index, step)?;
-                if progress {
-                    eprintln!("[{}] step {step}: restart, attempt {}", dir.display(), attempt.index);
-                }
+        }
+        // Judged after validation, so that `best/` has seen the attempt's last weights.
+        if let Verdict::Restart(mean) = c.restart.judge(&mut attempt, step, s.info.distance.unwrap_or(ep_ret)) {
+            record_restart(dir, step, attempt.index, mean)?;
+            attempt = Attempt {
+                index: attempt.index + 1,
+                start: step,
+                ..Attempt::default()
+            };
+            learner.restart(attempt.index, step)?;
+            if progress {
+                eprintln!("[{}] step {step}: restart, attempt {}", dir.display(), attempt.index);
             }
         }
         if step - last_ckpt >= c.checkpoint_every || step >= c.total_steps {
@@ -341,19 +332,19 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     })
 }
 
-/// Header of `restarts.csv`: one row per attempt that was given up, its last step, its index
-/// and its best validation score.
-pub const RESTARTS_HEADER: &str = "step,attempt,best_score";
+/// Header of `restarts.csv`: one row per attempt that was given up: the step it ended at, its
+/// index and the mean score of its judged training episodes.
+pub const RESTARTS_HEADER: &str = "step,attempt,mean_score";
 
-fn record_restart(dir: &Path, step: u64, attempt: &Attempt) -> Result<()> {
+fn record_restart(dir: &Path, step: u64, attempt: u64, mean: Option<f64>) -> Result<()> {
     let path = dir.join("restarts.csv");
     let mut text = if path.exists() {
         read_to_string(&path)?
     } else {
         format!("{RESTARTS_HEADER}\n")
     };
-    let best = attempt.best.map(|b| format!("{b:.4}")).unwrap_or_default();
-    text += &format!("{step},{},{best}\n", attempt.index);
+    let mean = mean.map(|m| format!("{m:.4}")).unwrap_or_default();
+    text += &format!("{step},{attempt},{mean}\n");
     write_atomic(&path, text.as_bytes())
 }
 

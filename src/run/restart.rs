@@ -1,9 +1,11 @@
-//! Population-style restarts: an attempt that has not learned by a deadline starts over.
+//! Population-style restarts: an attempt that has not begun to learn by a deadline starts over.
 //!
-//! DDPG on the runner either finds a gait in its first ~200k decisions or settles into
+//! DDPG on the runner either finds a gait in its first ~50k decisions or settles into
 //! standing or falling forward, and which one is the seed's luck (docs/locomotion.md). A
 //! restart gives the run's remaining budget to a fresh attempt, as population-based training
-//! replaces a failing member, instead of spending it on an attempt that stands.
+//! replaces a failing member, instead of spending it on an attempt that stands. The attempt is
+//! judged on its noisy training episodes, where a gait shows up before the deterministic
+//! policy validates it.
 
 use serde::{Deserialize, Serialize};
 
@@ -11,11 +13,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RestartConfig {
-    /// Agent steps into an attempt after which it is judged, at its next validation (0: never
-    /// restart). Needs `eval_every > 0`.
+    /// Agent steps into an attempt after which it is judged, once, at the next episode end
+    /// (0: never restart).
     pub check_after: u64,
-    /// The best validation score (mean distance on the runner, mean return elsewhere) an
-    /// attempt must have reached by then to go on.
+    /// The judged episodes: those ending in the last `window` agent steps before the check.
+    pub window: u64,
+    /// The mean score (distance on the runner, return elsewhere) of the judged training
+    /// episodes that an attempt needs to go on.
     pub min_score: f64,
     /// Attempts at most, the first one included; the last one is never restarted.
     pub max_attempts: u64,
@@ -25,6 +29,7 @@ impl Default for RestartConfig {
     fn default() -> Self {
         Self {
             check_after: 0,
+            window: 20_000,
             min_score: 0.0,
             max_attempts: 4,
         }
@@ -38,14 +43,34 @@ pub struct Attempt {
     pub index: u64,
     /// The agent step it started at.
     pub start: u64,
-    /// Its best validation score so far.
-    pub best: Option<f64>,
+    /// Sum and count of the judged episodes' scores so far.
+    pub sum: f64,
+    /// See `sum`.
+    pub count: u64,
+    /// It was judged and went on.
+    pub passed: bool,
+}
+
+/// What [`RestartConfig::judge`] decided at an episode end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// Not judged now.
+    Wait,
+    /// Judged, and it goes on to the end of the run.
+    Pass,
+    /// Judged, and it starts over; the mean score it had (None: no episode ended in the window).
+    Restart(Option<f64>),
 }
 
 impl Attempt {
-    /// The first attempt before any validation: what a run without restarts keeps.
+    /// The first attempt before any episode counted: what a run without restarts keeps.
     pub fn is_initial(&self) -> bool {
         *self == Self::default()
+    }
+
+    /// The mean score of its judged episodes.
+    pub fn mean(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.sum / self.count as f64)
     }
 }
 
@@ -55,12 +80,27 @@ impl RestartConfig {
         self.check_after > 0
     }
 
-    /// Whether `attempt`, validated at `step`, starts over.
-    pub fn should_restart(&self, attempt: &Attempt, step: u64) -> bool {
-        self.enabled()
-            && attempt.index + 1 < self.max_attempts
-            && step - attempt.start >= self.check_after
-            && attempt.best.is_none_or(|b| b < self.min_score)
+    /// An episode of `attempt` ended at agent step `step` with `score`: count it if it falls
+    /// in the window, and judge the attempt once the deadline has passed.
+    pub fn judge(&self, attempt: &mut Attempt, step: u64, score: f64) -> Verdict {
+        if !self.enabled() || attempt.passed {
+            return Verdict::Wait;
+        }
+        let age = step - attempt.start;
+        if age + self.window > self.check_after {
+            attempt.sum += score;
+            attempt.count += 1;
+        }
+        if age < self.check_after {
+            return Verdict::Wait;
+        }
+        let mean = attempt.mean();
+        if attempt.index + 1 >= self.max_attempts || mean.is_some_and(|m| m >= self.min_score) {
+            attempt.passed = true;
+            Verdict::Pass
+        } else {
+            Verdict::Restart(mean)
+        }
     }
 }
 
@@ -68,34 +108,45 @@ impl RestartConfig {
 mod tests {
     use super::*;
 
-    #[test]
-    fn restarts_a_failing_attempt_after_its_deadline_only() {
-        let r = RestartConfig {
+    fn config() -> RestartConfig {
+        RestartConfig {
             check_after: 100,
+            window: 50,
             min_score: 5.0,
             max_attempts: 3,
-        };
-        let failing = Attempt {
-            index: 0,
-            start: 0,
-            best: Some(1.0),
-        };
-        assert!(!r.should_restart(&failing, 99), "before the deadline");
-        assert!(r.should_restart(&failing, 100));
-        let learning = Attempt {
-            best: Some(5.0),
-            ..failing
-        };
-        assert!(!r.should_restart(&learning, 500), "reached the score");
-        let second = Attempt {
+        }
+    }
+
+    #[test]
+    fn judges_the_window_before_the_deadline_once() {
+        let r = config();
+        let mut a = Attempt::default();
+        assert_eq!(r.judge(&mut a, 40, 100.0), Verdict::Wait, "before the window: not counted");
+        assert_eq!(r.judge(&mut a, 60, 2.0), Verdict::Wait);
+        assert_eq!(r.judge(&mut a, 90, 4.0), Verdict::Wait);
+        assert_eq!(r.judge(&mut a, 105, 6.0), Verdict::Restart(Some(4.0)), "mean of 2, 4, 6");
+        let mut b = Attempt::default();
+        r.judge(&mut b, 60, 9.0);
+        assert_eq!(r.judge(&mut b, 100, 5.0), Verdict::Pass);
+        assert_eq!(r.judge(&mut b, 5000, -100.0), Verdict::Wait, "a passed attempt is not judged again");
+        // Attempt 1 counts from its own start; the last attempt always passes.
+        let mut c = Attempt {
             index: 1,
-            start: 100,
-            best: None,
+            start: 105,
+            ..Attempt::default()
         };
-        assert!(!r.should_restart(&second, 150), "its own deadline counts from its start");
-        assert!(r.should_restart(&second, 200));
-        let last = Attempt { index: 2, ..second };
-        assert!(!r.should_restart(&last, 10_000), "the last attempt runs to the end");
-        assert!(!RestartConfig::default().should_restart(&failing, 10_000), "off by default");
+        assert_eq!(r.judge(&mut c, 150, 0.0), Verdict::Wait);
+        assert_eq!(r.judge(&mut c, 210, 0.0), Verdict::Restart(Some(0.0)));
+        let mut last = Attempt {
+            index: 2,
+            start: 210,
+            ..Attempt::default()
+        };
+        assert_eq!(r.judge(&mut last, 400, 0.0), Verdict::Pass);
+        assert_eq!(
+            RestartConfig::default().judge(&mut Attempt::default(), 10_000, 0.0),
+            Verdict::Wait,
+            "off by default"
+        );
     }
 }
