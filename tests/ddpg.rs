@@ -529,6 +529,7 @@ fn restarting(seed: u64, steps: u64) -> TrainConfig {
         window: 400,
         min_score: 1e9,
         max_attempts: 3,
+        ..Default::default()
     };
     cfg
 }
@@ -577,4 +578,35 @@ fn restarts_give_up_failing_attempts_and_resume_bit_for_bit() {
     assert_eq!(upto(csv(dir.path()), 800), upto(csv(plain.path()), 800));
     assert_ne!(upto(csv(dir.path()), 2400), upto(csv(plain.path()), 2400));
     resume_is_bit_for_bit(restarting(4, 2400));
+}
+
+/// The validation deadline restarts an attempt whose best validation stays below its bar, and
+/// logs that best score.
+#[test]
+fn a_validation_deadline_restarts_an_attempt_that_does_not_validate() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = restarting(6, 2000);
+    cfg.restart.check_after = u64::MAX / 2;
+    cfg.restart.validate_after = 800;
+    cfg.restart.validate_min = 1e9;
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        rows.iter().map(|r| (r[0], r[1])).collect::<Vec<_>>(),
+        [("800", "0"), ("1600", "1")],
+        "{log}"
+    );
+    // The score logged is the best of the attempt's validations (at 400 and 800).
+    let validation = std::fs::read_to_string(dir.path().join("validation.csv")).unwrap();
+    let best = validation
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| matches!(f[0], "400" | "800"))
+        .map(|f| f[1].parse::<f64>().unwrap())
+        .fold(f64::MIN, f64::max);
+    let logged: f64 = rows[0][2].parse().unwrap();
+    assert!((logged - best).abs() < 1e-3, "{logged} vs {best}: {validation}");
 }

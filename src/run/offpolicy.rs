@@ -5,7 +5,7 @@
 
 use super::{
     Attempt, RestartConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
-    record_validation,
+    record_validation, validation_score,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
@@ -223,6 +223,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             write_atomic(&dir.join(name), bytes)?;
         }
         write_atomic(&csv_path, format!("{CSV_COLUMNS}{}\n", L::COLUMNS).as_bytes())?;
+        truncate_restarts(dir, 0)?;
     }
     let mut csv = std::fs::OpenOptions::new()
         .append(true)
@@ -278,14 +279,19 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
                 learner.log_line()
             );
         }
+        let mut verdict = Verdict::Wait;
         if c.eval_every > 0 && step / c.eval_every > last_eval {
             last_eval = step / c.eval_every;
             let mut venv = (c.make_env)()?;
             let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
             record_validation(dir, step, &v, &mut best_score, |best| learner.save_best(best))?;
+            verdict = c.restart.judge_validation(&mut attempt, step, validation_score(&v));
         }
         // Judged after validation, so that `best/` has seen the attempt's last weights.
-        if let Verdict::Restart(mean) = c.restart.judge(&mut attempt, step, s.info.distance.unwrap_or(ep_ret)) {
+        if verdict == Verdict::Wait {
+            verdict = c.restart.judge(&mut attempt, step, s.info.distance.unwrap_or(ep_ret));
+        }
+        if let Verdict::Restart(mean) = verdict {
             record_restart(dir, step, attempt.index, mean)?;
             attempt = Attempt {
                 index: attempt.index + 1,
@@ -333,8 +339,8 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
 }
 
 /// Header of `restarts.csv`: one row per attempt that was given up: the step it ended at, its
-/// index and the mean score of its judged training episodes.
-pub const RESTARTS_HEADER: &str = "step,attempt,mean_score";
+/// index and the score it was judged on (its training episodes' mean, or its best validation).
+pub const RESTARTS_HEADER: &str = "step,attempt,score";
 
 fn record_restart(dir: &Path, step: u64, attempt: u64, mean: Option<f64>) -> Result<()> {
     let path = dir.join("restarts.csv");
@@ -348,11 +354,15 @@ fn record_restart(dir: &Path, step: u64, attempt: u64, mean: Option<f64>) -> Res
     write_atomic(&path, text.as_bytes())
 }
 
-/// A resumed run keeps the restarts up to its checkpoint (`rows`); later ones happen again.
+/// A resumed run keeps the restarts up to its checkpoint (`rows`); later ones happen again. A
+/// new run in an old folder keeps none.
 fn truncate_restarts(dir: &Path, rows: u64) -> Result<()> {
     let path = dir.join("restarts.csv");
     if !path.exists() {
         return Ok(());
+    }
+    if rows == 0 {
+        return std::fs::remove_file(&path).with_context(|| format!("removing {}", path.display()));
     }
     let text = read_to_string(&path)?;
     let kept: Vec<&str> = text.lines().take(1 + rows as usize).collect();

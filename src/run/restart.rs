@@ -23,6 +23,12 @@ pub struct RestartConfig {
     pub min_score: f64,
     /// Attempts at most, the first one included; the last one is never restarted.
     pub max_attempts: u64,
+    /// A second deadline, on validation: from this many agent steps into an attempt, each
+    /// validation restarts it while its best validation score is below `validate_min`, which
+    /// catches an attempt that passed the first check and then stood (0: off).
+    pub validate_after: u64,
+    /// The best validation score an attempt needs by `validate_after`.
+    pub validate_min: f64,
 }
 
 impl Default for RestartConfig {
@@ -32,6 +38,8 @@ impl Default for RestartConfig {
             window: 20_000,
             min_score: 0.0,
             max_attempts: 4,
+            validate_after: 0,
+            validate_min: 0.0,
         }
     }
 }
@@ -49,6 +57,9 @@ pub struct Attempt {
     pub count: u64,
     /// It was judged and went on.
     pub passed: bool,
+    /// Its best validation score so far (tracked while `validate_after` is on).
+    #[serde(default)]
+    pub best_validation: Option<f64>,
 }
 
 /// What [`RestartConfig::judge`] decided at an episode end.
@@ -104,6 +115,24 @@ impl RestartConfig {
     }
 }
 
+impl RestartConfig {
+    /// A validation of `attempt` at agent step `step` scored `score`: restart it if it is past
+    /// `validate_after` and its best validation is still below `validate_min`.
+    pub fn judge_validation(&self, attempt: &mut Attempt, step: u64, score: f64) -> Verdict {
+        if !self.enabled() || self.validate_after == 0 {
+            return Verdict::Wait;
+        }
+        let best = attempt.best_validation.map_or(score, |b| b.max(score));
+        attempt.best_validation = Some(best);
+        let last = attempt.index + 1 >= self.max_attempts;
+        if last || step - attempt.start < self.validate_after || best >= self.validate_min {
+            Verdict::Wait
+        } else {
+            Verdict::Restart(Some(best))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,6 +143,8 @@ mod tests {
             window: 50,
             min_score: 5.0,
             max_attempts: 3,
+            validate_after: 0,
+            validate_min: 0.0,
         }
     }
 
@@ -145,6 +176,34 @@ mod tests {
         assert_eq!(r.judge(&mut last, 400, 0.0), Verdict::Pass);
         assert_eq!(
             RestartConfig::default().judge(&mut Attempt::default(), 10_000, 0.0),
+            Verdict::Wait,
+            "off by default"
+        );
+    }
+
+    #[test]
+    fn a_validation_deadline_catches_a_passed_attempt_that_stands() {
+        let r = RestartConfig {
+            validate_after: 200,
+            validate_min: 3.0,
+            ..config()
+        };
+        let mut a = Attempt {
+            passed: true,
+            ..Attempt::default()
+        };
+        assert_eq!(r.judge_validation(&mut a, 100, 2.0), Verdict::Wait, "before its deadline");
+        assert_eq!(r.judge_validation(&mut a, 200, 1.0), Verdict::Restart(Some(2.0)), "best 2 < 3");
+        let mut b = Attempt::default();
+        r.judge_validation(&mut b, 150, 4.0);
+        assert_eq!(r.judge_validation(&mut b, 250, 0.0), Verdict::Wait, "reached 4 before");
+        let mut last = Attempt {
+            index: 2,
+            ..Attempt::default()
+        };
+        assert_eq!(r.judge_validation(&mut last, 1000, 0.0), Verdict::Wait, "the last attempt runs on");
+        assert_eq!(
+            config().judge_validation(&mut Attempt::default(), 1000, 0.0),
             Verdict::Wait,
             "off by default"
         );
