@@ -6,7 +6,7 @@ fn shipped_quick_agents_run_their_distances() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents");
     // Difficulty 0: one deterministic episode, so one evaluation episode is the 100-episode mean.
-    for (name, metres) in [("quick-seed0", 22.33), ("quick-seed3", 18.07)] {
+    for (name, metres) in [("quick-seed0", 22.33), ("quick-seed3", 18.07), ("quick-seed4", 11.65)] {
         let s = musclepat::ddpg::evaluate(&root.join(name), 1).unwrap();
         let d = s.mean_distance.unwrap();
         assert!((d - metres).abs() < 0.005 && s.falls == 0, "{name}: {d:.3} m, {} falls", s.falls);
@@ -23,12 +23,13 @@ fn shipped_quick_agents_survive_perturbed_starts() {
     let perturbed = musclepat::run::EvalEnv {
         reset_noise_scale: Some(0.005),
     };
-    for name in ["quick-seed0", "quick-seed3"] {
+    // The best of ten episodes, against each agent's deterministic 22.33 / 18.07 / 11.65 m.
+    for (name, best) in [("quick-seed0", 15.0), ("quick-seed3", 15.0), ("quick-seed4", 10.0)] {
         let s = musclepat::ddpg::evaluate_in(&root.join(name), 10, musclepat::ddpg::EvalActor::Online, &perturbed).unwrap();
         let (mean, max) = (s.mean_distance.unwrap(), s.max_distance.unwrap());
         assert!(s.std_return > 0.0, "{name}: ten perturbed starts, one trajectory");
         assert!(
-            mean >= 8.0 && max >= 15.0,
+            mean >= 8.0 && max >= best,
             "{name}: {mean:.2} m mean, {max:.2} m best, {} falls",
             s.falls
         );
