@@ -5,7 +5,8 @@
 //! restart gives the run's remaining budget to a fresh attempt, as population-based training
 //! replaces a failing member, instead of spending it on an attempt that stands. The attempt is
 //! judged on its noisy training episodes, where a gait shows up before the deterministic
-//! policy validates it.
+//! policy validates it, and optionally again on validation, later, which catches an attempt
+//! that passed the first check and then stood.
 
 use serde::{Deserialize, Serialize};
 
