@@ -534,6 +534,17 @@ fn restarting(seed: u64, steps: u64) -> TrainConfig {
     cfg
 }
 
+/// The rows of `dir/restarts.csv`, checked to be attempts 0 and 1 given up at steps 800 and
+/// 1600.
+fn restarts_at_800_and_1600(dir: &std::path::Path) -> Vec<Vec<String>> {
+    let log = std::fs::read_to_string(dir.join("restarts.csv")).unwrap();
+    assert!(log.starts_with(musclepat::run::offpolicy::RESTARTS_HEADER), "{log}");
+    let rows: Vec<Vec<String>> = log.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect();
+    let given_up: Vec<(&str, &str)> = rows.iter().map(|r| (r[0].as_str(), r[1].as_str())).collect();
+    assert_eq!(given_up, [("800", "0"), ("1600", "1")], "{log}");
+    rows
+}
+
 /// A failing attempt starts over with fresh weights at its deadline, `restarts.csv` lists it
 /// with the mean return of the episodes it was judged on, the last attempt runs to the end,
 /// and a run resumed across a restart is the uninterrupted run byte for byte.
@@ -542,15 +553,8 @@ fn restarts_give_up_failing_attempts_and_resume_bit_for_bit() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
     ddpg::train(&restarting(4, 2400), dir.path(), false, false).unwrap();
-    let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
-    assert!(log.starts_with(musclepat::run::offpolicy::RESTARTS_HEADER), "{log}");
-    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
     // Pendulum episodes are 200 steps: the deadlines fall on episode ends.
-    assert_eq!(
-        rows.iter().map(|r| (r[0], r[1])).collect::<Vec<_>>(),
-        [("800", "0"), ("1600", "1")],
-        "{log}"
-    );
+    let rows = restarts_at_800_and_1600(dir.path());
     // Judged on the two episodes ending in (400, 800]: their mean return, from train.csv.
     let train = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
     let returns: Vec<f64> = train
@@ -591,13 +595,7 @@ fn a_validation_deadline_restarts_an_attempt_that_does_not_validate() {
     cfg.restart.validate_after = 800;
     cfg.restart.validate_min = 1e9;
     ddpg::train(&cfg, dir.path(), false, false).unwrap();
-    let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = log.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    assert_eq!(
-        rows.iter().map(|r| (r[0], r[1])).collect::<Vec<_>>(),
-        [("800", "0"), ("1600", "1")],
-        "{log}"
-    );
+    let rows = restarts_at_800_and_1600(dir.path());
     // The score logged is the best of the attempt's validations (at 400 and 800).
     let validation = std::fs::read_to_string(dir.path().join("validation.csv")).unwrap();
     let best = validation

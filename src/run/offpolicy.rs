@@ -79,8 +79,7 @@ pub trait Learner {
     fn restore(&mut self, state: Self::State);
     /// Start over as attempt `attempt` at agent step `step` (see [`RestartConfig`]): fresh
     /// weights, an empty replay, exploration from the beginning.
-    fn restart(&mut self, attempt: u64, step: u64) -> Result<()> {
-        let _ = step;
+    fn restart(&mut self, attempt: u64, _step: u64) -> Result<()> {
         bail!("restart.check_after is set, but this learner cannot start over (attempt {attempt})")
     }
 }
