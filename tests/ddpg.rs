@@ -153,6 +153,31 @@ fn td3_learns_pendulum_and_resumes_bit_for_bit() {
     resume_is_bit_for_bit(td3(small(3, 2400)));
 }
 
+/// n-step returns learn the swing-up, store one transition per decision except the last
+/// `n_step - 1` of each time-limited episode, and resume bit for bit (checkpoints fall
+/// between episodes, where no window is open).
+#[test]
+fn n_step_returns_learn_pendulum_and_resume_bit_for_bit() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = small(1, 8000);
+    cfg.ddpg.n_step = 3;
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let s = ddpg::evaluate(dir.path(), 5).unwrap();
+    assert!(s.mean_return > -400.0, "3-step eval mean return {} after 8k steps", s.mean_return);
+    // 40 episodes of 200 decisions, each ending at the time limit.
+    let replay = ddpg::ReplayBuffer::load(&dir.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
+    assert_eq!(replay.len(), 40 * (200 - 2));
+    let mut resumed = small(3, 2400);
+    resumed.ddpg.n_step = 3;
+    resume_is_bit_for_bit(resumed);
+    cfg.ddpg.n_step = 0;
+    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ddpg.n_step"), "{err}");
+}
+
 fn resume_is_bit_for_bit(cfg: TrainConfig) {
     musclepat::init_threads();
     let a = tempfile::tempdir().unwrap();

@@ -209,6 +209,11 @@ impl Agent {
         Ok(p)
     }
 
+    /// The bootstrap's discount: `gamma^n_step` (a stored transition spans `n_step` decisions).
+    fn discount(&self) -> f64 {
+        self.cfg.gamma.powi(self.cfg.n_step.max(1) as i32)
+    }
+
     /// One DDPG (or, with `twin_critics` / `target_noise`, TD3) update on a minibatch (mirrored
     /// copy appended when `mirror` is given). `rng` draws the target-smoothing noise, only
     /// when it is on.
@@ -251,7 +256,7 @@ impl Agent {
         let rew = t2(&b.rew, n, 1)?;
         let notdone = t2(&b.done.iter().map(|d| 1.0 - d).collect::<Vec<_>>(), n, 1)?;
 
-        // Target: r + gamma (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
+        // Target: r + gamma^n (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
         let mut next_act = self.actor_target.forward_detached(&next)?;
         if self.cfg.target_noise > 0.0 {
             next_act = self.smoothed(&next_act, rng)?;
@@ -264,7 +269,7 @@ impl Agent {
         if let Some((_, t2, _)) = &self.twin {
             q_next = q_next.minimum(&t2.forward_detached(&next_in)?)?;
         }
-        let target = (rew + (q_next * notdone)?.affine(self.cfg.gamma, 0.0)?)?.detach();
+        let target = (rew + (q_next * notdone)?.affine(self.discount(), 0.0)?)?.detach();
         let input = Tensor::cat(&[&obs, &act], 1)?;
         let q = self.critic.forward(&input)?;
         let qf_loss = (q - &target)?.sqr()?.mean_all()?;
@@ -312,13 +317,13 @@ impl Agent {
         // The mean's gradient, 1/n, as candle's `affine(1 / n)` rounds it.
         let inv_n = (1.0 / n as f64) as f32;
 
-        // Target: r + gamma (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
+        // Target: r + gamma^n (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
         let actor_shape = Shape::of(&self.actor_target)?;
         let next_act = with_params(&self.actor_target, |p| actor_shape.forward(p, &b.next_obs, n).out)?;
         let next_in = cat_columns(&b.next_obs, od, &next_act, ad, n);
         let critic_shape = Shape::of(&self.critic_target)?;
         let q_next = with_params(&self.critic_target, |p| critic_shape.forward(p, &next_in, n).out)?;
-        let gamma = self.cfg.gamma as f32;
+        let gamma = self.discount() as f32;
         let target: Vec<f32> = (0..n).map(|i| b.rew[i] + ((q_next[i] * (1.0 - b.done[i])) * gamma + 0.0)).collect();
         let tape = critic.forward(&cat_columns(&b.obs, od, &b.act, ad, n), n);
         let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();

@@ -58,6 +58,12 @@ pub struct DdpgConfig {
     pub critic_weight_decay: f64,
     /// Discount per agent step.
     pub gamma: f64,
+    /// Rewards summed into each stored transition (n-step returns; default 1, DDPG's one-step
+    /// target): a transition holds `sum_k gamma^k r_(t+k)` over `n_step` decisions and
+    /// bootstraps `gamma^n_step` from the observation after them. At a termination the last
+    /// transitions hold the rest of the episode; at a time limit the last `n_step - 1`
+    /// decisions are not stored (no full window to bootstrap from).
+    pub n_step: usize,
     /// Soft target update rate.
     pub tau: f64,
     /// Minibatch size.
@@ -112,6 +118,7 @@ impl Default for DdpgConfig {
             critic_lr: 1e-3,
             critic_weight_decay: 0.0,
             gamma: 0.99,
+            n_step: 1,
             tau: 0.005,
             batch_size: 64,
             buffer_size: 1_000_000,

@@ -4,7 +4,7 @@
 use super::TrainConfig;
 use super::agent::{Agent, Losses};
 use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
-use super::replay::ReplayBuffer;
+use super::replay::{NStep, ReplayBuffer};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, Step, make};
 use crate::run::{EvalEnv, EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder, seed_path};
@@ -88,6 +88,9 @@ pub fn train_with(
     if d.train_freq == 0 {
         bail!("ddpg.train_freq = 0: learning needs a step count of at least 1");
     }
+    if d.n_step == 0 {
+        bail!("ddpg.n_step = 0: a transition spans at least 1 decision");
+    }
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
@@ -113,6 +116,7 @@ pub fn train_with(
         // A warm-started agent acts with its policy from the first step.
         random_until: if cfg.init_from.is_some() { 0 } else { d.learning_starts },
         replay: ReplayBuffer::new(obs_dim, act_dim, d.buffer_size),
+        n_step: NStep::new(d.n_step, d.gamma),
         noise: ActionNoise::new(act_dim),
         param_noise: ParamNoise {
             std: d.noise.param_noise_std,
@@ -159,6 +163,9 @@ struct Ddpg<'a, 'x> {
     cfg: &'a TrainConfig,
     agent: Agent,
     replay: ReplayBuffer,
+    /// This episode's decisions on their way to `replay` (`n_step`; empty between episodes,
+    /// where checkpoints and restarts happen).
+    n_step: NStep,
     low: Vec<f32>,
     high: Vec<f32>,
     /// Half the action range per entry: the noise's scale.
@@ -242,16 +249,18 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         Ok(if d.binary_actions { self.agent.binarize(&action) } else { action })
     }
 
-    fn observe(&mut self, obs: &[f32], action: &[f32], s: &Step, _step: u64, _done: bool) -> Result<()> {
+    fn observe(&mut self, obs: &[f32], action: &[f32], s: &Step, _step: u64, done: bool) -> Result<()> {
         // The agent learns from the shaped reward; the log and every evaluation report the
         // true one.
         let learned = s.reward + s.info.shaping;
-        self.replay.push(
+        self.n_step.push(
+            &mut self.replay,
             obs,
             action,
             (learned * self.cfg.ddpg.reward_scale) as f32,
             &s.observation,
             s.terminated,
+            done,
         );
         self.ep_shaped += learned;
         Ok(())
@@ -345,6 +354,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         };
         self.agent = Agent::new(self.obs_dim, &space, d, &mut rng(self.cfg.seed, RESTART_STREAM + attempt))?;
         self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
+        self.n_step = NStep::new(d.n_step, d.gamma);
         self.noise = ActionNoise::new(self.low.len());
         self.param_noise = ParamNoise {
             std: d.noise.param_noise_std,
