@@ -102,6 +102,49 @@ fn runner_shaping_is_learned_from_and_logged_apart() {
     assert!(rows > 5);
 }
 
+/// `mirror_replay` stores each decision twice, the second time as its mirror image, with
+/// the same reward and end; n-step windows are built for each image apart.
+#[test]
+fn mirror_replay_stores_each_transition_and_its_mirror_image() {
+    musclepat::init_threads();
+    for n_step in [1, 3] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = quick_preset();
+        cfg.total_steps = 400;
+        cfg.eval_every = 0;
+        cfg.restart = Default::default();
+        cfg.ddpg.mirror_replay = true;
+        cfg.ddpg.n_step = n_step;
+        ddpg::train(&cfg, dir.path(), false, false).unwrap();
+        let t = candle_core::safetensors::load(dir.path().join("checkpoint/replay.safetensors"), &candle_core::Device::Cpu).unwrap();
+        let obs: Vec<Vec<f32>> = t["obs"].to_vec2().unwrap();
+        let next: Vec<Vec<f32>> = t["next_obs"].to_vec2().unwrap();
+        let act: Vec<Vec<f32>> = t["act"].to_vec2().unwrap();
+        let rew: Vec<f32> = t["rew"].to_vec1().unwrap();
+        let done: Vec<f32> = t["done"].to_vec1().unwrap();
+        let (_, env) = ddpg::train::agent_for(&cfg).unwrap();
+        let m = musclepat::env::Env::mirror(&env).unwrap();
+        // Per episode: every decision after a fall, all but the last n_step - 1 at the run's end.
+        let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+        let stored: usize = log
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                let len: usize = f[3].parse().unwrap();
+                if f[4] == "1" { len } else { len.saturating_sub(n_step - 1) }
+            })
+            .sum();
+        assert_eq!(obs.len(), 2 * stored, "n_step {n_step}");
+        // Originals and images are interleaved as their windows complete: find each row's image.
+        for i in 0..obs.len() {
+            let (o, a, x) = (m.obs(&obs[i]), m.act(&act[i]), m.obs(&next[i]));
+            let found = (0..obs.len()).any(|j| obs[j] == o && act[j] == a && next[j] == x && rew[j] == rew[i] && done[j] == done[i]);
+            assert!(found, "n_step {n_step}: row {i} has no mirror image in the replay");
+        }
+    }
+}
+
 /// The `quick` preset learns a gait on the seeds the README claims (0 and 3; the other 3 of 5
 /// do not reach 10 m, docs/locomotion.md): each seed's validation-kept weights run at least
 /// 10 m in 10 s at difficulty 0 (~10 minutes, one seed per core).

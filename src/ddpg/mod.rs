@@ -95,8 +95,12 @@ pub struct DdpgConfig {
     pub action_repeat: usize,
     /// Multiply rewards by this before storing them.
     pub reward_scale: f64,
-    /// Also train each batch on its left/right mirror image (envs with mirror maps).
+    /// Also train each batch on its left/right mirror image (envs with mirror maps): twice
+    /// the rows per update.
     pub reflection: bool,
+    /// Also store each transition's left/right mirror image in the replay (envs with mirror
+    /// maps): reflection's extra data at one batch's cost, as a sampled batch mixes both.
+    pub mirror_replay: bool,
     /// Execute binary actions (muscle patterns): each action entry becomes its bound nearer
     /// to the actor's noisy output (0 or 1 on the runner: the harvester's threshold 0.5), the
     /// replay stores what was executed, the critic's targets use the binarized target actor,
@@ -133,6 +137,7 @@ impl Default for DdpgConfig {
             action_repeat: 1,
             reward_scale: 1.0,
             reflection: false,
+            mirror_replay: false,
             binary_actions: false,
         }
     }

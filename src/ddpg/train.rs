@@ -95,10 +95,13 @@ pub fn train_with(
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
     };
-    let mirror = if d.reflection { env.mirror() } else { None };
-    if d.reflection && mirror.is_none() {
-        bail!("reflection = true, but env {} has no mirror maps", cfg.env);
+    for (on, name) in [(d.reflection, "reflection"), (d.mirror_replay, "mirror_replay")] {
+        if on && env.mirror().is_none() {
+            bail!("ddpg.{name} = true, but env {} has no mirror maps", cfg.env);
+        }
     }
+    let mirror = if d.reflection { env.mirror() } else { None };
+    let mirrored = if d.mirror_replay { env.mirror() } else { None };
     let (obs_dim, act_dim) = (env.observation_size(), low.len());
     // A resumed run has its own checkpoint: the source need not be there any more.
     if let Some(src) = cfg.init_from.as_ref()
@@ -117,6 +120,7 @@ pub fn train_with(
         random_until: if cfg.init_from.is_some() { 0 } else { d.learning_starts },
         replay: ReplayBuffer::new(obs_dim, act_dim, d.buffer_size),
         n_step: NStep::new(d.n_step, d.gamma),
+        mirrored: mirrored.map(|m| (m, NStep::new(d.n_step, d.gamma))),
         noise: ActionNoise::new(act_dim),
         param_noise: ParamNoise {
             std: d.noise.param_noise_std,
@@ -166,6 +170,8 @@ struct Ddpg<'a, 'x> {
     /// This episode's decisions on their way to `replay` (`n_step`; empty between episodes,
     /// where checkpoints and restarts happen).
     n_step: NStep,
+    /// `mirror_replay`: the mirror map, and the mirrored decisions on their way to `replay`.
+    mirrored: Option<(crate::env::MirrorMap, NStep)>,
     low: Vec<f32>,
     high: Vec<f32>,
     /// Half the action range per entry: the noise's scale.
@@ -253,15 +259,14 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         // The agent learns from the shaped reward; the log and every evaluation report the
         // true one.
         let learned = s.reward + s.info.shaping;
-        self.n_step.push(
-            &mut self.replay,
-            obs,
-            action,
-            (learned * self.cfg.ddpg.reward_scale) as f32,
-            &s.observation,
-            s.terminated,
-            done,
-        );
+        let reward = (learned * self.cfg.ddpg.reward_scale) as f32;
+        self.n_step
+            .push(&mut self.replay, obs, action, reward, &s.observation, s.terminated, done);
+        if let Some((m, window)) = &mut self.mirrored {
+            // The reward and the end of an episode are the same for its mirror image.
+            let next = m.obs(&s.observation);
+            window.push(&mut self.replay, &m.obs(obs), &m.act(action), reward, &next, s.terminated, done);
+        }
         self.ep_shaped += learned;
         Ok(())
     }
@@ -355,6 +360,9 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         self.agent = Agent::new(self.obs_dim, &space, d, &mut rng(self.cfg.seed, RESTART_STREAM + attempt))?;
         self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
         self.n_step = NStep::new(d.n_step, d.gamma);
+        if let Some((_, window)) = &mut self.mirrored {
+            *window = NStep::new(d.n_step, d.gamma);
+        }
         self.noise = ActionNoise::new(self.low.len());
         self.param_noise = ParamNoise {
             std: d.noise.param_noise_std,
