@@ -1,5 +1,5 @@
 //! Replay buffer in contiguous f32 storage (one allocation per field, not one tensor per
-//! transition), saved and restored with safetensors.
+//! transition), saved and restored with safetensors, and the n-step window that feeds it.
 
 use crate::util::Rng;
 use anyhow::{Context, Result, bail};
