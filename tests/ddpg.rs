@@ -124,7 +124,8 @@ fn mirror_replay_stores_each_transition_and_its_mirror_image() {
         let done: Vec<f32> = t["done"].to_vec1().unwrap();
         let (_, env) = ddpg::train::agent_for(&cfg).unwrap();
         let m = musclepat::env::Env::mirror(&env).unwrap();
-        // Per episode: every decision after a fall, all but the last n_step - 1 at the run's end.
+        // An episode stores all its decisions when it ends in a fall, all but the last
+        // n_step - 1 when the run's end cuts it.
         let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
         let stored: usize = log
             .lines()
