@@ -95,13 +95,14 @@ pub fn train_with(
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
     };
+    let map = env.mirror();
     for (on, name) in [(d.reflection, "reflection"), (d.mirror_replay, "mirror_replay")] {
-        if on && env.mirror().is_none() {
+        if on && map.is_none() {
             bail!("ddpg.{name} = true, but env {} has no mirror maps", cfg.env);
         }
     }
-    let mirror = if d.reflection { env.mirror() } else { None };
-    let mirrored = if d.mirror_replay { env.mirror() } else { None };
+    let mirror = map.clone().filter(|_| d.reflection);
+    let mirrored = map.filter(|_| d.mirror_replay);
     let (obs_dim, act_dim) = (env.observation_size(), low.len());
     // A resumed run has its own checkpoint: the source need not be there any more.
     if let Some(src) = cfg.init_from.as_ref()
@@ -170,7 +171,8 @@ struct Ddpg<'a, 'x> {
     /// This episode's decisions on their way to `replay` (`n_step`; empty between episodes,
     /// where checkpoints and restarts happen).
     n_step: NStep,
-    /// `mirror_replay`: the mirror map, and the mirrored decisions on their way to `replay`.
+    /// `mirror_replay`: the mirror map, and the mirrored decisions on their way to `replay`
+    /// (empty between episodes too).
     mirrored: Option<(crate::env::MirrorMap, NStep)>,
     low: Vec<f32>,
     high: Vec<f32>,
@@ -359,10 +361,6 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         };
         self.agent = Agent::new(self.obs_dim, &space, d, &mut rng(self.cfg.seed, RESTART_STREAM + attempt))?;
         self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
-        self.n_step = NStep::new(d.n_step, d.gamma);
-        if let Some((_, window)) = &mut self.mirrored {
-            *window = NStep::new(d.n_step, d.gamma);
-        }
         self.noise = ActionNoise::new(self.low.len());
         self.param_noise = ParamNoise {
             std: d.noise.param_noise_std,
