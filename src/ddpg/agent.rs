@@ -3,7 +3,7 @@
 use super::replay::{Batch, load_tensors, save_tensors};
 use super::{ActorHead, DdpgConfig};
 use crate::env::{ActionSpace, MirrorMap};
-use crate::nn::dense::{Dense, Shape, cat_columns, soft_update, with_params};
+use crate::nn::dense::{self, Shape, cat_columns, soft_update, with_params};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::util::Rng;
@@ -219,8 +219,9 @@ impl Agent {
     /// when it is on.
     pub fn update(&mut self, batch: &Batch, mirror: Option<&MirrorMap>, rng: &mut Rng) -> Result<Losses> {
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let mut b = batch.clone();
+        let mut b = std::borrow::Cow::Borrowed(batch);
         if let Some(m) = mirror {
+            let b = b.to_mut();
             for i in 0..batch.n {
                 b.obs.extend(m.obs(&batch.obs[i * od..(i + 1) * od]));
                 b.next_obs.extend(m.obs(&batch.next_obs[i * od..(i + 1) * od]));
@@ -239,8 +240,8 @@ impl Agent {
     /// Whether [`Self::update`] takes the dense path: plain DDPG on ReLU networks without layer
     /// norm (every runner preset), where it gives candle's results bit for bit.
     fn dense_update_applies(&self) -> bool {
-        Dense::supports(&self.actor)
-            && Dense::supports(&self.critic)
+        dense::supports(&self.actor)
+            && dense::supports(&self.critic)
             && self.twin.is_none()
             && self.cfg.target_noise == 0.0
             && !self.cfg.binary_actions
@@ -313,24 +314,24 @@ impl Agent {
     /// [`crate::nn::dense`]): each product and elementwise step as candle computes it.
     fn update_dense(&mut self, b: &Batch) -> Result<Losses> {
         let (od, ad, n) = (self.obs_dim, self.act_dim, b.n);
-        let mut critic = Dense::from_mlp(&self.critic)?;
+        let (actor_shape, critic_shape) = (Shape::of(&self.actor)?, Shape::of(&self.critic)?);
+        // Every network is read and written in its own `Var` buffers: no copies per update.
+        let forward = |m: &Mlp, shape: &Shape, x: &[f32]| with_params(m, |p| shape.forward(p, x, n));
         // The mean's gradient, 1/n, as candle's `affine(1 / n)` rounds it.
         let inv_n = (1.0 / n as f64) as f32;
 
         // Target: r + gamma^n (1 - terminated) Q'(s', mu'(s')); timeouts bootstrap.
-        let actor_shape = Shape::of(&self.actor_target)?;
-        let next_act = with_params(&self.actor_target, |p| actor_shape.forward(p, &b.next_obs, n).out)?;
+        let next_act = forward(&self.actor_target, &actor_shape, &b.next_obs)?.out;
         let next_in = cat_columns(&b.next_obs, od, &next_act, ad, n);
-        let critic_shape = Shape::of(&self.critic_target)?;
-        let q_next = with_params(&self.critic_target, |p| critic_shape.forward(p, &next_in, n).out)?;
+        let q_next = forward(&self.critic_target, &critic_shape, &next_in)?.out;
         let gamma = self.discount() as f32;
         let target: Vec<f32> = (0..n).map(|i| b.rew[i] + ((q_next[i] * (1.0 - b.done[i])) * gamma + 0.0)).collect();
-        let tape = critic.forward(&cat_columns(&b.obs, od, &b.act, ad, n), n);
+        let tape = forward(&self.critic, &critic_shape, &cat_columns(&b.obs, od, &b.act, ad, n))?;
         let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();
         // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2.
         let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
-        let grads = critic.backward(&tape, &grad_q, true, false);
-        self.critic_opt.step_flat(&mut critic.params, &grads.params)?;
+        let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, true, false))?;
+        self.critic_opt.step_in_place(&self.critic.vars(), &grads.params)?;
         let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
         let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
         self.updates += 1;
@@ -340,23 +341,20 @@ impl Agent {
         };
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
-            let mut actor = Dense::from_mlp(&self.actor)?;
-            let actor_tape = actor.forward(&b.obs, n);
-            let q_tape = critic.forward(&cat_columns(&b.obs, od, &actor_tape.out, ad, n), n);
+            // The actor climbs the updated critic.
+            let actor_tape = forward(&self.actor, &actor_shape, &b.obs)?;
+            let q_tape = forward(&self.critic, &critic_shape, &cat_columns(&b.obs, od, &actor_tape.out, ad, n))?;
             // d (-mean q) / dq = -(1/n).
-            let grad_in = critic.backward(&q_tape, &vec![-inv_n; n], false, true).input;
+            let grad_in = with_params(&self.critic, |p| critic_shape.backward(p, &q_tape, &vec![-inv_n; n], false, true))?.input;
             let grad_act: Vec<f32> = grad_in.chunks_exact(od + ad).flat_map(|row| row[od..].iter().copied()).collect();
-            let grads = actor.backward(&actor_tape, &grad_act, true, false);
-            self.actor_opt.step_flat(&mut actor.params, &grads.params)?;
+            let grads = with_params(&self.actor, |p| actor_shape.backward(p, &actor_tape, &grad_act, true, false))?;
+            self.actor_opt.step_in_place(&self.actor.vars(), &grads.params)?;
             let q_pi = Tensor::from_vec(q_tape.out, (n, 1), &Device::Cpu)?;
             losses.actor_loss = q_pi.mean_all()?.neg()?.to_scalar()?;
             let tau = self.cfg.tau as f32;
-            soft_update(&self.actor_target, &actor.params, tau)?;
-            soft_update(&self.critic_target, &critic.params, tau)?;
-            actor.write_to(&self.actor)?;
+            soft_update(&self.actor_target, &self.actor, tau)?;
+            soft_update(&self.critic_target, &self.critic, tau)?;
         }
-        // The updated critic's Vars are written last: until here it lives in `critic`.
-        critic.write_to(&self.critic)?;
         Ok(losses)
     }
 

@@ -76,20 +76,21 @@ impl Adam {
         Ok(())
     }
 
-    /// One Adam step on parameters held as plain vectors (every one has its gradient), with
-    /// the same arithmetic as [`Self::step`].
-    pub(crate) fn step_flat(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) -> Result<()> {
-        if params.len() != self.m.len() || grads.len() != self.m.len() {
+    /// One Adam step with the gradients as plain vectors (every parameter has its own), on
+    /// each `Var`'s buffer in place, with the same arithmetic as [`Self::step`].
+    pub(crate) fn step_in_place(&mut self, vars: &[&Var], grads: &[Vec<f32>]) -> Result<()> {
+        if vars.len() != self.m.len() || grads.len() != self.m.len() {
             bail!(
                 "Adam holds {} parameters, was given {} and {} gradients",
                 self.m.len(),
-                params.len(),
+                vars.len(),
                 grads.len()
             );
         }
         let rule = self.advance();
-        for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
-            rule.apply(p, g, &mut self.m[i], &mut self.v[i]);
+        for (i, (var, g)) in vars.iter().zip(grads).enumerate() {
+            let (m, v) = (&mut self.m[i], &mut self.v[i]);
+            super::dense::update_in_place(var, |p| rule.apply(p, g, m, v))?;
         }
         Ok(())
     }

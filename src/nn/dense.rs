@@ -7,9 +7,10 @@
 //! and each elementwise step is candle's formula in candle's order, so a training run gives
 //! the same bytes either way (`tests/ddpg.rs` pins it).
 
-use super::{Activation, Head, Mlp, flat};
+use super::{Activation, Head, Mlp};
 use anyhow::{Result, bail};
-use candle_core::{CpuStorage, Device, Storage, Tensor};
+use candle_core::{CpuStorage, InplaceOp1, Layout, Storage, Var};
+use std::cell::RefCell;
 
 /// `dst[m, n] = lhs[m, k] rhs[k, n]`, with (column, row) strides for each operand: the call
 /// candle's CPU matmul makes for a contiguous `[m, n]` result.
@@ -53,9 +54,11 @@ fn matmul(
     }
 }
 
-/// The parallelism candle's matmul would use now.
+/// The parallelism candle's matmul uses, read once: candle reads `RAYON_NUM_THREADS` at every
+/// product, and the process sets it at start-up (`init_threads`).
 fn parallelism() -> gemm::Parallelism {
-    let threads = candle_core::utils::get_num_threads();
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    let threads = *THREADS.get_or_init(candle_core::utils::get_num_threads);
     if threads > 1 {
         gemm::Parallelism::Rayon(threads)
     } else {
@@ -63,7 +66,7 @@ fn parallelism() -> gemm::Parallelism {
     }
 }
 
-/// Output head of a [`Dense`] network.
+/// Output head of a network the dense path runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum DenseHead {
     Linear,
@@ -75,13 +78,6 @@ enum DenseHead {
 pub(crate) struct Shape {
     dims: Vec<usize>,
     head: DenseHead,
-}
-
-/// An MLP's parameters as plain vectors, in [`Mlp::named_vars`] order (`l0.w`, `l0.b`, ...).
-pub(crate) struct Dense {
-    /// `[w0, b0, w1, b1, ...]`, each `w` row-major `[in, out]`.
-    pub params: Vec<Vec<f32>>,
-    shape: Shape,
 }
 
 /// What a forward pass keeps for its backward pass.
@@ -96,18 +92,18 @@ pub(crate) struct Tape {
     pub out: Vec<f32>,
 }
 
-/// Gradients from [`Dense::backward`].
+/// Gradients from [`Shape::backward`].
 pub(crate) struct Grads {
-    /// Per parameter, in [`Dense::params`] order (empty when not asked for).
+    /// Per parameter, in [`Mlp::vars`] order (empty when not asked for).
     pub params: Vec<Vec<f32>>,
     /// With respect to the input, `[n, in]` (empty when not asked for).
     pub input: Vec<f32>,
 }
 
 impl Shape {
-    /// The shape of `m`; an error for networks [`Dense::supports`] refuses.
+    /// The shape of `m`; an error for networks [`supports`] refuses.
     pub fn of(m: &Mlp) -> Result<Self> {
-        if !Dense::supports(m) {
+        if !supports(m) {
             bail!("the dense path runs ReLU networks without layer norm and a linear or sigmoid head");
         }
         let mut dims = vec![m.in_dim()];
@@ -125,7 +121,7 @@ impl Shape {
         self.dims.len() - 1
     }
 
-    /// Forward pass of the network with `params` (in [`Dense::params`] order) on `n` rows of
+    /// Forward pass of the network with `params` (in [`Mlp::vars`] order) on `n` rows of
     /// `x` (`[n, in]`), as `Mlp::forward`.
     pub fn forward(&self, params: &[&[f32]], x: &[f32], n: usize) -> Tape {
         let par = parallelism();
@@ -208,7 +204,7 @@ impl Shape {
     }
 }
 
-/// Run `f` on `m`'s parameters in place (read-locked, in [`Dense::params`] order), without
+/// Run `f` on `m`'s parameters in place (read-locked, in [`Mlp::vars`] order), without
 /// copying them out.
 pub(crate) fn with_params<R>(m: &Mlp, f: impl FnOnce(&[&[f32]]) -> R) -> Result<R> {
     let vars = m.vars();
@@ -223,58 +219,47 @@ pub(crate) fn with_params<R>(m: &Mlp, f: impl FnOnce(&[&[f32]]) -> R) -> Result<
     Ok(f(&slices))
 }
 
-impl Dense {
-    /// Whether `m` is a network this module computes exactly as candle does.
-    pub fn supports(m: &Mlp) -> bool {
-        let c = m.config();
-        c.activation == Activation::Relu && !c.layer_norm && matches!(c.head, Head::Linear | Head::Sigmoid)
+/// Whether `m` is a network this module computes exactly as candle does.
+pub(crate) fn supports(m: &Mlp) -> bool {
+    let c = m.config();
+    c.activation == Activation::Relu && !c.layer_norm && matches!(c.head, Head::Linear | Head::Sigmoid)
+}
+
+/// `f` run on a `Var`'s f32 buffer in place, through candle's in-place op hook.
+struct InPlace<F>(RefCell<F>);
+
+impl<F: FnMut(&mut [f32])> InplaceOp1 for InPlace<F> {
+    fn name(&self) -> &'static str {
+        "musclepat-dense-in-place"
     }
 
-    /// A copy of `m`'s parameters; an error for networks [`Self::supports`] refuses.
-    pub fn from_mlp(m: &Mlp) -> Result<Self> {
-        let shape = Shape::of(m)?;
-        let params = m.vars().iter().map(|v| flat(v.as_tensor())).collect::<Result<_>>()?;
-        Ok(Self { params, shape })
-    }
-
-    /// Move the parameters back into `m` (the network they were copied from).
-    pub fn write_to(self, m: &Mlp) -> Result<()> {
-        write_params(m, self.params)
-    }
-
-    fn slices(&self) -> Vec<&[f32]> {
-        self.params.iter().map(|p| p.as_slice()).collect()
-    }
-
-    /// [`Shape::forward`] with these parameters.
-    pub fn forward(&self, x: &[f32], n: usize) -> Tape {
-        self.shape.forward(&self.slices(), x, n)
-    }
-
-    /// [`Shape::backward`] with these parameters.
-    pub fn backward(&self, tape: &Tape, grad_out: &[f32], want_params: bool, want_input: bool) -> Grads {
-        self.shape.backward(&self.slices(), tape, grad_out, want_params, want_input)
+    fn cpu_fwd(&self, storage: &mut CpuStorage, layout: &Layout) -> candle_core::Result<()> {
+        let (CpuStorage::F32(data), Some((start, end))) = (storage, layout.contiguous_offsets()) else {
+            return Err(candle_core::Error::Msg("the dense path writes contiguous f32 parameters".into()));
+        };
+        (self.0.borrow_mut())(&mut data[start..end]);
+        Ok(())
     }
 }
 
-/// Set `m`'s parameters (in [`Dense::params`] order) to `values`.
-pub(crate) fn write_params(m: &Mlp, values: Vec<Vec<f32>>) -> Result<()> {
-    for (v, p) in m.vars().into_iter().zip(values) {
-        v.set(&Tensor::from_vec(p, v.shape(), &Device::Cpu)?)?;
-    }
-    Ok(())
+/// Run `f` on the buffer of `v` in place (write-locked): no copy out and back.
+pub(crate) fn update_in_place(v: &Var, f: impl FnMut(&mut [f32])) -> Result<()> {
+    Ok(v.as_tensor().inplace_op1(&InPlace(RefCell::new(f)))?)
 }
 
 /// Polyak averaging of `target` towards `online` (the same architecture), `t + tau (o - t)`
-/// per parameter, as `Mlp::soft_update_from`, reading both in place.
-pub(crate) fn soft_update(target: &Mlp, online: &[Vec<f32>], tau: f32) -> Result<()> {
-    let averaged = with_params(target, |t| {
-        t.iter()
-            .zip(online)
-            .map(|(t, o)| t.iter().zip(o).map(|(x, y)| x + tau * (y - x)).collect::<Vec<f32>>())
-            .collect::<Vec<_>>()
-    })?;
-    write_params(target, averaged)
+/// per parameter, as `Mlp::soft_update_from`, in place.
+pub(crate) fn soft_update(target: &Mlp, online: &Mlp, tau: f32) -> Result<()> {
+    let targets = target.vars();
+    with_params(online, |online| {
+        if targets.len() != online.len() {
+            bail!("soft update between networks of {} and {} parameters", targets.len(), online.len());
+        }
+        for (t, o) in targets.iter().zip(online) {
+            update_in_place(t, |t| t.iter_mut().zip(*o).for_each(|(x, y)| *x = *x + tau * (y - *x)))?;
+        }
+        Ok(())
+    })?
 }
 
 /// Rows `[a_i, b_i]` of two row-major matrices with `n` rows, as `Tensor::cat(.., 1)`.
@@ -290,8 +275,9 @@ pub(crate) fn cat_columns(a: &[f32], a_cols: usize, b: &[f32], b_cols: usize, n:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::MlpConfig;
+    use crate::nn::{MlpConfig, flat};
     use crate::util::rng;
+    use candle_core::{Device, Tensor};
     use rand::Rng;
 
     fn mlp(head: Head, seed: u64) -> Mlp {
@@ -323,10 +309,10 @@ mod tests {
             let out = m.forward(xt.as_tensor()).unwrap();
             let grads = (&out * &wt).unwrap().sum_all().unwrap().backward().unwrap();
 
-            let d = Dense::from_mlp(&m).unwrap();
-            let tape = d.forward(&x, n);
+            let shape = Shape::of(&m).unwrap();
+            let tape = with_params(&m, |p| shape.forward(p, &x, n)).unwrap();
             assert_eq!(bits(&tape.out), bits(&flat(&out).unwrap()), "{head:?} forward");
-            let g = d.backward(&tape, &w, true, true);
+            let g = with_params(&m, |p| shape.backward(p, &tape, &w, true, true)).unwrap();
             for (i, v) in m.vars().iter().enumerate() {
                 let want = flat(grads.get(v.as_tensor()).unwrap()).unwrap();
                 assert_eq!(bits(&g.params[i]), bits(&want), "{head:?} parameter {i}");
@@ -353,22 +339,26 @@ mod tests {
             final_init: 0.3,
         };
         let m = Mlp::new(2, 1, &cfg, &mut rng(0, 0)).unwrap();
-        assert!(!Dense::supports(&m));
-        assert!(Dense::from_mlp(&m).is_err());
+        assert!(!supports(&m));
+        assert!(Shape::of(&m).is_err());
     }
 
     #[test]
-    fn write_to_round_trips_and_soft_update_matches_mlp() {
+    fn in_place_writes_and_soft_update_match_mlp() {
         let (a, b) = (mlp(Head::Sigmoid, 1), mlp(Head::Sigmoid, 2));
         let c = mlp(Head::Sigmoid, 1);
-        soft_update(&c, &Dense::from_mlp(&b).unwrap().params, 0.01).unwrap();
+        soft_update(&c, &b, 0.01).unwrap();
         a.soft_update_from(&b, 0.01).unwrap();
-        let bits_of = |m: &Mlp| Dense::from_mlp(m).unwrap().params.iter().map(|p| bits(p)).collect::<Vec<_>>();
+        let bits_of = |m: &Mlp| m.vars().iter().map(|v| bits(&flat(v.as_tensor()).unwrap())).collect::<Vec<_>>();
         assert_eq!(bits_of(&c), bits_of(&a));
+        // Each parameter of `d` set to `b`'s through its own buffer.
         let d = mlp(Head::Sigmoid, 5);
-        Dense::from_mlp(&b).unwrap().write_to(&d).unwrap();
+        let want: Vec<Vec<f32>> = b.vars().iter().map(|v| flat(v.as_tensor()).unwrap()).collect();
+        for (v, w) in d.vars().into_iter().zip(&want) {
+            update_in_place(v, |p| p.copy_from_slice(w)).unwrap();
+        }
         assert_eq!(bits_of(&d), bits_of(&b));
         let in_place = with_params(&b, |p| p.iter().map(|p| p.to_vec()).collect::<Vec<_>>()).unwrap();
-        assert_eq!(in_place, Dense::from_mlp(&b).unwrap().params);
+        assert_eq!(in_place, want);
     }
 }

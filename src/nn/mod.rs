@@ -244,7 +244,7 @@ impl Mlp {
         if x.len() != self.in_dim {
             bail!("network input has {} values, expected {}", x.len(), self.in_dim);
         }
-        if dense::Dense::supports(self) {
+        if dense::supports(self) {
             // The same bits as the tensor path below, without a graph for one row.
             let shape = dense::Shape::of(self)?;
             return dense::with_params(self, |p| shape.forward(p, x, 1).out);
@@ -267,9 +267,10 @@ impl Mlp {
         out
     }
 
-    /// Parameters in order.
+    /// Parameters in [`Self::named_vars`] order (without building the names).
     pub fn vars(&self) -> Vec<&Var> {
-        self.named_vars().into_iter().map(|(_, v)| v).collect()
+        let linear = self.layers.iter().flat_map(|l| [&l.w, &l.b]);
+        linear.chain(self.norms.iter().flat_map(|n| [&n.gamma, &n.beta])).collect()
     }
 
     /// Names of the weights that parameter noise perturbs (all but layer-norm parameters).
