@@ -291,12 +291,20 @@ impl Agent {
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
             // The critic's weights are detached: only the actor's gradients are computed.
-            let mut a = self.actor.forward(&obs)?;
+            let (pre_head, mut a) = if self.cfg.actor_preact_l2 > 0.0 {
+                let (z, a) = self.actor.forward_with_pre_head(&obs)?;
+                (Some(z), a)
+            } else {
+                (None, self.actor.forward(&obs)?)
+            };
             if self.cfg.binary_actions {
                 a = self.binarize_straight_through(&a)?;
             }
             let q_pi = self.critic.forward_detached(&Tensor::cat(&[&obs, &a], 1)?)?;
-            let actor_loss = q_pi.mean_all()?.neg()?;
+            let mut actor_loss = q_pi.mean_all()?.neg()?;
+            if let Some(z) = pre_head {
+                actor_loss = (actor_loss + (z.sqr()?.mean_all()? * self.cfg.actor_preact_l2)?)?;
+            }
             let grads = actor_loss.backward()?;
             self.actor_opt.step(&self.actor.vars(), &grads)?;
             losses.actor_loss = actor_loss.to_scalar()?;
@@ -330,7 +338,7 @@ impl Agent {
         let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();
         // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2.
         let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
-        let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, true, false))?;
+        let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, None, true, false))?;
         self.critic_opt.step_in_place(&self.critic.vars(), &grads.params)?;
         let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
         let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
@@ -345,12 +353,28 @@ impl Agent {
             let actor_tape = forward(&self.actor, &actor_shape, &b.obs)?;
             let q_tape = forward(&self.critic, &critic_shape, &cat_columns(&b.obs, od, &actor_tape.out, ad, n))?;
             // d (-mean q) / dq = -(1/n).
-            let grad_in = with_params(&self.critic, |p| critic_shape.backward(p, &q_tape, &vec![-inv_n; n], false, true))?.input;
+            let grad_in = with_params(&self.critic, |p| {
+                critic_shape.backward(p, &q_tape, &vec![-inv_n; n], None, false, true)
+            })?
+            .input;
             let grad_act: Vec<f32> = grad_in.chunks_exact(od + ad).flat_map(|row| row[od..].iter().copied()).collect();
-            let grads = with_params(&self.actor, |p| actor_shape.backward(p, &actor_tape, &grad_act, true, false))?;
+            // d (l2 mean(z^2)) / dz in candle's order: (z * ((l2 * (1/(n ad))) + 0)) * 2 + 0.
+            let l2 = self.cfg.actor_preact_l2;
+            let penalty = (l2 > 0.0).then(|| {
+                let k = (l2 as f32 * (1.0 / (n * ad) as f64) as f32) + 0.0;
+                actor_tape.head_input().iter().map(|z| (z * k) * 2.0 + 0.0).collect::<Vec<f32>>()
+            });
+            let grads = with_params(&self.actor, |p| {
+                actor_shape.backward(p, &actor_tape, &grad_act, penalty.as_deref(), true, false)
+            })?;
             self.actor_opt.step_in_place(&self.actor.vars(), &grads.params)?;
             let q_pi = Tensor::from_vec(q_tape.out, (n, 1), &Device::Cpu)?;
-            losses.actor_loss = q_pi.mean_all()?.neg()?.to_scalar()?;
+            let mut actor_loss = q_pi.mean_all()?.neg()?;
+            if l2 > 0.0 {
+                let z = Tensor::from_slice(actor_tape.head_input(), (n, ad), &Device::Cpu)?;
+                actor_loss = (actor_loss + (z.sqr()?.mean_all()? * l2)?)?;
+            }
+            losses.actor_loss = actor_loss.to_scalar()?;
             let tau = self.cfg.tau as f32;
             soft_update(&self.actor_target, &self.actor, tau)?;
             soft_update(&self.critic_target, &self.critic, tau)?;
@@ -437,12 +461,59 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn dense_update_gives_candles_bits() {
-        let space = ActionSpace::Box {
+    /// A buffer of random transitions on a 49-input, 18-muscle box.
+    fn random_buffer() -> ReplayBuffer {
+        let mut r = rng(4, 0);
+        let mut buf = ReplayBuffer::new(49, 18, 2000);
+        for _ in 0..2000 {
+            let o: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
+            let n: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
+            let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
+            buf.push(&o, &a, r.random_range(-1.0..10.0), &n, r.random_bool(0.05));
+        }
+        buf
+    }
+
+    fn unit_box() -> ActionSpace {
+        ActionSpace::Box {
             low: vec![0.0; 18],
             high: vec![1.0; 18],
+        }
+    }
+
+    #[test]
+    fn preact_penalty_keeps_the_actor_off_its_saturated_ends() {
+        let buf = random_buffer();
+        let probe = buf.sample(256, &mut rng(7, 0));
+        let x = Tensor::from_slice(&probe.obs, (probe.n, 49), &Device::Cpu).unwrap();
+        // Mean |z| of the actor's output pre-activations, and the share of saturated outputs.
+        let trained = |l2: f64| {
+            let cfg = DdpgConfig {
+                actor_preact_l2: l2,
+                actor_lr: 1e-2,
+                ..DdpgConfig::default()
+            };
+            let mut agent = Agent::new(49, &unit_box(), &cfg, &mut rng(1, 0)).unwrap();
+            let mut sample_rng = rng(2, 0);
+            for _ in 0..300 {
+                agent.update(&buf.sample(64, &mut sample_rng), None, &mut rng(3, 0)).unwrap();
+            }
+            let (z, a) = agent.actor.forward_with_pre_head(&x).unwrap();
+            let z = crate::nn::flat(&z).unwrap();
+            let a = crate::nn::flat(&a).unwrap();
+            let mean_abs = z.iter().map(|v| v.abs()).sum::<f32>() / z.len() as f32;
+            let saturated = a.iter().filter(|&&v| !(0.05..=0.95).contains(&v)).count() as f32 / a.len() as f32;
+            (mean_abs, saturated)
         };
+        let (plain, penalised) = (trained(0.0), trained(1.0));
+        assert!(plain.1 > 0.5, "the plain actor saturates on this buffer: {plain:?}");
+        assert!(penalised.0 < 0.5 * plain.0, "|z| {penalised:?} against {plain:?}");
+        assert!(penalised.1 < 0.5 * plain.1, "saturated share {penalised:?} against {plain:?}");
+    }
+
+    #[test]
+    fn dense_update_gives_candles_bits() {
+        let space = unit_box();
         let variants = [
             DdpgConfig::default(),
             DdpgConfig {
@@ -451,16 +522,13 @@ mod tests {
                 gamma: 0.9,
                 ..DdpgConfig::default()
             },
+            DdpgConfig {
+                actor_preact_l2: 1e-2,
+                ..DdpgConfig::default()
+            },
         ];
         for cfg in variants {
-            let mut r = rng(4, 0);
-            let mut buf = ReplayBuffer::new(49, 18, 2000);
-            for _ in 0..2000 {
-                let o: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
-                let n: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
-                let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
-                buf.push(&o, &a, r.random_range(-1.0..10.0), &n, r.random_bool(0.05));
-            }
+            let buf = random_buffer();
             let mut dense = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
             let mut reference = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
             assert!(dense.dense_update_applies());

@@ -56,6 +56,11 @@ pub struct DdpgConfig {
     pub critic_lr: f64,
     /// Critic L2 weight decay.
     pub critic_weight_decay: f64,
+    /// Weight of the actor's pre-activation penalty: the actor loss adds `actor_preact_l2 *
+    /// mean(z^2)` over the output layer's pre-activations `z` (before the sigmoid or tanh).
+    /// It keeps excitations off the saturated ends, where the head's gradient vanishes and
+    /// the policy stops changing. Default 0 (off, DDPG's loss).
+    pub actor_preact_l2: f64,
     /// Discount per agent step.
     pub gamma: f64,
     /// Rewards summed into each stored transition (n-step returns; default 1, DDPG's one-step
@@ -121,6 +126,7 @@ impl Default for DdpgConfig {
             actor_lr: 1e-3,
             critic_lr: 1e-3,
             critic_weight_decay: 0.0,
+            actor_preact_l2: 0.0,
             gamma: 0.99,
             n_step: 1,
             tau: 0.005,

@@ -91,6 +91,9 @@ pub fn train_with(
     if d.n_step == 0 {
         bail!("ddpg.n_step = 0: a transition spans at least 1 decision");
     }
+    if !(d.actor_preact_l2.is_finite() && d.actor_preact_l2 >= 0.0) {
+        bail!("ddpg.actor_preact_l2 must be a finite number >= 0, got {}", d.actor_preact_l2);
+    }
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)

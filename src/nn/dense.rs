@@ -90,6 +90,16 @@ pub(crate) struct Tape {
     pre: Vec<Vec<f32>>,
     /// The network's output `[n, out]`, after the head.
     pub out: Vec<f32>,
+    /// The head's input (the output layer's pre-activation) for a sigmoid head; empty for a
+    /// linear head, whose input is `out`.
+    head_in: Vec<f32>,
+}
+
+impl Tape {
+    /// The head's input, `[n, out]`: the output layer's pre-activation.
+    pub fn head_input(&self) -> &[f32] {
+        if self.head_in.is_empty() { &self.out } else { &self.head_in }
+    }
 }
 
 /// Gradients from [`Shape::backward`].
@@ -130,6 +140,7 @@ impl Shape {
             inputs: Vec::with_capacity(self.layers()),
             pre: Vec::with_capacity(self.layers() - 1),
             out: Vec::new(),
+            head_in: Vec::new(),
         };
         let mut h = x.to_vec();
         for i in 0..self.layers() {
@@ -148,7 +159,11 @@ impl Shape {
             } else {
                 h = match self.head {
                     DenseHead::Linear => z,
-                    DenseHead::Sigmoid => z.iter().map(|&v| 1.0 / ((-v).exp() + 1.0)).collect(),
+                    DenseHead::Sigmoid => {
+                        let s = z.iter().map(|&v| 1.0 / ((-v).exp() + 1.0)).collect();
+                        tape.head_in = z;
+                        s
+                    }
                 };
             }
         }
@@ -156,15 +171,28 @@ impl Shape {
         tape
     }
 
-    /// Backward pass from `grad_out` (`[n, out]`, the loss gradient at the output): parameter
-    /// gradients with `want_params`, the input gradient with `want_input`.
-    pub fn backward(&self, params: &[&[f32]], tape: &Tape, grad_out: &[f32], want_params: bool, want_input: bool) -> Grads {
+    /// Backward pass from `grad_out` (`[n, out]`, the loss gradient at the output) and
+    /// `head_grad` (a loss gradient at the head's input, if any): parameter gradients with
+    /// `want_params`, the input gradient with `want_input`.
+    pub fn backward(
+        &self,
+        params: &[&[f32]],
+        tape: &Tape,
+        grad_out: &[f32],
+        head_grad: Option<&[f32]>,
+        want_params: bool,
+        want_input: bool,
+    ) -> Grads {
         let (n, par) = (tape.n, parallelism());
         let mut g: Vec<f32> = match self.head {
             DenseHead::Linear => grad_out.to_vec(),
             // candle-nn's sigmoid backward: grad * ((1 - s) * s).
             DenseHead::Sigmoid => grad_out.iter().zip(&tape.out).map(|(g, s)| g * ((1.0 - s) * s)).collect(),
         };
+        if let Some(extra) = head_grad {
+            // Two gradients meet at one node: candle adds them to a zero, hence the `+ 0.0`.
+            g.iter_mut().zip(extra).for_each(|(g, e)| *g = (*g + e) + 0.0);
+        }
         let mut grads = if want_params {
             vec![Vec::new(); 2 * self.layers()]
         } else {
@@ -312,7 +340,7 @@ mod tests {
             let shape = Shape::of(&m).unwrap();
             let tape = with_params(&m, |p| shape.forward(p, &x, n)).unwrap();
             assert_eq!(bits(&tape.out), bits(&flat(&out).unwrap()), "{head:?} forward");
-            let g = with_params(&m, |p| shape.backward(p, &tape, &w, true, true)).unwrap();
+            let g = with_params(&m, |p| shape.backward(p, &tape, &w, None, true, true)).unwrap();
             for (i, v) in m.vars().iter().enumerate() {
                 let want = flat(grads.get(v.as_tensor()).unwrap()).unwrap();
                 assert_eq!(bits(&g.params[i]), bits(&want), "{head:?} parameter {i}");

@@ -176,6 +176,19 @@ impl Mlp {
     /// The layers, then the head, from `h`: the input, or (`after_first`) the first layer's
     /// pre-activation.
     fn layers_from(&self, h: &Tensor, after_first: bool, detach: bool) -> Result<Tensor> {
+        self.head(&self.pre_head(h, after_first, detach)?)
+    }
+
+    /// The output layer's pre-activation (the head's input) and the output, for a loss on
+    /// both (`ddpg.actor_preact_l2`).
+    pub fn forward_with_pre_head(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
+        let z = self.pre_head(x, false, false)?;
+        let out = self.head(&z)?;
+        Ok((z, out))
+    }
+
+    /// [`Self::layers_from`] up to the head.
+    fn pre_head(&self, h: &Tensor, after_first: bool, detach: bool) -> Result<Tensor> {
         let t = |v: &Var| if detach { v.as_tensor().detach() } else { v.as_tensor().clone() };
         let n = self.layers.len();
         let mut h = h.clone();
@@ -200,9 +213,14 @@ impl Mlp {
                 };
             }
         }
+        Ok(h)
+    }
+
+    /// The output head on the output layer's pre-activation `h`.
+    fn head(&self, h: &Tensor) -> Result<Tensor> {
         Ok(match &self.cfg.head {
-            Head::Linear => h,
-            Head::Sigmoid => candle_nn::ops::sigmoid(&h)?,
+            Head::Linear => h.clone(),
+            Head::Sigmoid => candle_nn::ops::sigmoid(h)?,
             Head::Tanh { .. } => {
                 let (mid, half) = self.head_scale.as_ref().expect("tanh head has its scale");
                 h.tanh()?.broadcast_mul(half)?.broadcast_add(mid)?
