@@ -13,6 +13,21 @@ fn shipped_quick_agents_run_their_distances() {
     }
 }
 
+/// The shipped `paper` agent at difficulty 2, where each episode draws its own obstacles and
+/// psoas strengths: the 100-episode figure of agents/README.md, to the printed digit.
+#[test]
+fn shipped_paper_agent_runs_its_difficulty_2_figure() {
+    musclepat::init_threads();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/paper-seed5");
+    let s = musclepat::ddpg::evaluate(&dir, 100).unwrap();
+    let d = s.mean_distance.unwrap();
+    assert!(
+        (d - 11.10).abs() < 0.005 && s.falls == 51,
+        "paper-seed5: {d:.3} m, {} falls",
+        s.falls
+    );
+}
+
 /// The perturbed-start evaluation (`eval --reset-noise`): each episode starts from its own
 /// pose, so a gait is shown on more than one trajectory. agents/README.md gives the figures of
 /// 100 episodes; 10 are enough to see the start differ and the gait hold on most of them.
