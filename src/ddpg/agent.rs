@@ -291,19 +291,15 @@ impl Agent {
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
             // The critic's weights are detached: only the actor's gradients are computed.
-            let (pre_head, mut a) = if self.cfg.actor_preact_l2 > 0.0 {
-                let (z, a) = self.actor.forward_with_pre_head(&obs)?;
-                (Some(z), a)
-            } else {
-                (None, self.actor.forward(&obs)?)
-            };
+            // `forward` as two halves: the same graph, with the head's input at hand.
+            let (pre_head, mut a) = self.actor.forward_with_pre_head(&obs)?;
             if self.cfg.binary_actions {
                 a = self.binarize_straight_through(&a)?;
             }
             let q_pi = self.critic.forward_detached(&Tensor::cat(&[&obs, &a], 1)?)?;
             let mut actor_loss = q_pi.mean_all()?.neg()?;
-            if let Some(z) = pre_head {
-                actor_loss = (actor_loss + (z.sqr()?.mean_all()? * self.cfg.actor_preact_l2)?)?;
+            if self.cfg.actor_preact_l2 > 0.0 {
+                actor_loss = (actor_loss + (pre_head.sqr()?.mean_all()? * self.cfg.actor_preact_l2)?)?;
             }
             let grads = actor_loss.backward()?;
             self.actor_opt.step(&self.actor.vars(), &grads)?;

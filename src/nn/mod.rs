@@ -273,19 +273,12 @@ impl Mlp {
 
     /// Parameters in a fixed order with stable names (`l0.w`, `l0.b`, `ln0.gamma`, ...).
     pub fn named_vars(&self) -> Vec<(String, &Var)> {
-        let mut out = Vec::new();
-        for (i, l) in self.layers.iter().enumerate() {
-            out.push((format!("l{i}.w"), &l.w));
-            out.push((format!("l{i}.b"), &l.b));
-        }
-        for (i, n) in self.norms.iter().enumerate() {
-            out.push((format!("ln{i}.gamma"), &n.gamma));
-            out.push((format!("ln{i}.beta"), &n.beta));
-        }
-        out
+        let linear = (0..self.layers.len()).flat_map(|i| [format!("l{i}.w"), format!("l{i}.b")]);
+        let norms = (0..self.norms.len()).flat_map(|i| [format!("ln{i}.gamma"), format!("ln{i}.beta")]);
+        linear.chain(norms).zip(self.vars()).collect()
     }
 
-    /// Parameters in [`Self::named_vars`] order (without building the names).
+    /// Parameters in a fixed order (the order of [`Self::named_vars`]).
     pub fn vars(&self) -> Vec<&Var> {
         let linear = self.layers.iter().flat_map(|l| [&l.w, &l.b]);
         linear.chain(self.norms.iter().flat_map(|n| [&n.gamma, &n.beta])).collect()
