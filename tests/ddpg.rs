@@ -102,6 +102,37 @@ fn runner_shaping_is_learned_from_and_logged_apart() {
     assert!(rows > 5);
 }
 
+/// A stall ends a training episode that has not advanced `min_distance` in `window`
+/// decisions as a termination; a non-finite threshold is an error naming the field.
+#[test]
+fn a_stalled_training_episode_ends_as_a_termination() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = quick_preset();
+    cfg.total_steps = 600;
+    cfg.ddpg.learning_starts = 10_000; // uniform-random actions: no gait, so every window stalls
+    cfg.restart = Default::default();
+    cfg.stall = musclepat::run::StallConfig {
+        window: 20,
+        min_distance: 0.5,
+    };
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let mut rd = csv::Reader::from_path(dir.path().join("train.csv")).unwrap();
+    let rows: Vec<std::collections::HashMap<String, String>> = rd.deserialize().map(|r| r.unwrap()).collect();
+    assert!(rows.len() >= 600 / 20 - 1, "{} episodes", rows.len());
+    for r in &rows {
+        let len: u64 = r["length"].parse().unwrap();
+        assert!(len <= 20, "an episode of {len} decisions outlived its first stall check");
+        if len == 20 {
+            assert_eq!(r["terminated"], "1");
+        }
+    }
+    assert!(rows.iter().filter(|r| r["length"] == "20").count() >= rows.len() / 2);
+    cfg.stall.min_distance = f64::INFINITY;
+    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false).unwrap_err();
+    assert!(format!("{err:#}").contains("stall.min_distance"), "{err:#}");
+}
+
 /// `mirror_replay` stores each decision twice, the second time as its mirror image, with
 /// the same reward and end; n-step windows are built for each image apart.
 #[test]

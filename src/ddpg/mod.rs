@@ -179,6 +179,9 @@ pub struct TrainConfig {
     /// noise schedule from its start; `best/` keeps the best weights of all attempts and
     /// `restarts.csv` lists the attempts given up.
     pub restart: crate::run::RestartConfig,
+    /// Training episodes that stand still end as terminations (off by default; validation and
+    /// evaluation run whole episodes).
+    pub stall: crate::run::StallConfig,
     /// DDPG settings.
     pub ddpg: DdpgConfig,
     /// Critic-guided exploration over a pattern library (scenario A; off without a library).
@@ -250,6 +253,7 @@ impl Default for TrainConfig {
             eval_episodes: 5,
             eval_reset_noise_scale: None,
             restart: crate::run::RestartConfig::default(),
+            stall: crate::run::StallConfig::default(),
             ddpg: DdpgConfig::default(),
             explore: ExploreConfig::default(),
             init_from: None,

@@ -94,6 +94,7 @@ pub fn train_with(
     if !(d.actor_preact_l2.is_finite() && d.actor_preact_l2 >= 0.0) {
         bail!("ddpg.actor_preact_l2 must be a finite number >= 0, got {}", d.actor_preact_l2);
     }
+    cfg.stall.check()?;
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
@@ -153,6 +154,7 @@ pub fn train_with(
     let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
     let mut lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());
     lc.restart = cfg.restart;
+    lc.stall = cfg.stall;
     let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
     Ok(TrainSummary {
         steps: s.steps,

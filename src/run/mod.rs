@@ -8,6 +8,7 @@ pub mod folder;
 pub mod offpolicy;
 pub mod progress;
 pub mod restart;
+pub mod stall;
 
 pub use action_set::{ActionSet, Expansion};
 pub use eval::{
@@ -17,6 +18,7 @@ pub use eval::{
 pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};
 pub use restart::{Attempt, RestartConfig, Verdict};
+pub use stall::StallConfig;
 
 /// Seed of the env for a given training episode (so a resumed run meets the same episodes).
 pub fn episode_seed(seed: u64, episode: u64) -> u64 {

@@ -4,7 +4,7 @@
 //! differs: how it acts, what it stores, how it learns, what it saves.
 
 use super::{
-    Attempt, RestartConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
+    Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
     record_validation, validation_score,
 };
 use crate::env::{Env, Step};
@@ -108,6 +108,8 @@ pub struct LoopConfig<'a, C: Serialize> {
     pub files: Vec<(&'static str, Vec<u8>)>,
     /// When an attempt that has not learned starts over (off unless the config sets it).
     pub restart: RestartConfig,
+    /// When a training episode that stands still ends (off unless the config sets it).
+    pub stall: StallConfig,
 }
 
 /// The [`LoopConfig`] of a training config with the usual fields (`seed`, `total_steps`,
@@ -127,6 +129,7 @@ macro_rules! loop_config {
             stop_after: $stop_after,
             files: $files,
             restart: Default::default(),
+            stall: Default::default(),
         }
     };
 }
@@ -237,14 +240,17 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     while step < c.total_steps {
         let mut obs = env.reset(Some(episode_seed(c.seed, episode)));
         learner.begin_episode(step, &mut rng)?;
-        let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
+        let (mut ep_ret, mut ep_len, mut stall_mark) = (0.0f64, 0u64, 0.0f64);
         let s = loop {
             // 1. act; 2. step, and store (only true terminations stop the bootstrap); 3. learn.
             let action = learner.act(&obs, step, &mut rng)?;
-            let s = env.step(&action)?;
+            let mut s = env.step(&action)?;
             ep_ret += s.reward;
             ep_len += 1;
             step += 1;
+            if !(s.terminated || s.truncated) && c.stall.stalls(ep_len, s.info.distance, &mut stall_mark) {
+                s.terminated = true;
+            }
             let done = s.terminated || s.truncated || step >= c.total_steps;
             learner.observe(&obs, &action, &s, step, done)?;
             obs = s.observation.clone();

@@ -89,7 +89,7 @@ impl RunnerConfig {
         if !(x.is_finite() && x >= 0.0) {
             anyhow::bail!("runner.reset_noise_scale must be a finite number >= 0, got {x}");
         }
-        Ok(())
+        self.shaping.check()
     }
 
     /// The physics every agent trained before the implicit coupling became the default ran

@@ -69,6 +69,13 @@ pub struct Shaping {
     pub velocity_cap: f64,
     /// Reward per second for staying up.
     pub alive: f64,
+    /// Penalty per second per (m/s)^2 of the pelvis forward speed's distance from
+    /// `velocity_target` (osim-rl 2018's `9 - (vx - 3)^2`, scaled): with `alive`, standing
+    /// still earns `alive - velocity_match * velocity_target^2` and only running at the target
+    /// earns the whole `alive`. Default 0 (off).
+    pub velocity_match: f64,
+    /// The forward speed `velocity_match` rewards most (m/s; default 2).
+    pub velocity_target: f64,
     /// Reward per second per radian of knee flexion, up to 0.5 rad per knee.
     pub knee_bend: f64,
     /// Penalty per second per straight leg (knee flexed less than 0.1 rad).
@@ -83,6 +90,8 @@ impl Default for Shaping {
             velocity: 0.0,
             velocity_cap: 3.0,
             alive: 0.0,
+            velocity_match: 0.0,
+            velocity_target: 2.0,
             knee_bend: 0.0,
             straight_leg: 0.0,
             fall: 0.0,
@@ -91,9 +100,32 @@ impl Default for Shaping {
 }
 
 impl Shaping {
+    /// Reject terms that cannot mean anything, naming the field.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let terms = [
+            ("velocity", self.velocity),
+            ("velocity_cap", self.velocity_cap),
+            ("alive", self.alive),
+            ("velocity_match", self.velocity_match),
+            ("velocity_target", self.velocity_target),
+            ("knee_bend", self.knee_bend),
+            ("straight_leg", self.straight_leg),
+            ("fall", self.fall),
+        ];
+        for (name, x) in terms {
+            if !x.is_finite() {
+                anyhow::bail!("runner.shaping.{name} must be a finite number, got {x}");
+            }
+        }
+        if self.velocity_match < 0.0 {
+            anyhow::bail!("runner.shaping.velocity_match must be >= 0 (a penalty weight), got {}", self.velocity_match);
+        }
+        Ok(())
+    }
+
     /// True when every term is off.
     pub fn is_off(&self) -> bool {
-        self.velocity == 0.0 && self.alive == 0.0 && self.knee_bend == 0.0 && self.straight_leg == 0.0 && self.fall == 0.0
+        self.velocity == 0.0 && self.alive == 0.0 && self.velocity_match == 0.0 && self.knee_bend == 0.0 && self.straight_leg == 0.0 && self.fall == 0.0
     }
 
     /// The shaping of one control step of `dt` seconds: pelvis forward speed `vx`, knee angles
@@ -104,7 +136,9 @@ impl Shaping {
         }
         let bend: f64 = knees.iter().map(|k| (-k).clamp(0.0, 0.5)).sum();
         let straight = knees.iter().filter(|&&k| k > -0.1).count() as f64;
-        let rate = self.velocity * vx.min(self.velocity_cap) + self.alive + self.knee_bend * bend - self.straight_leg * straight;
+        let off_target = vx - self.velocity_target;
+        let rate = self.velocity * vx.min(self.velocity_cap) + self.alive - self.velocity_match * off_target * off_target + self.knee_bend * bend
+            - self.straight_leg * straight;
         rate * dt - if fell { self.fall } else { 0.0 }
     }
 }
@@ -303,13 +337,16 @@ mod tests {
             velocity: 1.0,
             velocity_cap: 2.0,
             alive: 0.5,
+            velocity_match: 0.25,
+            velocity_target: 3.0,
             knee_bend: 1.0,
             straight_leg: 2.0,
             fall: 3.0,
         };
-        // 5 m/s is capped at 2; knees -1 (capped 0.5) and 0 (straight: -2).
+        // 5 m/s is capped at 2 and 2 m/s off the target (-0.25 * 4); knees -1 (capped 0.5)
+        // and 0 (straight: -2).
         let b = s.bonus(0.1, 5.0, [-1.0, 0.0], false);
-        assert!((b - 0.1 * (2.0 + 0.5 + 0.5 - 2.0)).abs() < 1e-12);
+        assert!((b - 0.1 * (2.0 + 0.5 - 1.0 + 0.5 - 2.0)).abs() < 1e-12);
         assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true) - (b - 3.0)).abs() < 1e-12);
         assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true), 0.0);
     }
