@@ -349,5 +349,17 @@ mod tests {
         assert!((b - 0.1 * (2.0 + 0.5 - 1.0 + 0.5 - 2.0)).abs() < 1e-12);
         assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true) - (b - 3.0)).abs() < 1e-12);
         assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true), 0.0);
+        // At the target the match costs nothing; standing costs velocity_match * target^2.
+        let m = Shaping {
+            alive: 1.0,
+            velocity_match: 0.25,
+            ..Shaping::default()
+        };
+        assert!((m.bonus(0.1, 2.0, [0.0, 0.0], false) - 0.1).abs() < 1e-12);
+        assert!(m.bonus(0.1, 0.0, [0.0, 0.0], false).abs() < 1e-12);
+        let bad = Shaping { velocity_match: -1.0, ..m.clone() }.check().unwrap_err().to_string();
+        assert!(bad.contains("runner.shaping.velocity_match"), "{bad}");
+        let bad = Shaping { alive: f64::NAN, ..m }.check().unwrap_err().to_string();
+        assert!(bad.contains("runner.shaping.alive"), "{bad}");
     }
 }
