@@ -147,3 +147,20 @@ def test_reset_noise_scale_perturbs_the_start_by_seed():
     assert 0 < abs(a[0] - start[0]) <= 0.005 + 1e-6
     with pytest.raises(ValueError, match="reset_noise_scale"):
         musclepat.RunnerEnv(config={"reset_noise_scale": -0.1})
+
+
+def test_velocity_match_shaping_is_reported_apart_and_checked():
+    # osim-rl 2018's speed-matching term: standing still at the start costs
+    # velocity_match * velocity_target**2 per second, cancelling the alive bonus here.
+    env = musclepat.RunnerEnv(config={"shaping": {"alive": 1.0, "velocity_match": 0.25}})
+    alive = musclepat.RunnerEnv(config={"shaping": {"alive": 1.0}})
+    env.reset(seed=0)
+    alive.reset(seed=0)
+    action = np.zeros(18, dtype=np.float32)
+    _, reward, _, _, info = env.step(action)
+    _, alive_reward, _, _, alive_info = alive.step(action)
+    assert reward == alive_reward
+    assert abs(alive_info["shaping"] - 0.01) < 1e-9  # 1 per second, 0.01 s
+    assert abs(info["shaping"]) < 0.005
+    with pytest.raises(ValueError, match="velocity_match"):
+        musclepat.RunnerEnv(config={"shaping": {"velocity_match": -1.0}})

@@ -4,8 +4,8 @@
 //! differs: how it acts, what it stores, how it learns, what it saves.
 
 use super::{
-    Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar, progress_visible,
-    record_validation, validation_score,
+    Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar,
+    progress_visible, record_validation, validation_score,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};

@@ -74,6 +74,13 @@ mod tests {
         let mut mark = 0.0;
         assert!(!StallConfig::default().stalls(10, Some(0.0), &mut mark));
         assert!(!c.stalls(10, None, &mut mark));
-        assert!(StallConfig { min_distance: f64::NAN, ..c }.check().is_err());
+        assert!(
+            StallConfig {
+                min_distance: f64::NAN,
+                ..c
+            }
+            .check()
+            .is_err()
+        );
     }
 }

@@ -118,14 +118,22 @@ impl Shaping {
             }
         }
         if self.velocity_match < 0.0 {
-            anyhow::bail!("runner.shaping.velocity_match must be >= 0 (a penalty weight), got {}", self.velocity_match);
+            anyhow::bail!(
+                "runner.shaping.velocity_match must be >= 0 (a penalty weight), got {}",
+                self.velocity_match
+            );
         }
         Ok(())
     }
 
     /// True when every term is off.
     pub fn is_off(&self) -> bool {
-        self.velocity == 0.0 && self.alive == 0.0 && self.velocity_match == 0.0 && self.knee_bend == 0.0 && self.straight_leg == 0.0 && self.fall == 0.0
+        self.velocity == 0.0
+            && self.alive == 0.0
+            && self.velocity_match == 0.0
+            && self.knee_bend == 0.0
+            && self.straight_leg == 0.0
+            && self.fall == 0.0
     }
 
     /// The shaping of one control step of `dt` seconds: pelvis forward speed `vx`, knee angles
@@ -137,7 +145,8 @@ impl Shaping {
         let bend: f64 = knees.iter().map(|k| (-k).clamp(0.0, 0.5)).sum();
         let straight = knees.iter().filter(|&&k| k > -0.1).count() as f64;
         let off_target = vx - self.velocity_target;
-        let rate = self.velocity * vx.min(self.velocity_cap) + self.alive - self.velocity_match * off_target * off_target + self.knee_bend * bend
+        let rate = self.velocity * vx.min(self.velocity_cap) + self.alive - self.velocity_match * off_target * off_target
+            + self.knee_bend * bend
             - self.straight_leg * straight;
         rate * dt - if fell { self.fall } else { 0.0 }
     }
@@ -357,7 +366,13 @@ mod tests {
         };
         assert!((m.bonus(0.1, 2.0, [0.0, 0.0], false) - 0.1).abs() < 1e-12);
         assert!(m.bonus(0.1, 0.0, [0.0, 0.0], false).abs() < 1e-12);
-        let bad = Shaping { velocity_match: -1.0, ..m.clone() }.check().unwrap_err().to_string();
+        let bad = Shaping {
+            velocity_match: -1.0,
+            ..m.clone()
+        }
+        .check()
+        .unwrap_err()
+        .to_string();
         assert!(bad.contains("runner.shaping.velocity_match"), "{bad}");
         let bad = Shaping { alive: f64::NAN, ..m }.check().unwrap_err().to_string();
         assert!(bad.contains("runner.shaping.alive"), "{bad}");
