@@ -14,7 +14,7 @@ use candle_core::{Device, Tensor};
 #[derive(Debug, Clone)]
 struct Fused {
     w_s: Vec<f32>,                                 // [obs, h1]
-    pre: Vec<f32>,                                 // [P, h1] = P W_a + b1
+    pre_t: Vec<f32>,                               // [h1, P] = (P W_a + b1)^T
     rest: Vec<(Vec<f32>, Vec<f32>, usize, usize)>, // (w [in, out], b, in, out) of layers 2..
 }
 
@@ -81,7 +81,7 @@ impl LibraryQ {
                 .collect();
             Some(Fused {
                 w_s: w0[..self.obs_dim * h1].to_vec(),
-                pre: crate::nn::flat(&self.pre)?,
+                pre_t: crate::nn::flat(&self.pre.t()?.contiguous()?)?,
                 rest,
             })
         } else {
@@ -97,6 +97,11 @@ impl LibraryQ {
     /// and re-reading `[B P, h]` intermediates (broadcast add, then ReLU, then bias), not in
     /// the matrix products. Here each product writes into one buffer and bias + ReLU run over
     /// it in place, while it is still in cache; the products are matrixmultiply's sgemm.
+    ///
+    /// The activations are kept feature-major (`[h, rows]`, one row per (state, pattern)):
+    /// sgemm then packs them by contiguous copies, and the value head and the bias + ReLU
+    /// passes run along rows in SIMD lanes. Every value is the row-major computation's, bit
+    /// for bit: each output is still one multiply-add chain over the inputs in order.
     pub fn q_rows(&self, critic: &Mlp, obs: &[f32], b: usize) -> Result<Vec<f32>> {
         if obs.len() != b * self.obs_dim {
             bail!("{} observation values for {b} rows of {}", obs.len(), self.obs_dim);
@@ -105,7 +110,7 @@ impl LibraryQ {
             let x = Tensor::from_slice(obs, (b, self.obs_dim), &Device::Cpu)?;
             return Ok(self.q(critic, &x)?.flatten_all()?.to_vec1()?);
         };
-        let h1 = f.pre.len() / self.n;
+        let h1 = f.pre_t.len() / self.n;
         // Blocks of whole states, ~1024 rows each: intermediates stay in L2 (256 KB per buffer) and
         // the weight packing of each product is amortised (256-row blocks were ~20% slower).
         let per_block = (1024 / self.n).max(1);
@@ -122,7 +127,7 @@ impl LibraryQ {
                     v.resize(n, 0.0);
                 }
             }
-            self.fused_blocks(f, obs, b, h1, per_block, s, cur, nxt)
+            Ok(self.fused_blocks(f, obs, b, h1, per_block, s, cur, nxt))
         })
     }
 
@@ -137,49 +142,61 @@ impl LibraryQ {
         s: &mut [f32],
         cur: &mut Vec<f32>,
         nxt: &mut Vec<f32>,
-    ) -> Result<Vec<f32>> {
+    ) -> Vec<f32> {
+        let p = self.n;
         let s = &mut s[..b * h1];
-        matmul(b, self.obs_dim, h1, obs, &f.w_s, s);
-        let mut q = Vec::with_capacity(b * self.n);
-        let last = f.rest.len() - 1;
+        sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), s);
+        let mut q = Vec::with_capacity(b * p);
         for states in s.chunks(per_block * h1) {
-            let rows = states.len() / h1 * self.n;
-            for (bi, srow) in states.chunks_exact(h1).enumerate() {
-                let block = &mut cur[bi * self.n * h1..(bi + 1) * self.n * h1];
-                for (dst, pre) in block.chunks_exact_mut(h1).zip(f.pre.chunks_exact(h1)) {
-                    for ((d, p), x) in dst.iter_mut().zip(pre).zip(srow) {
-                        *d = (p + x).max(0.0);
+            let rows = states.len() / h1 * p;
+            // First layer, feature j of row (state i, pattern k): ReLU(pre[k, j] + (s W_s)[i, j]).
+            for (j, pre_j) in f.pre_t.chunks_exact(p).enumerate() {
+                let dst_j = &mut cur[j * rows..(j + 1) * rows];
+                for (dst, srow) in dst_j.chunks_exact_mut(p).zip(states.chunks_exact(h1)) {
+                    let x = srow[j];
+                    for (d, pre) in dst.iter_mut().zip(pre_j) {
+                        *d = (pre + x).max(0.0);
                     }
                 }
             }
             let mut width = h1;
-            for (li, (w, bias, inp, out)) in f.rest.iter().enumerate() {
+            for (w, bias, inp, out) in &f.rest[..f.rest.len() - 1] {
                 debug_assert_eq!(*inp, width);
-                if li == last && *out == 1 {
-                    // The value head: a dot product per row (gemm with n = 1 is slow).
-                    for row in cur[..rows * width].chunks_exact(width) {
-                        q.push(row.iter().zip(w).map(|(a, b)| a * b).sum::<f32>() + bias[0]);
-                    }
-                    width = 0;
-                    break;
-                }
-                matmul(rows, *inp, *out, &cur[..rows * inp], w, &mut nxt[..rows * out]);
-                for row in nxt[..rows * out].chunks_exact_mut(*out) {
-                    for (v, bb) in row.iter_mut().zip(bias) {
+                // [out, rows] = W^T [out, in] x [in, rows]; W is stored [in, out].
+                sgemm(
+                    *out,
+                    *inp,
+                    rows,
+                    w,
+                    (1, *out),
+                    &cur[..inp * rows],
+                    (rows, 1),
+                    &mut nxt[..out * rows],
+                );
+                for (row, bb) in nxt[..out * rows].chunks_exact_mut(rows).zip(bias) {
+                    for v in row {
                         *v += bb;
-                        if li < last {
-                            *v = v.max(0.0);
-                        }
+                        *v = v.max(0.0);
                     }
                 }
                 std::mem::swap(cur, nxt);
                 width = *out;
             }
-            if width > 0 {
-                q.extend_from_slice(&cur[..rows * width]);
+            // The value head: a dot product per row, over the features in order, starting from
+            // -0.0 as `Iterator::sum` does.
+            let (w, bias, inp, _) = f.rest.last().expect("a critic has an output layer");
+            debug_assert_eq!(*inp, width);
+            let start = q.len();
+            q.resize(start + rows, -0.0);
+            let acc = &mut q[start..];
+            for (feature, wk) in cur[..width * rows].chunks_exact(rows).zip(w) {
+                for (a, x) in acc.iter_mut().zip(feature) {
+                    *a += x * wk;
+                }
             }
+            acc.iter_mut().for_each(|a| *a += bias[0]);
         }
-        Ok(q)
+        q
     }
 
     /// Number of actions.
@@ -248,11 +265,17 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = const { std::cell::RefCell::new((Vec::new(), Vec::new(), Vec::new())) };
 }
 
-/// `out[m, n] = a[m, k] x b[k, n]`, all row-major, single-threaded (one agent per core).
-fn matmul(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
-    assert!(a.len() >= m * k && b.len() >= k * n && out.len() >= m * n, "matmul operand sizes");
-    // SAFETY: the asserts bound every index touched: row-major strides over buffers of at
-    // least m*k, k*n and m*n elements; out is a distinct &mut, so it does not alias.
+/// `out[m, n] = a[m, k] x b[k, n]`, `out` row-major, `a` and `b` with the given (row, column)
+/// strides; single-threaded (one agent per core).
+#[allow(clippy::too_many_arguments)]
+fn sgemm(m: usize, k: usize, n: usize, a: &[f32], (rsa, csa): (usize, usize), b: &[f32], (rsb, csb): (usize, usize), out: &mut [f32]) {
+    let span = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs + 1;
+    assert!(
+        m > 0 && k > 0 && n > 0 && a.len() >= span(m, k, rsa, csa) && b.len() >= span(k, n, rsb, csb) && out.len() >= m * n,
+        "matmul operand sizes"
+    );
+    // SAFETY: the assert bounds every index touched: the strides address at most the spans
+    // checked above; out is a distinct &mut, so it does not alias.
     unsafe {
         matrixmultiply::sgemm(
             m,
@@ -260,11 +283,11 @@ fn matmul(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
             n,
             1.0,
             a.as_ptr(),
-            k as isize,
-            1,
+            rsa as isize,
+            csa as isize,
             b.as_ptr(),
-            n as isize,
-            1,
+            rsb as isize,
+            csb as isize,
             0.0,
             out.as_mut_ptr(),
             n as isize,
