@@ -53,6 +53,32 @@ fn split_first_layer_q_equals_naive_concatenation() {
 }
 
 #[test]
+fn library_q_without_hidden_layers_and_without_states() {
+    // A critic with no hidden layer takes the tensor path; zero states give zero values.
+    let cfg = MlpConfig {
+        hidden: vec![],
+        activation: Activation::Relu,
+        layer_norm: false,
+        head: Head::Linear,
+        final_init: 0.3,
+    };
+    let c = Mlp::new(5 + 3, 1, &cfg, &mut rng(3, 0)).unwrap();
+    let pats = vec![vec![0.0, 1.0, 1.0], vec![1.0, 0.0, 1.0]];
+    let lq = LibraryQ::new(&c, 5, &pats).unwrap();
+    let obs = [0.1f32, -0.2, 0.3, 0.4, -0.5];
+    let q = lq.q_rows(&c, &obs, 1).unwrap();
+    let x = Tensor::from_slice(&obs, (1, 5), &Device::Cpu).unwrap();
+    let naive = lq.q_naive(&c, &x).unwrap().to_vec2::<f32>().unwrap();
+    assert_eq!(q.len(), 2);
+    for (u, v) in q.iter().zip(&naive[0]) {
+        assert!((u - v).abs() < 1e-5, "{u} vs {v}");
+    }
+    let c64 = critic(41, 18, false);
+    let lq64 = LibraryQ::new(&c64, 41, &[vec![1.0; 18]]).unwrap();
+    assert!(lq64.q_rows(&c64, &[], 0).unwrap().is_empty());
+}
+
+#[test]
 fn library_q_rejects_mismatched_shapes() {
     let c = critic(41, 18, false);
     let err = LibraryQ::new(&c, 41, &[vec![1.0; 9]]).unwrap_err().to_string();

@@ -67,7 +67,8 @@ impl LibraryQ {
         let (_, w_a, b) = critic.first_layer_split(self.obs_dim)?;
         self.pre = self.actions.matmul(&w_a)?.broadcast_add(&b)?;
         let c = critic.config();
-        self.fused = if c.activation == Activation::Relu && !c.layer_norm && c.head == Head::Linear {
+        // The fused path needs a hidden layer (its first product feeds the rest).
+        self.fused = if c.activation == Activation::Relu && !c.layer_norm && c.head == Head::Linear && !c.hidden.is_empty() {
             let mut layers = critic.layer_params()?;
             let h1 = layers[0].1.len();
             let (w0, _) = layers.remove(0);
@@ -105,6 +106,9 @@ impl LibraryQ {
     pub fn q_rows(&self, critic: &Mlp, obs: &[f32], b: usize) -> Result<Vec<f32>> {
         if obs.len() != b * self.obs_dim {
             bail!("{} observation values for {b} rows of {}", obs.len(), self.obs_dim);
+        }
+        if b == 0 {
+            return Ok(Vec::new());
         }
         let Some(f) = &self.fused else {
             let x = Tensor::from_slice(obs, (b, self.obs_dim), &Device::Cpu)?;
