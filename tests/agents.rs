@@ -13,6 +13,30 @@ fn shipped_quick_agents_run_their_distances() {
     }
 }
 
+/// `agents/quick`, the `quick` preset's five seeds as one run folder: each one's deterministic
+/// distance (agents/README.md), and from ten perturbed starts a gait past 8 m on average.
+#[test]
+fn shipped_quick_run_folder_runs_on_every_seed() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick");
+    let perturbed = musclepat::run::EvalEnv {
+        reset_noise_scale: Some(0.005),
+    };
+    for (seed, metres) in [(0, 13.65), (1, 10.91), (2, 12.30), (3, 12.09), (4, 17.66)] {
+        let dir = root.join(format!("seed_{seed}"));
+        let s = musclepat::ddpg::evaluate(&dir, 1).unwrap();
+        let d = s.mean_distance.unwrap();
+        assert!(
+            (d - metres).abs() < 0.005 && s.falls == 0,
+            "seed {seed}: {d:.3} m, {} falls",
+            s.falls
+        );
+        let p = musclepat::ddpg::evaluate_in(&dir, 10, musclepat::ddpg::EvalActor::Online, &perturbed).unwrap();
+        assert!(p.std_return > 0.0, "seed {seed}: ten perturbed starts, one trajectory");
+        assert!(p.mean_distance.unwrap() >= 8.0, "seed {seed}: {p:?}");
+    }
+}
+
 /// The shipped `paper` agent at difficulty 2, where each episode draws its own obstacles and
 /// psoas strengths: the 100-episode figure of agents/README.md, to the printed digit.
 #[test]

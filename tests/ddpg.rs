@@ -70,8 +70,9 @@ fn quick_preset() -> TrainConfig {
     TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml")).unwrap()
 }
 
-/// The runner's learning aids reach the learner: features size the networks, the shaping is
-/// learned from and logged apart from the true return (1 per second alive, nothing else here).
+/// The runner's learning aids reach the learner: features and the frame stack size the
+/// networks, the shaping is learned from and logged apart from the true return (1 per second
+/// alive, nothing else here).
 #[test]
 fn runner_shaping_is_learned_from_and_logged_apart() {
     musclepat::init_threads();
@@ -85,7 +86,8 @@ fn runner_shaping_is_learned_from_and_logged_apart() {
     };
     ddpg::train(&cfg, dir.path(), false, false).unwrap();
     let (agent, _) = ddpg::train::load_agent(dir.path()).unwrap();
-    assert_eq!(agent.actor.in_dim(), musclepat::env::runner::features::FRAME_SIZE);
+    assert_eq!(cfg.runner.observation.history, 1, "the quick preset stacks one earlier frame");
+    assert_eq!(agent.actor.in_dim(), 2 * musclepat::env::runner::features::FRAME_SIZE);
     let mut rd = csv::Reader::from_path(dir.path().join("train.csv")).unwrap();
     let mut rows = 0;
     for r in rd.deserialize::<std::collections::HashMap<String, String>>() {
@@ -177,20 +179,30 @@ fn mirror_replay_stores_each_transition_and_its_mirror_image() {
     }
 }
 
-/// The `quick` preset learns a gait on the seeds the README claims (0 and 3; the other 3 of 5
-/// do not reach 10 m, docs/locomotion.md): each seed's validation-kept weights run at least
-/// 10 m in 10 s at difficulty 0 (~10 minutes, one seed per core).
-/// `cargo test --release -- --ignored quick_preset_learns_a_gait_on_seeds_0_and_3`
+/// The `quick` preset learns a gait on every seed (docs/locomotion.md): seeds 0-4's
+/// validation-kept weights run at least 10 m in 10 s at difficulty 0, and at least 8 m on
+/// average from 100 perturbed starts (600k decisions per seed, 4-10 minutes each on one core
+/// depending on the machine; one seed per core, 15-30 minutes in all).
+/// `cargo test --release -- --ignored quick_preset_learns_a_gait_on_every_seed`
 #[test]
 #[ignore]
-fn quick_preset_learns_a_gait_on_seeds_0_and_3() {
+fn quick_preset_learns_a_gait_on_every_seed() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
-    ddpg::train_many(&quick_preset(), &[0, 3], dir.path(), false, false).unwrap();
-    for seed in [0, 3] {
-        let s = ddpg::evaluate_best(&dir.path().join(format!("seed_{seed}")), 10).unwrap();
-        let d = s.mean_distance.unwrap();
-        assert!(d >= 10.0, "quick preset seed {seed}: mean distance {d:.2} m");
+    let seeds = [0, 1, 2, 3, 4];
+    ddpg::train_many(&quick_preset(), &seeds, dir.path(), false, false).unwrap();
+    let perturbed = musclepat::run::EvalEnv {
+        reset_noise_scale: Some(0.005),
+    };
+    for seed in seeds {
+        let best = dir.path().join(format!("seed_{seed}/best"));
+        let d = ddpg::evaluate(&best, 1).unwrap().mean_distance.unwrap();
+        assert!(d >= 10.0, "quick preset seed {seed}: {d:.2} m");
+        let p = ddpg::evaluate_in(&best, 100, ddpg::EvalActor::Online, &perturbed)
+            .unwrap()
+            .mean_distance
+            .unwrap();
+        assert!(p >= 8.0, "quick preset seed {seed}: {p:.2} m from perturbed starts");
     }
 }
 
@@ -594,29 +606,67 @@ fn train_freq_updates_every_nth_step() {
 }
 
 /// `eval_reset_noise_scale` perturbs validation's starts and nothing else: training is the same
-/// byte for byte, and validation at difficulty 0 sees other trajectories.
+/// byte for byte, and validation at difficulty 0 sees other trajectories. With
+/// `eval_unperturbed_episodes` validation also runs the training env's starts, logs them in two
+/// more columns and keeps weights by the lower of the two scores.
 #[test]
 fn validation_reset_noise_changes_validation_only() {
     musclepat::init_threads();
-    let run = |noise: Option<f64>| {
+    let run = |noise: Option<f64>, unperturbed: usize| {
         let dir = tempfile::tempdir().unwrap();
-        let mut cfg = TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/quick.toml")).unwrap();
+        let mut cfg = quick_preset();
         cfg.total_steps = 1200;
         cfg.checkpoint_every = 1200;
         cfg.eval_every = 600;
         cfg.eval_episodes = 3;
         cfg.eval_reset_noise_scale = noise;
+        cfg.eval_unperturbed_episodes = unperturbed;
         cfg.ddpg.learning_starts = 300;
         ddpg::train(&cfg, dir.path(), false, false).unwrap();
         let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
-        (read("train.csv"), read("validation.csv"))
+        (read("train.csv"), read("validation.csv"), read("best/score.json"))
     };
-    let (train_plain, val_plain) = run(None);
-    let (train_noisy, val_noisy) = run(Some(0.02));
+    let (train_plain, val_plain, _) = run(None, 0);
+    let (train_noisy, val_noisy, _) = run(Some(0.02), 0);
+    let (train_both, val_both, best_both) = run(Some(0.02), 3);
     use musclepat::run::offpolicy::without_sps_column;
     assert_eq!(without_sps_column(&train_plain), without_sps_column(&train_noisy));
+    assert_eq!(without_sps_column(&train_plain), without_sps_column(&train_both));
     assert_ne!(val_plain, val_noisy);
     assert_eq!(val_plain.lines().count(), val_noisy.lines().count());
+
+    let rows = |t: &str| -> Vec<Vec<String>> { t.lines().map(|l| l.split(',').map(String::from).collect()).collect() };
+    let (plain, noisy, both) = (rows(&val_plain), rows(&val_noisy), rows(&val_both));
+    assert_eq!(both[0][5..], ["unperturbed_distance".to_string(), "unperturbed_falls".into()]);
+    assert_eq!(both.len(), noisy.len());
+    let mut best = f64::MIN;
+    for ((b, n), p) in both.iter().zip(&noisy).zip(&plain).skip(1) {
+        assert_eq!(b[..5], n[..], "the perturbed columns are the noisy run's");
+        assert_eq!(
+            b[5..],
+            [p[2].clone(), p[3].clone()],
+            "the unperturbed ones are the plain run's distance and falls"
+        );
+        let score = b[2].parse::<f64>().unwrap().min(b[5].parse().unwrap());
+        best = best.max(score);
+    }
+    let kept: serde_json::Value = serde_json::from_str(&best_both).unwrap();
+    assert!(
+        (kept["score"].as_f64().unwrap() - best).abs() < 1e-4,
+        "{kept} vs the rows' best {best}"
+    );
+    assert_eq!(kept["episodes"], 6);
+
+    let mut cfg = quick_preset();
+    cfg.eval_reset_noise_scale = None;
+    cfg.eval_unperturbed_episodes = 1;
+    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("eval_unperturbed_episodes") && err.contains("eval_reset_noise_scale"),
+        "{err}"
+    );
 }
 
 fn restarting(seed: u64, steps: u64) -> TrainConfig {

@@ -174,6 +174,10 @@ pub struct TrainConfig {
     /// noise and several episodes, the kept weights are those whose gait survives perturbed
     /// starts rather than the best single deterministic episode.
     pub eval_reset_noise_scale: Option<f64>,
+    /// With `eval_reset_noise_scale`, validation also runs this many episodes from the
+    /// training env's own starts and ranks weights by the lower of the two mean scores, so
+    /// that the kept gait runs from the 2017 start and survives perturbed ones (0: off).
+    pub eval_unperturbed_episodes: usize,
     /// Population-style restarts of an attempt that has not learned by a deadline (off by
     /// default): fresh weights from the seed and the attempt number, an empty replay and the
     /// noise schedule from its start; `best/` keeps the best weights of all attempts and
@@ -252,6 +256,7 @@ impl Default for TrainConfig {
             eval_every: 0,
             eval_episodes: 5,
             eval_reset_noise_scale: None,
+            eval_unperturbed_episodes: 0,
             restart: crate::run::RestartConfig::default(),
             stall: crate::run::StallConfig::default(),
             ddpg: DdpgConfig::default(),

@@ -130,19 +130,24 @@ pub fn validation_score(v: &EvalStats) -> f64 {
     v.mean_distance.unwrap_or(v.mean_return)
 }
 
-/// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`)
-/// and, when it beats the best score so far ([`validation_score`]), update `best`, save the
-/// weights with `save(dir/best)` and then `best/score.json`.
+/// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`,
+/// then `unperturbed_distance,unperturbed_falls` when `unperturbed` is given) and, when it beats
+/// the best score so far, update `best`, save the weights with `save(dir/best)` and then
+/// `best/score.json`. The score is [`validation_score`] of `v`, or with `unperturbed` (the same
+/// policy from the training env's own starts) the lower of the two; it is returned.
 pub fn record_validation(
     dir: &Path,
     step: u64,
     v: &EvalStats,
+    unperturbed: Option<&EvalStats>,
     best: &mut Option<f64>,
     save: impl FnOnce(&Path) -> Result<()>,
-) -> Result<()> {
+) -> Result<f64> {
     let path = dir.join("validation.csv");
     let mut text = if path.exists() {
         read_to_string(&path)?
+    } else if unperturbed.is_some() {
+        "step,mean_return,mean_distance,falls,episodes,unperturbed_distance,unperturbed_falls\n".to_string()
     } else {
         "step,mean_return,mean_distance,falls,episodes\n".to_string()
     };
@@ -152,26 +157,30 @@ pub fn record_validation(
         .filter(|l| l.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_none_or(|s| s < step))
         .collect();
     text = keep.join("\n") + "\n";
-    text += &format!(
-        "{step},{:.6},{},{},{}\n",
-        v.mean_return,
-        v.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
-        v.falls,
-        v.episodes
-    );
+    let distance = |e: &EvalStats| e.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default();
+    text += &format!("{step},{:.6},{},{},{}", v.mean_return, distance(v), v.falls, v.episodes);
+    if let Some(u) = unperturbed {
+        text += &format!(",{},{}", distance(u), u.falls);
+    }
+    text += "\n";
     write_atomic(&path, text.as_bytes())?;
-    let score = validation_score(v);
+    let score = match unperturbed {
+        Some(u) => validation_score(v).min(validation_score(u)),
+        None => validation_score(v),
+    };
     if best.is_some_and(|b| score <= b) {
-        return Ok(());
+        return Ok(score);
     }
     *best = Some(score);
+    let episodes = v.episodes + unperturbed.map_or(0, |u| u.episodes);
     write_folder_atomic(&dir.join("best"), |tmp| {
         save(tmp)?;
         write_atomic(
             &tmp.join("score.json"),
-            serde_json::json!({"step": step, "score": score, "episodes": v.episodes})
+            serde_json::json!({"step": step, "score": score, "episodes": episodes})
                 .to_string()
                 .as_bytes(),
         )
-    })
+    })?;
+    Ok(score)
 }

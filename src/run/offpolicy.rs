@@ -5,7 +5,7 @@
 
 use super::{
     Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar,
-    progress_visible, record_validation, validation_score,
+    progress_visible, record_validation,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
@@ -102,6 +102,9 @@ pub struct LoopConfig<'a, C: Serialize> {
     pub eval_episodes: usize,
     /// A fresh env for validation.
     pub make_env: &'a dyn Fn() -> Result<Box<dyn Env>>,
+    /// A second validation env and its episodes (None: off): the policy from the training
+    /// env's own starts, whose score also bounds the weights' score (the lower one ranks them).
+    pub unperturbed: Option<(&'a dyn Fn() -> Result<Box<dyn Env>>, usize)>,
     /// Stop at the first checkpoint at or after this step (a time slice of a longer run).
     pub stop_after: Option<u64>,
     /// Files a new run writes beside `config.toml` (name, bytes).
@@ -126,6 +129,7 @@ macro_rules! loop_config {
             eval_every: $cfg.eval_every,
             eval_episodes: $cfg.eval_episodes,
             make_env: $make_env,
+            unperturbed: None,
             stop_after: $stop_after,
             files: $files,
             restart: Default::default(),
@@ -289,8 +293,17 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             last_eval = step / c.eval_every;
             let mut venv = (c.make_env)()?;
             let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
-            record_validation(dir, step, &v, &mut best_score, |best| learner.save_best(best))?;
-            verdict = c.restart.judge_validation(&mut attempt, step, validation_score(&v));
+            let u = match c.unperturbed {
+                Some((make, episodes)) => {
+                    let mut uenv = make()?;
+                    Some(evaluate_policy_from(uenv.as_mut(), episodes.max(1), VALIDATION_SEED_BASE, |o| {
+                        learner.policy(o)
+                    })?)
+                }
+                None => None,
+            };
+            let score = record_validation(dir, step, &v, u.as_ref(), &mut best_score, |best| learner.save_best(best))?;
+            verdict = c.restart.judge_validation(&mut attempt, step, score);
         }
         // Judged after validation, so that `best/` has seen the attempt's last weights.
         if verdict == Verdict::Wait {
