@@ -84,6 +84,9 @@ pub trait Learner {
     }
 }
 
+/// A maker of fresh envs (validation's).
+pub type MakeEnv<'a> = dyn Fn() -> Result<Box<dyn Env>> + 'a;
+
 /// What the loop needs of a training config.
 pub struct LoopConfig<'a, C: Serialize> {
     /// The whole config, saved as `config.toml` and compared on resume.
@@ -101,10 +104,10 @@ pub struct LoopConfig<'a, C: Serialize> {
     /// Validation episodes.
     pub eval_episodes: usize,
     /// A fresh env for validation.
-    pub make_env: &'a dyn Fn() -> Result<Box<dyn Env>>,
+    pub make_env: &'a MakeEnv<'a>,
     /// A second validation env and its episodes (None: off): the policy from the training
     /// env's own starts, whose score also bounds the weights' score (the lower one ranks them).
-    pub unperturbed: Option<(&'a dyn Fn() -> Result<Box<dyn Env>>, usize)>,
+    pub unperturbed: Option<(&'a MakeEnv<'a>, usize)>,
     /// Stop at the first checkpoint at or after this step (a time slice of a longer run).
     pub stop_after: Option<u64>,
     /// Files a new run writes beside `config.toml` (name, bytes).
