@@ -52,6 +52,20 @@ fn shipped_paper_agent_runs_its_difficulty_2_figure() {
     );
 }
 
+/// `agents/paper-seed1`, the best difficulty-2 agent: its 100-episode figure of agents/README.md.
+#[test]
+fn shipped_paper_seed1_runs_its_difficulty_2_figure() {
+    musclepat::init_threads();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/paper-seed1");
+    let s = musclepat::ddpg::evaluate(&dir, 100).unwrap();
+    let d = s.mean_distance.unwrap();
+    assert!(
+        (d - 14.96).abs() < 0.005 && s.falls == 22,
+        "paper-seed1: {d:.3} m, {} falls",
+        s.falls
+    );
+}
+
 /// The perturbed-start evaluation (`eval --reset-noise`): each episode starts from its own
 /// pose, so a gait is shown on more than one trajectory. agents/README.md gives the figures of
 /// 100 episodes; 10 are enough to see the start differ and the gait hold on most of them.
