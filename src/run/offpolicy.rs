@@ -294,17 +294,11 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         let mut verdict = Verdict::Wait;
         if c.eval_every > 0 && step / c.eval_every > last_eval {
             last_eval = step / c.eval_every;
-            let mut venv = (c.make_env)()?;
-            let v = evaluate_policy_from(venv.as_mut(), c.eval_episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))?;
-            let u = match c.unperturbed {
-                Some((make, episodes)) => {
-                    let mut uenv = make()?;
-                    Some(evaluate_policy_from(uenv.as_mut(), episodes.max(1), VALIDATION_SEED_BASE, |o| {
-                        learner.policy(o)
-                    })?)
-                }
-                None => None,
+            let mut validate = |make: &MakeEnv, episodes: usize| {
+                evaluate_policy_from(make()?.as_mut(), episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))
             };
+            let v = validate(c.make_env, c.eval_episodes)?;
+            let u = c.unperturbed.map(|(make, episodes)| validate(make, episodes)).transpose()?;
             let score = record_validation(dir, step, &v, u.as_ref(), &mut best_score, |best| learner.save_best(best))?;
             verdict = c.restart.judge_validation(&mut attempt, step, score);
         }
