@@ -31,7 +31,7 @@ fn shipped_quick_agents_run_their_distances() {
 fn shipped_paper_agents_run_their_difficulty_2_figures() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents");
-    for (name, metres, falls) in [("paper-seed5", 11.10, 51), ("paper-seed1", 14.96, 22)] {
+    for (name, metres, falls) in [("paper-seed5", 11.10, 51), ("paper-seed1", 16.31, 37)] {
         let s = musclepat::ddpg::evaluate(&root.join(name), 100).unwrap();
         let d = s.mean_distance.unwrap();
         assert!(

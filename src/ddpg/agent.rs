@@ -334,7 +334,7 @@ impl Agent {
         let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();
         // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2.
         let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
-        let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, None, true, false))?;
+        let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, None, true, None))?;
         self.critic_opt.step_in_place(&self.critic.vars(), &grads.params)?;
         let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
         let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
@@ -348,12 +348,11 @@ impl Agent {
             // The actor climbs the updated critic.
             let actor_tape = forward(&self.actor, &actor_shape, &b.obs)?;
             let q_tape = forward(&self.critic, &critic_shape, &cat_columns(&b.obs, od, &actor_tape.out, ad, n))?;
-            // d (-mean q) / dq = -(1/n).
-            let grad_in = with_params(&self.critic, |p| {
-                critic_shape.backward(p, &q_tape, &vec![-inv_n; n], None, false, true)
+            // d (-mean q) / dq = -(1/n); only the action columns of the input gradient.
+            let grad_act = with_params(&self.critic, |p| {
+                critic_shape.backward(p, &q_tape, &vec![-inv_n; n], None, false, Some(od..od + ad))
             })?
             .input;
-            let grad_act: Vec<f32> = grad_in.chunks_exact(od + ad).flat_map(|row| row[od..].iter().copied()).collect();
             // d (l2 mean(z^2)) / dz in candle's order: (z * ((l2 * (1/(n ad))) + 0)) * 2 + 0.
             let l2 = self.cfg.actor_preact_l2;
             let penalty = (l2 > 0.0).then(|| {
@@ -361,7 +360,7 @@ impl Agent {
                 actor_tape.head_input().iter().map(|z| (z * k) * 2.0 + 0.0).collect::<Vec<f32>>()
             });
             let grads = with_params(&self.actor, |p| {
-                actor_shape.backward(p, &actor_tape, &grad_act, penalty.as_deref(), true, false)
+                actor_shape.backward(p, &actor_tape, &grad_act, penalty.as_deref(), true, None)
             })?;
             self.actor_opt.step_in_place(&self.actor.vars(), &grads.params)?;
             let q_pi = Tensor::from_vec(q_tape.out, (n, 1), &Device::Cpu)?;

@@ -25,6 +25,18 @@ pub struct Batch {
     pub n: usize,
 }
 
+/// A hint that `x`'s cache line is read soon (no effect on values).
+#[inline(always)]
+fn prefetch(x: &f32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing and faults on no address; SSE is baseline on x86-64.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(std::ptr::from_ref(x).cast::<i8>(), std::arch::x86_64::_MM_HINT_T0)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Ring buffer of transitions.
 pub struct ReplayBuffer {
     obs_dim: usize,
@@ -91,8 +103,20 @@ impl ReplayBuffer {
         b.obs.reserve(n * self.obs_dim);
         b.next_obs.reserve(n * self.obs_dim);
         b.act.reserve(n * self.act_dim);
-        for _ in 0..n {
-            let i = rng.random_range(0..self.len);
+        let rows: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
+        // Every row is a cache miss in a full buffer: asking for all rows' lines first lets
+        // those misses overlap instead of each copy waiting for its own.
+        for &i in &rows {
+            let o = i * self.obs_dim;
+            for line in (0..self.obs_dim).step_by(16) {
+                prefetch(&self.obs[o + line]);
+                prefetch(&self.next_obs[o + line]);
+            }
+            prefetch(&self.act[i * self.act_dim]);
+            prefetch(&self.rew[i]);
+            prefetch(&self.done[i]);
+        }
+        for &i in &rows {
             let (o, a) = (i * self.obs_dim, i * self.act_dim);
             b.obs.extend_from_slice(&self.obs[o..o + self.obs_dim]);
             b.next_obs.extend_from_slice(&self.next_obs[o..o + self.obs_dim]);

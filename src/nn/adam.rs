@@ -167,13 +167,15 @@ impl Rule {
         // into subnormal floats, where every multiply costs ~100x: flushing them to zero
         // made a 66k-parameter step ~10x faster late in a DQN run. Zipped iterators, no
         // index bounds checks, so the loop vectorises.
-        for (((pj, gj), mj), vj) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-            let gj = gj + wd * *pj;
-            let mn = b1 * *mj + (1.0 - b1) * gj;
-            let vn = b2 * *vj + (1.0 - b2) * gj * gj;
-            *mj = if mn.abs() < 1e-30 { 0.0 } else { mn };
-            *vj = if vn < 1e-30 { 0.0 } else { vn };
-            *pj -= step * *mj / (vj.sqrt() + eps);
-        }
+        super::wide(|| {
+            for (((pj, gj), mj), vj) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                let gj = gj + wd * *pj;
+                let mn = b1 * *mj + (1.0 - b1) * gj;
+                let vn = b2 * *vj + (1.0 - b2) * gj * gj;
+                *mj = if mn.abs() < 1e-30 { 0.0 } else { mn };
+                *vj = if vn < 1e-30 { 0.0 } else { vn };
+                *pj -= step * *mj / (vj.sqrt() + eps);
+            }
+        });
     }
 }

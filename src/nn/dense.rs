@@ -7,7 +7,7 @@
 //! and each elementwise step is candle's formula in candle's order, so a training run gives
 //! the same bytes either way (`tests/ddpg.rs` pins it).
 
-use super::{Activation, Head, Mlp};
+use super::{Activation, Head, Mlp, wide};
 use anyhow::{Result, bail};
 use candle_core::{CpuStorage, InplaceOp1, Layout, Storage, Var};
 use std::cell::RefCell;
@@ -106,7 +106,7 @@ impl Tape {
 pub(crate) struct Grads {
     /// Per parameter, in [`Mlp::vars`] order (empty when not asked for).
     pub params: Vec<Vec<f32>>,
-    /// With respect to the input, `[n, in]` (empty when not asked for).
+    /// With respect to the input columns asked for, `[n, cols]` (empty when none were).
     pub input: Vec<f32>,
 }
 
@@ -149,12 +149,14 @@ impl Shape {
             let mut z = vec![0.0f32; n * fo];
             matmul(par, &mut z, (n, fo, fi), &h, (1, fi), w, (1, fo));
             // The bias arrives through `ones.matmul(b)`, whose k = 1 product is `b` exactly.
-            for row in z.chunks_exact_mut(fo) {
-                row.iter_mut().zip(b).for_each(|(x, b)| *x += b);
-            }
+            wide(|| {
+                for row in z.chunks_exact_mut(fo) {
+                    row.iter_mut().zip(b).for_each(|(x, b)| *x += b);
+                }
+            });
             tape.inputs.push(h);
             if i + 1 < self.layers() {
-                h = z.iter().map(|&v| v.max(0.0)).collect();
+                h = wide(|| z.iter().map(|&v| v.max(0.0)).collect());
                 tape.pre.push(z);
             } else {
                 h = match self.head {
@@ -173,7 +175,10 @@ impl Shape {
 
     /// Backward pass from `grad_out` (`[n, out]`, the loss gradient at the output) and
     /// `head_grad` (a loss gradient at the head's input, if any): parameter gradients with
-    /// `want_params`, the input gradient with `want_input`.
+    /// `want_params`, the gradient with respect to the input columns `input_cols`, if any.
+    ///
+    /// Each input column's gradient is its own dot products over the first layer's outputs,
+    /// so a range of columns has the same bits as those columns of the whole gradient.
     pub fn backward(
         &self,
         params: &[&[f32]],
@@ -181,7 +186,7 @@ impl Shape {
         grad_out: &[f32],
         head_grad: Option<&[f32]>,
         want_params: bool,
-        want_input: bool,
+        input_cols: Option<std::ops::Range<usize>>,
     ) -> Grads {
         let (n, par) = (tape.n, parallelism());
         let mut g: Vec<f32> = match self.head {
@@ -211,22 +216,35 @@ impl Shape {
                 grads[2 * i] = gw;
                 grads[2 * i + 1] = gb;
             }
-            if i == 0 && !want_input {
+            if i == 0 {
+                let Some(cols) = input_cols.clone() else { break };
+                assert!(cols.start < cols.end && cols.end <= fi, "input columns {cols:?} of {fi}");
+                // gemm's tiled path sums each entry over k in one block for k <= 512, in the same
+                // order whatever the width; its gemv, k <= 2 and small-output (m n <= 256) paths
+                // sum differently, so a width that would change path gets the whole product.
+                let tiled = |width: usize| width >= 2 && n * width > 256;
+                if tiled(cols.len()) && tiled(fi) && (3..=512).contains(&fo) {
+                    // g W[cols]^T: the rows `cols` of W, seen transposed.
+                    input = vec![0.0f32; n * cols.len()];
+                    let w = &params[0][cols.start * fo..];
+                    matmul(par, &mut input, (n, cols.len(), fo), &g, (1, fo), w, (fo, 1));
+                } else {
+                    let mut gx = vec![0.0f32; n * fi];
+                    matmul(par, &mut gx, (n, fi, fo), &g, (1, fo), params[0], (fo, 1));
+                    input = gx.chunks_exact(fi).flat_map(|row| row[cols.clone()].iter().copied()).collect();
+                }
                 break;
             }
             // g W^T (W^T is a transposed view: column stride fo, row stride 1).
             let mut gx = vec![0.0f32; n * fi];
             matmul(par, &mut gx, (n, fi, fo), &g, (1, fo), params[2 * i], (fo, 1));
-            if i == 0 {
-                input = gx;
-                break;
-            }
             // candle's ReLU backward: grad * (x >= 0) as 1.0 / 0.0.
-            g = gx
-                .iter()
-                .zip(&tape.pre[i - 1])
-                .map(|(g, z)| g * if *z >= 0.0 { 1.0 } else { 0.0 })
-                .collect();
+            g = wide(|| {
+                gx.iter()
+                    .zip(&tape.pre[i - 1])
+                    .map(|(g, z)| g * if *z >= 0.0 { 1.0 } else { 0.0 })
+                    .collect()
+            });
         }
         Grads { params: grads, input }
     }
@@ -284,7 +302,7 @@ pub(crate) fn soft_update(target: &Mlp, online: &Mlp, tau: f32) -> Result<()> {
             bail!("soft update between networks of {} and {} parameters", targets.len(), online.len());
         }
         for (t, o) in targets.iter().zip(online) {
-            update_in_place(t, |t| t.iter_mut().zip(*o).for_each(|(x, y)| *x = *x + tau * (y - *x)))?;
+            update_in_place(t, |t| wide(|| t.iter_mut().zip(*o).for_each(|(x, y)| *x = *x + tau * (y - *x))))?;
         }
         Ok(())
     })?
@@ -340,7 +358,7 @@ mod tests {
             let shape = Shape::of(&m).unwrap();
             let tape = with_params(&m, |p| shape.forward(p, &x, n)).unwrap();
             assert_eq!(bits(&tape.out), bits(&flat(&out).unwrap()), "{head:?} forward");
-            let g = with_params(&m, |p| shape.backward(p, &tape, &w, None, true, true)).unwrap();
+            let g = with_params(&m, |p| shape.backward(p, &tape, &w, None, true, Some(0..7))).unwrap();
             for (i, v) in m.vars().iter().enumerate() {
                 let want = flat(grads.get(v.as_tensor()).unwrap()).unwrap();
                 assert_eq!(bits(&g.params[i]), bits(&want), "{head:?} parameter {i}");
@@ -354,6 +372,38 @@ mod tests {
                 bits(&flat(&row).unwrap()),
                 "{head:?} one row"
             );
+        }
+    }
+
+    #[test]
+    fn input_columns_have_the_bits_of_the_whole_input_gradient() {
+        // The runner critic's sizes, [obs 98 + action 18] -> 64 -> 64 -> 1, at batch 64 and 5:
+        // every width and gemm path the guard in `backward` chooses between.
+        let cfg = MlpConfig {
+            hidden: vec![64, 64],
+            activation: Activation::Relu,
+            layer_norm: false,
+            head: Head::Linear,
+            final_init: 0.3,
+        };
+        let inputs = 116;
+        let m = Mlp::new(inputs, 1, &cfg, &mut rng(4, 0)).unwrap();
+        let shape = Shape::of(&m).unwrap();
+        for n in [64, 5] {
+            let mut r = rng(5, n as u64);
+            let x: Vec<f32> = (0..n * inputs).map(|_| r.random_range(-2.0..2.0)).collect();
+            let tape = with_params(&m, |p| shape.forward(p, &x, n)).unwrap();
+            let grad = vec![-1.0 / n as f32; n];
+            let input = |cols| with_params(&m, |p| shape.backward(p, &tape, &grad, None, false, cols).input).unwrap();
+            let whole = input(Some(0..inputs));
+            for width in 1..=inputs {
+                for start in [0, 98.min(inputs - width), inputs - width] {
+                    let cols = start..start + width;
+                    let want: Vec<f32> = whole.chunks_exact(inputs).flat_map(|row| row[cols.clone()].to_vec()).collect();
+                    assert_eq!(bits(&input(Some(cols.clone()))), bits(&want), "batch {n}, columns {cols:?}");
+                }
+            }
+            assert!(input(None).is_empty());
         }
     }
 

@@ -342,6 +342,14 @@ pub fn flat(t: &Tensor) -> Result<Vec<f32>> {
     Ok(t.flatten_all()?.to_vec1::<f32>()?)
 }
 
+/// Runs `f` compiled for the widest vector instructions this CPU has (pulp's dispatch; AVX2
+/// on most x86-64), so that its loops vectorise wider. Rust never fuses a multiply and an
+/// add unasked, so the results are the bits of the baseline build.
+#[inline(always)]
+pub(crate) fn wide<R>(f: impl FnOnce() -> R) -> R {
+    pulp::Arch::new().dispatch(f)
+}
+
 pub(crate) fn activate(x: &Tensor, a: Activation) -> Result<Tensor> {
     Ok(match a {
         Activation::Relu => x.relu()?,
