@@ -217,7 +217,7 @@ impl Shape {
                 grads[2 * i + 1] = gb;
             }
             if i == 0 {
-                let Some(cols) = input_cols.clone() else { break };
+                let Some(cols) = &input_cols else { break };
                 assert!(cols.start < cols.end && cols.end <= fi, "input columns {cols:?} of {fi}");
                 // gemm's tiled path sums each entry over k in one block for k <= 512, in the same
                 // order whatever the width; its gemv, k <= 2 and small-output (m n <= 256) paths
@@ -228,16 +228,16 @@ impl Shape {
                     input = vec![0.0f32; n * cols.len()];
                     let w = &params[0][cols.start * fo..];
                     matmul(par, &mut input, (n, cols.len(), fo), &g, (1, fo), w, (fo, 1));
-                } else {
-                    let mut gx = vec![0.0f32; n * fi];
-                    matmul(par, &mut gx, (n, fi, fo), &g, (1, fo), params[0], (fo, 1));
-                    input = gx.chunks_exact(fi).flat_map(|row| row[cols.clone()].iter().copied()).collect();
+                    break;
                 }
-                break;
             }
             // g W^T (W^T is a transposed view: column stride fo, row stride 1).
             let mut gx = vec![0.0f32; n * fi];
             matmul(par, &mut gx, (n, fi, fo), &g, (1, fo), params[2 * i], (fo, 1));
+            if let (0, Some(cols)) = (i, &input_cols) {
+                input = gx.chunks_exact(fi).flat_map(|row| row[cols.clone()].iter().copied()).collect();
+                break;
+            }
             // candle's ReLU backward: grad * (x >= 0) as 1.0 / 0.0.
             g = wide(|| {
                 gx.iter()
@@ -326,15 +326,20 @@ mod tests {
     use candle_core::{Device, Tensor};
     use rand::Rng;
 
-    fn mlp(head: Head, seed: u64) -> Mlp {
+    /// A ReLU network the dense path runs: `inputs -> hidden -> outputs`.
+    fn relu_mlp(inputs: usize, hidden: Vec<usize>, outputs: usize, head: Head, seed: u64) -> Mlp {
         let cfg = MlpConfig {
-            hidden: vec![16, 8],
+            hidden,
             activation: Activation::Relu,
             layer_norm: false,
             head,
             final_init: 0.3,
         };
-        Mlp::new(7, 3, &cfg, &mut rng(seed, 0)).unwrap()
+        Mlp::new(inputs, outputs, &cfg, &mut rng(seed, 0)).unwrap()
+    }
+
+    fn mlp(head: Head, seed: u64) -> Mlp {
+        relu_mlp(7, vec![16, 8], 3, head, seed)
     }
 
     fn bits(v: &[f32]) -> Vec<u32> {
@@ -379,15 +384,8 @@ mod tests {
     fn input_columns_have_the_bits_of_the_whole_input_gradient() {
         // The runner critic's sizes, [obs 98 + action 18] -> 64 -> 64 -> 1, at batch 64 and 5:
         // every width and gemm path the guard in `backward` chooses between.
-        let cfg = MlpConfig {
-            hidden: vec![64, 64],
-            activation: Activation::Relu,
-            layer_norm: false,
-            head: Head::Linear,
-            final_init: 0.3,
-        };
         let inputs = 116;
-        let m = Mlp::new(inputs, 1, &cfg, &mut rng(4, 0)).unwrap();
+        let m = relu_mlp(inputs, vec![64, 64], 1, Head::Linear, 4);
         let shape = Shape::of(&m).unwrap();
         for n in [64, 5] {
             let mut r = rng(5, n as u64);
