@@ -21,7 +21,8 @@ pub const SHIPPED: [(&str, &str); 9] = [
 
 /// The preset's TOML text and where it came from (for error messages).
 pub fn text(name: &str) -> Result<(String, String)> {
-    if let Some(dir) = std::env::var_os("MUSCLEPAT_PRESETS") {
+    // An empty value is unset, as shells leave it after `MUSCLEPAT_PRESETS= cmd`.
+    if let Some(dir) = std::env::var_os("MUSCLEPAT_PRESETS").filter(|d| !d.is_empty()) {
         let path = PathBuf::from(dir).join(format!("{name}.toml"));
         let text = crate::util::read_to_string(&path).with_context(|| format!("preset {name:?} (MUSCLEPAT_PRESETS)"))?;
         return Ok((text, path.display().to_string()));

@@ -27,11 +27,26 @@ fn shipped_quick_agents_run_their_distances() {
 
 /// The shipped `paper` agents at difficulty 2, where each episode draws its own obstacles and
 /// psoas strengths: the 100-episode figures of agents/README.md, to the printed digit.
+/// `paper/seed_S` are today's preset's own runs (its config, with the seed).
 #[test]
 fn shipped_paper_agents_run_their_difficulty_2_figures() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents");
-    for (name, metres, falls) in [("paper-seed5", 11.10, 51), ("paper-seed1", 16.31, 37)] {
+    let preset = musclepat::presets::train("paper").unwrap();
+    for seed in 0..4 {
+        let file = root.join(format!("paper/seed_{seed}/config.toml"));
+        let saved = musclepat::ddpg::TrainConfig::load_saved(&file).unwrap();
+        assert_eq!(saved, musclepat::ddpg::TrainConfig { seed, ..preset.clone() }, "{}", file.display());
+    }
+    let agents = [
+        ("paper/seed_0", 19.77, 16),
+        ("paper/seed_1", 14.21, 40),
+        ("paper/seed_2", 14.12, 35),
+        ("paper/seed_3", 14.79, 25),
+        ("paper-seed5", 11.10, 51),
+        ("paper-seed1", 16.31, 37),
+    ];
+    for (name, metres, falls) in agents {
         let s = musclepat::ddpg::evaluate(&root.join(name), 100).unwrap();
         let d = s.mean_distance.unwrap();
         assert!(

@@ -280,6 +280,33 @@ fn runner_library_stages_at_toy_scale() {
     wide.dqn.hidden = vec![32];
     let err = musclepat::dqn::agent_for(&wide).err().unwrap().to_string();
     assert!(err.contains("seed_0") && err.contains("[64, 64]"), "{err}");
+    // So is a critic, a demonstrator or a DDPG start trained on other physics, naming the
+    // agent's config and the switches that select its physics.
+    let mut held = d.clone();
+    held.runner.substeps = 2;
+    let agents_physics = "--set runner.substeps=1 --set runner.fibre_solver=newton --set runner.muscle_coupling=implicit";
+    let err = format!("{:#}", musclepat::dqn::agent_for(&held).err().unwrap());
+    assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
+    let demo = musclepat::dqn::DqnTrainConfig {
+        init_critic: None,
+        demo: Some(run.join("seed_0")),
+        ..held.clone()
+    };
+    let err = format!(
+        "{:#}",
+        musclepat::dqn::train(&demo, &root.path().join("demo"), false, false).err().unwrap()
+    );
+    assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
+    let mut from = t.clone();
+    from.runner.substeps = 2;
+    from.init_from = Some(run.join("seed_0"));
+    let err = format!(
+        "{:#}",
+        musclepat::ddpg::train_many(&from, &[0], &root.path().join("from"), false, false)
+            .err()
+            .unwrap()
+    );
+    assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
     // A library of the wrong width is refused, naming the file.
     let narrow = root.path().join("narrow.json");
     musclepat::harvest::PatternLibrary::new((0..4).map(|i| format!("m{i}")).collect(), 0.5)

@@ -314,6 +314,21 @@ fn dqn_plot_and_pipeline_commands() {
         .output()
         .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nope"));
+    // MUSCLEPAT_PRESETS names a folder to read presets from; set but empty, it is unset.
+    let unknown = |presets: &std::ffi::OsStr| {
+        let out = bin()
+            .env("MUSCLEPAT_PRESETS", presets)
+            .args(["pipeline", "--preset", "nope", "--out"])
+            .arg(dir.path().join("y"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = unknown("".as_ref());
+    assert!(err.contains("unknown preset \"pipeline-nope\" (shipped:"), "{err}");
+    let err = unknown(dir.path().as_os_str());
+    assert!(err.contains("MUSCLEPAT_PRESETS") && err.contains("pipeline-nope.toml"), "{err}");
 }
 
 #[test]

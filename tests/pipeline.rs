@@ -139,17 +139,15 @@ fn shipped_pipeline_presets_build() {
     let quick = PipelineConfig::preset("quick", &presets).unwrap();
     assert_eq!((quick.train.total_steps, quick.seeds.len()), (450_000, 2));
     let paper = PipelineConfig::preset("paper", &presets).unwrap();
-    assert_eq!((paper.train.total_steps, paper.seeds.len()), (2_500_000, 4));
-    assert_eq!((paper.train.runner.difficulty, paper.train.eval_episodes), (2, 20));
+    assert_eq!((paper.train.total_steps, paper.seeds.len()), (6_500_000, 4));
+    assert_eq!((paper.train.runner.difficulty, paper.train.eval_episodes), (2, 50));
     assert_eq!((paper.dqn.total_steps, paper.dqn.top), (100_000, Some(214)));
-    // `paper` pins the held physics its README results ran on, for both stages; `quick` runs
-    // on the defaults.
+    // Both run on the default physics, in both stages.
     use musclepat::env::RunnerConfig;
     let physics = |r: &RunnerConfig| (r.substeps, r.fibre_solver, r.muscle_coupling);
-    let held = RunnerConfig::held_physics();
-    assert_eq!(physics(&paper.train.runner), physics(&held));
-    assert_eq!(physics(&paper.dqn.runner), physics(&held));
-    assert_eq!(physics(&quick.train.runner), physics(&RunnerConfig::default()));
+    for r in [&paper.train.runner, &paper.dqn.runner, &quick.train.runner, &quick.dqn.runner] {
+        assert_eq!(physics(r), physics(&RunnerConfig::default()));
+    }
     // The DQN presets run on the env of the DDPG presets whose agents they start from.
     use musclepat::{ddpg::TrainConfig, dqn::DqnTrainConfig};
     for (dqn, ddpg) in [("dqn-quick", "quick"), ("dqn-paper", "paper"), ("dqn-quick", "quick-binary")] {
@@ -165,9 +163,8 @@ fn shipped_pipeline_presets_build() {
     let mut q = train("quick");
     q.total_steps = 450_000;
     assert_eq!(quick.train, q, "pipeline-quick's [train] is presets/quick.toml at 450k decisions");
-    let mut p = train("paper");
-    p.total_steps = 2_500_000;
-    assert_eq!(paper.train, p, "pipeline-paper's [train] is presets/paper.toml at 2.5M decisions");
+    let p = train("paper");
+    assert_eq!(paper.train, p, "pipeline-paper's [train] is presets/paper.toml");
     let shipped_dqn = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).unwrap().dqn;
     for (pipe, ddpg, demo_steps) in [(&quick, &q, 5_000), (&paper, &p, shipped_dqn.demo_steps)] {
         let d = &pipe.dqn;

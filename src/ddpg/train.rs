@@ -112,6 +112,11 @@ pub fn train_with(
     if let Some(src) = cfg.init_from.as_ref()
         && !offpolicy::resumable(dir, resume)?
     {
+        if cfg.env == "runner" {
+            let file = src.join("config.toml");
+            let trained = TrainConfig::load_saved(&file).with_context(|| format!("init_from {}", src.display()))?;
+            cfg.runner.check_same_physics(&trained.runner, &file)?;
+        }
         agent
             .load(&ckpt_dir(src).join("model.safetensors"), true)
             .with_context(|| format!("init_from {}", src.display()))?;

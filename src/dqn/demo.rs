@@ -32,6 +32,9 @@ impl Demonstrator {
                 dqn.dqn.action_repeat
             );
         }
+        if cfg.env == "runner" {
+            dqn.runner.check_same_physics(&cfg.runner, &dir.join("config.toml"))?;
+        }
         let obs_dim = agent.critic.in_dim() - agent.low.len();
         Ok(Self {
             agent,

@@ -281,6 +281,9 @@ pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, Action
     let mut agent = DqnAgent::new(env.observation_size(), &set.critic_inputs, &cfg.dqn, &mut init)?;
     if let Some(dir) = &cfg.init_critic {
         let ddpg = crate::ddpg::TrainConfig::load_saved(&dir.join("config.toml"))?;
+        if cfg.env == "runner" {
+            cfg.runner.check_same_physics(&ddpg.runner, &dir.join("config.toml"))?;
+        }
         if ddpg.ddpg.critic_hidden != cfg.dqn.hidden
             || ddpg.ddpg.layer_norm != cfg.dqn.layer_norm
             || ddpg.ddpg.activation != cfg.dqn.activation

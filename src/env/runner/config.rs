@@ -64,7 +64,7 @@ pub enum MuscleCoupling {
     /// are rapier joint motors (implicit spring-dampers solved with the contacts). Explicit in
     /// the joint angles, so it needs 2 substeps (with 1 the foot is flung). The
     /// physics of every run saved before [`Self::Implicit`] became the default, and of the
-    /// `paper` preset, which pins it ([`RunnerConfig::held_physics`]).
+    /// `paper` preset before 2026-12-18 ([`RunnerConfig::held_physics`]).
     Held,
     /// Linearly implicit midpoint coupling, the default. Each muscle's tension is taken at the
     /// mid-step path length the current joint speeds predict and applied as joint torques;
@@ -90,6 +90,27 @@ impl RunnerConfig {
             anyhow::bail!("runner.reset_noise_scale must be a finite number >= 0, got {x}");
         }
         self.shaping.check()
+    }
+
+    /// Refuse to go on from an agent trained on other physics (its saved config, `file`): a
+    /// gait is chaotic, so it does not carry over to another integrator. The error gives the
+    /// `--set` switches that select the agent's physics.
+    pub fn check_same_physics(&self, trained: &RunnerConfig, file: &std::path::Path) -> anyhow::Result<()> {
+        let physics = |r: &RunnerConfig| {
+            let name = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
+            let solver = name(serde_json::json!(r.fibre_solver));
+            (r.substeps, solver, name(serde_json::json!(r.muscle_coupling)))
+        };
+        let ((ts, tf, tc), (s, f, c)) = (physics(trained), physics(self));
+        if (ts, &tf, &tc) != (s, &f, &c) {
+            anyhow::bail!(
+                "{}: the agent ran on runner.substeps = {ts}, fibre_solver = {tf}, muscle_coupling = {tc}, \
+                 this run on {s}, {f}, {c}; a gait does not carry over to other physics \
+                 (`--set runner.substeps={ts} --set runner.fibre_solver={tf} --set runner.muscle_coupling={tc}` runs on the agent's)",
+                file.display()
+            );
+        }
+        Ok(())
     }
 
     /// The physics every agent trained before the implicit coupling became the default ran

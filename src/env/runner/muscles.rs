@@ -325,8 +325,8 @@ fn passive_and_slope(m: &MuscleDef, ln: f64) -> (f64, f64) {
 pub enum FibreSolver {
     /// Illinois regula falsi ([`fibre_step_regula_falsi`]): no derivatives, ~5.6 evaluations
     /// per solve. The solver of every run saved before Newton became the default, and of the
-    /// `paper` preset: a learned gait is chaotic, so the two solvers' tiny root difference can
-    /// turn a kept gait into a fall (docs/locomotion.md).
+    /// `paper` preset before 2026-12-18: a learned gait is chaotic, so the two solvers' tiny
+    /// root difference can turn a kept gait into a fall (docs/locomotion.md).
     RegulaFalsi,
     /// Newton with the exact derivative ([`fibre_step_newton`]), the default: the same root
     /// in fewer evaluations (faster; docs/runner.md), and the fibre's stiffness
