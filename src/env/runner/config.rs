@@ -96,21 +96,25 @@ impl RunnerConfig {
     /// gait is chaotic, so it does not carry over to another integrator. The error gives the
     /// `--set` switches that select the agent's physics.
     pub fn check_same_physics(&self, trained: &RunnerConfig, file: &std::path::Path) -> anyhow::Result<()> {
-        let physics = |r: &RunnerConfig| {
-            let name = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
-            let solver = name(serde_json::json!(r.fibre_solver));
-            (r.substeps, solver, name(serde_json::json!(r.muscle_coupling)))
+        // The names the config files use (serde's snake_case).
+        let name = |v: serde_json::Value| v.as_str().map(str::to_owned).unwrap_or_default();
+        let physics = |r: &Self| {
+            (
+                r.substeps,
+                name(serde_json::json!(r.fibre_solver)),
+                name(serde_json::json!(r.muscle_coupling)),
+            )
         };
         let ((ts, tf, tc), (s, f, c)) = (physics(trained), physics(self));
-        if (ts, &tf, &tc) != (s, &f, &c) {
-            anyhow::bail!(
-                "{}: the agent ran on runner.substeps = {ts}, fibre_solver = {tf}, muscle_coupling = {tc}, \
-                 this run on {s}, {f}, {c}; a gait does not carry over to other physics \
-                 (`--set runner.substeps={ts} --set runner.fibre_solver={tf} --set runner.muscle_coupling={tc}` runs on the agent's)",
-                file.display()
-            );
+        if (ts, &tf, &tc) == (s, &f, &c) {
+            return Ok(());
         }
-        Ok(())
+        anyhow::bail!(
+            "{}: the agent ran on runner.substeps = {ts}, fibre_solver = {tf}, muscle_coupling = {tc}, \
+             this run on {s}, {f}, {c}; a gait does not carry over to other physics \
+             (`--set runner.substeps={ts} --set runner.fibre_solver={tf} --set runner.muscle_coupling={tc}` runs on the agent's)",
+            file.display()
+        )
     }
 
     /// The physics every agent trained before the implicit coupling became the default ran
