@@ -96,19 +96,20 @@ impl RunnerConfig {
     /// gait is chaotic, so it does not carry over to another integrator. The error gives the
     /// `--set` switches that select the agent's physics.
     pub fn check_same_physics(&self, trained: &RunnerConfig, file: &std::path::Path) -> anyhow::Result<()> {
-        // The names the config files use (serde's snake_case).
+        let physics = |r: &Self| (r.substeps, r.fibre_solver, r.muscle_coupling);
+        if physics(self) == physics(trained) {
+            return Ok(());
+        }
+        // The names the config files and `--set` use (serde's snake_case).
         let name = |v: serde_json::Value| v.as_str().map(str::to_owned).unwrap_or_default();
-        let physics = |r: &Self| {
+        let names = |r: &Self| {
             (
                 r.substeps,
                 name(serde_json::json!(r.fibre_solver)),
                 name(serde_json::json!(r.muscle_coupling)),
             )
         };
-        let ((ts, tf, tc), (s, f, c)) = (physics(trained), physics(self));
-        if (ts, &tf, &tc) == (s, &f, &c) {
-            return Ok(());
-        }
+        let ((ts, tf, tc), (s, f, c)) = (names(trained), names(self));
         anyhow::bail!(
             "{}: the agent ran on runner.substeps = {ts}, fibre_solver = {tf}, muscle_coupling = {tc}, \
              this run on {s}, {f}, {c}; a gait does not carry over to other physics \
