@@ -57,6 +57,11 @@ fn main() {
     // FLOPs per row of the products each method runs (the split skips the action half).
     let flops_naive = 2.0 * ((od + ad) * 64 + 64 * 64 + 64) as f64;
     let flops_split = 2.0 * (64 * 64 + 64) as f64; // + the per-state s W_s, amortised over P
+    let only_update = std::env::args().any(|a| a == "--dqn-update");
+    dqn_update_vs_ddpg(json, 8);
+    if only_update {
+        return;
+    }
     dqn_update_cost(json, od, ad);
     for (b, torch) in [(1usize, 3.6e6), (64, 5.0e6)] {
         let obs: Vec<f32> = (0..b * od).map(|_| r.random_range(-1.0..1.0)).collect();
@@ -139,5 +144,160 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
                 pattern / plain
             );
         }
+    }
+}
+
+/// The issue-38 measurement: one pattern-agent DQN update (Double DQN, per-muscle advantage,
+/// margin loss toward demonstrator labels; batch 64) over libraries of P = 214, 1,000 and 2,000
+/// patterns, started from `agents/paper/seed_0` (its critic and actor) on states its policy
+/// visits at difficulty 2, scoring the whole library (`shortlist = 0`) and a shortlist; beside
+/// it the DDPG update at the same hidden sizes and batch, in the same run. The library is the
+/// four `agents/paper` agents' binarized actions in order of frequency (topped up with random
+/// patterns where they hold fewer); `argmax_agreement` is the share of batch states whose
+/// update-time greedy pattern equals full scoring's, after the timed updates moved the weights.
+fn dqn_update_vs_ddpg(json: bool, shortlist: usize) {
+    use musclepat::ddpg::replay::Batch;
+    use musclepat::ddpg::{Agent, ReplayBuffer, train::load_agent};
+    use musclepat::dqn::{DqnAgent, DqnConfig};
+    use musclepat::env::Env;
+    use musclepat::harvest::{binarize, nearest};
+    use std::collections::HashMap;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/paper");
+    // States and patterns of the four paper agents' own episodes.
+    let mut states: Vec<Vec<f32>> = Vec::new();
+    let mut counts: HashMap<u32, u64> = HashMap::new();
+    let mut first_cfg = None;
+    for s in 0..4 {
+        let dir = root.join(format!("seed_{s}"));
+        let (agent, cfg) = load_agent(&dir).unwrap();
+        let mut env = musclepat::ddpg::train::build_env(&cfg).unwrap();
+        for ep in 0..25u64 {
+            let mut obs = env.reset(Some((1 << 42) + 100 * s + ep));
+            loop {
+                let a = agent.act_continuous(&obs).unwrap();
+                *counts.entry(binarize(&a, 0.5).unwrap().bits()).or_default() += 1;
+                if s == 0 && ep < 10 {
+                    states.push(obs.clone());
+                }
+                let st = env.step(&a).unwrap();
+                if st.terminated || st.truncated {
+                    break;
+                }
+                obs = st.observation;
+            }
+        }
+        if s == 0 {
+            first_cfg = Some((dir, cfg));
+        }
+    }
+    let (src, cfg) = first_cfg.unwrap();
+    let mut ranked: Vec<(u32, u64)> = counts.into_iter().collect();
+    ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let od = states[0].len();
+    let mut r = rng(3, 0);
+    let model = musclepat::run::ckpt_dir(&src).join("model.safetensors");
+    let (ddpg_agent, _) = load_agent(&src).unwrap();
+    let ddpg_rate = {
+        let mut agent = Agent::new(od, &ddpg_agent_space(), &cfg.ddpg, &mut rng(4, 0)).unwrap();
+        let mut buf = ReplayBuffer::new(od, 18, 10_000);
+        for i in 0..states.len().min(10_000) - 1 {
+            let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
+            buf.push(&states[i], &a, r.random(), &states[i + 1], false);
+        }
+        let mut rr = rng(4, 1);
+        rate(1.5, || {
+            agent.update(&buf.sample(64, &mut rr), None, &mut rr).unwrap();
+            1
+        })
+    };
+    let n = 64;
+    for p in [214usize, 1000, 2000] {
+        let mut bits: Vec<u32> = ranked.iter().take(p).map(|x| x.0).collect();
+        let harvested = bits.len();
+        while bits.len() < p {
+            let b: u32 = r.random::<u32>() & ((1 << 18) - 1);
+            if !bits.contains(&b) {
+                bits.push(b);
+            }
+        }
+        let pats: Vec<Vec<f32>> = bits.iter().map(|b| (0..18).map(|j| ((b >> j) & 1) as f32).collect()).collect();
+        let set: Vec<musclepat::harvest::Pattern> = bits.iter().map(|&b| musclepat::harvest::Pattern::new(b, 18).unwrap()).collect();
+        let batches: Vec<(Batch, Vec<usize>)> = (0..40)
+            .map(|_| {
+                let idx: Vec<usize> = (0..n).map(|_| r.random_range(0..states.len() - 1)).collect();
+                let b = Batch {
+                    obs: idx.iter().flat_map(|&i| states[i].clone()).collect(),
+                    act: idx.iter().flat_map(|&i| [(i % p) as f32, 1.0]).collect(),
+                    rew: (0..n).map(|_| r.random_range(0.0..10.0)).collect(),
+                    next_obs: idx.iter().flat_map(|&i| states[i + 1].clone()).collect(),
+                    done: vec![0.0; n],
+                    n,
+                };
+                let labels = idx
+                    .iter()
+                    .map(|&i| {
+                        nearest(&set, binarize(&ddpg_agent.act_continuous(&states[i]).unwrap(), 0.5).unwrap())
+                            .unwrap()
+                            .0
+                    })
+                    .collect();
+                (b, labels)
+            })
+            .collect();
+        let mut out = Vec::new();
+        for k in [0, shortlist] {
+            let dcfg = DqnConfig {
+                branch_advantage: true,
+                batch_size: n,
+                lr: 1e-4,
+                reward_scale: 10.0,
+                margin: 5.0,
+                margin_weight: 10.0,
+                shortlist: k,
+                ..Default::default()
+            };
+            let mut agent = DqnAgent::new(od, &pats, &dcfg, &mut rng(2, 0)).unwrap();
+            agent.init_critic_from(&model).unwrap();
+            agent.init_branch_from_actor(&model, 1.0).unwrap();
+            let mut i = 0;
+            let ups = rate(2.0, || {
+                let (b, l) = &batches[i % batches.len()];
+                agent.update(b, Some(l), None).unwrap();
+                agent.sync_target().unwrap();
+                i += 1;
+                1
+            });
+            let (mut same, mut total) = (0usize, 0usize);
+            for (b, _) in &batches {
+                let exact = agent.greedy_exact(&b.next_obs, n).unwrap();
+                let upd = agent.greedy_update(&b.next_obs, n).unwrap();
+                same += exact.iter().zip(&upd).filter(|(a, b)| a == b).count();
+                total += n;
+            }
+            out.push((k, ups, same as f64 / total as f64));
+        }
+        for (k, ups, agree) in out {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({"name": "dqn_update", "value": ups, "unit": "updates/s", "patterns": p, "shortlist": k,
+                        "harvested_patterns": harvested, "batch": n, "updates_per_s": ups, "ddpg_updates_per_s": ddpg_rate,
+                        "ratio_vs_ddpg": ups / ddpg_rate, "argmax_agreement": agree})
+                );
+            } else {
+                println!(
+                    "DQN update from agents/paper/seed_0, P = {p:>4} ({harvested} harvested), shortlist {k:>3}: {ups:>6.0} updates/s, DDPG {ddpg_rate:.0} ({:.2}x), argmax agreement {:.4}",
+                    ups / ddpg_rate,
+                    agree
+                );
+            }
+        }
+    }
+}
+
+fn ddpg_agent_space() -> musclepat::env::ActionSpace {
+    musclepat::env::ActionSpace::Box {
+        low: vec![0.0; 18],
+        high: vec![1.0; 18],
     }
 }

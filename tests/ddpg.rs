@@ -758,3 +758,35 @@ fn a_validation_deadline_restarts_an_attempt_that_does_not_validate() {
     let logged: f64 = rows[0][2].parse().unwrap();
     assert!((logged - best).abs() < 1e-3, "{logged} vs {best}: {validation}");
 }
+
+/// A warm-started run (`init_from`) that restarts goes back to its source's weights, not to
+/// fresh ones: learning waits `learning_starts` after a restart, so a run that ends within
+/// that wait ends on the source's weights exactly.
+#[test]
+fn a_warm_started_run_restarts_from_its_source() {
+    musclepat::init_threads();
+    let src = tempfile::tempdir().unwrap();
+    ddpg::train(&small(2, 1200), src.path(), false, false).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = restarting(4, 1000);
+    cfg.init_from = Some(src.path().to_path_buf());
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let log = std::fs::read_to_string(dir.path().join("restarts.csv")).unwrap();
+    assert_eq!(
+        log.lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap().to_string())
+            .collect::<Vec<_>>(),
+        ["800"],
+        "{log}"
+    );
+    let tensors = |d: &std::path::Path| musclepat::ddpg::replay::load_tensors(&d.join("checkpoint/model.safetensors")).unwrap();
+    let (a, b) = (tensors(src.path()), tensors(dir.path()));
+    for name in ["actor.l0.w", "actor.l2.b", "critic.l1.w"] {
+        let (x, y): (Vec<f32>, Vec<f32>) = (
+            a[name].flatten_all().unwrap().to_vec1().unwrap(),
+            b[name].flatten_all().unwrap().to_vec1().unwrap(),
+        );
+        assert_eq!(x, y, "{name}: the restarted attempt left its source's weights");
+    }
+}

@@ -386,3 +386,124 @@ fn folder_bytes(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
     assert!(out.len() > 4, "{}: expected a run folder", dir.display());
     out
 }
+
+#[test]
+fn q_pairs_have_the_bits_of_q_rows_and_slopes_are_the_critics_gradient() {
+    let c = critic(41, 18, false);
+    let mut r = rng(7, 0);
+    let pats: Vec<Vec<f32>> = (0..300)
+        .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+        .collect();
+    let lq = LibraryQ::new(&c, 41, &pats).unwrap();
+    let b = 9;
+    let obs: Vec<f32> = (0..b * 41).map(|_| r.random_range(-1.0..1.0)).collect();
+    let all = lq.q_rows(&c, &obs, b).unwrap();
+    // Scattered pairs, repeats included, across more than one 1024-row block.
+    let pairs: Vec<(u32, u32)> = (0..1500)
+        .map(|_| (r.random_range(0..b as u32), r.random_range(0..300u32)))
+        .collect();
+    let some = lq.q_pairs(&c, &obs, b, &pairs).unwrap();
+    for (&(i, k), v) in pairs.iter().zip(&some) {
+        assert_eq!(v.to_bits(), all[i as usize * 300 + k as usize].to_bits(), "pair ({i}, {k})");
+    }
+    assert!(lq.q_pairs(&c, &obs, b, &[(b as u32, 0)]).is_err());
+    assert!(lq.q_pairs(&c, &obs, b, &[(0, 300)]).is_err());
+    // dQ/da at anchors (any action vectors) equals autograd's gradient of the critic.
+    let anchors: Vec<f32> = (0..b * 18).map(|_| r.random_range(0.0..1.0)).collect();
+    let slopes = lq.action_slopes(&obs, b, &anchors).unwrap().unwrap();
+    let mut x = Vec::new();
+    for i in 0..b {
+        x.extend_from_slice(&obs[i * 41..(i + 1) * 41]);
+        x.extend_from_slice(&anchors[i * 18..(i + 1) * 18]);
+    }
+    let xv = candle_core::Var::from_tensor(&Tensor::from_vec(x, (b, 59), &Device::Cpu).unwrap()).unwrap();
+    let g = c.forward(xv.as_tensor()).unwrap().sum_all().unwrap().backward().unwrap();
+    let g: Vec<Vec<f32>> = g.get(xv.as_tensor()).unwrap().to_vec2().unwrap();
+    for i in 0..b {
+        for j in 0..18 {
+            let (want, got) = (g[i][41 + j], slopes[i * 18 + j]);
+            assert!(
+                (want - got).abs() < 1e-5 * (1.0 + want.abs()),
+                "state {i}, muscle {j}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+/// A pattern agent's batch over `p` random patterns, with demonstrator labels.
+fn pattern_batch(p: usize, seed: u64) -> (Vec<Vec<f32>>, musclepat::ddpg::replay::Batch, Vec<usize>) {
+    let mut r = rng(seed, 0);
+    let pats: Vec<Vec<f32>> = (0..p)
+        .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+        .collect();
+    let n = 32;
+    let b = musclepat::ddpg::replay::Batch {
+        obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
+        act: (0..n).flat_map(|_| [r.random_range(0..p) as f32, 1.0]).collect(),
+        rew: (0..n).map(|_| r.random_range(-3.0..3.0)).collect(),
+        next_obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
+        done: (0..n).map(|i| (i % 5 == 0) as u8 as f32).collect(),
+        n,
+    };
+    let labels = (0..n).map(|_| r.random_range(0..p)).collect();
+    (pats, b, labels)
+}
+
+#[test]
+fn dense_dqn_update_matches_candles_autograd() {
+    // Branching advantage, margin loss, Huber, clipping that bites: the dense update and the
+    // autograd one move the same weights the same way, up to float rounding.
+    let (pats, b, labels) = pattern_batch(50, 11);
+    for (branch, huber) in [(true, true), (false, false)] {
+        let cfg = DqnConfig {
+            branch_advantage: branch,
+            huber,
+            lr: 1e-3,
+            max_grad_norm: 0.5,
+            margin: 0.8,
+            margin_weight: 2.0,
+            ..Default::default()
+        };
+        let mut dense = DqnAgent::new(41, &pats, &cfg, &mut rng(5, 0)).unwrap();
+        let mut reference = DqnAgent::new(41, &pats, &cfg, &mut rng(5, 0)).unwrap();
+        for step in 0..5 {
+            let l1 = dense.update(&b, Some(&labels), None).unwrap();
+            let l2 = reference.update_autograd(&b, Some(&labels), None).unwrap();
+            assert!((l1 - l2).abs() < 1e-4 * (1.0 + l2.abs()), "step {step}: loss {l1} vs {l2}");
+        }
+        let q1 = dense.q_all(&b.obs, b.n, false).unwrap();
+        let q2 = reference.q_all(&b.obs, b.n, false).unwrap();
+        for (u, v) in q1.iter().zip(&q2) {
+            assert!((u - v).abs() < 1e-4 * (1.0 + v.abs()), "Q {u} vs {v} (branch {branch})");
+        }
+    }
+}
+
+#[test]
+fn a_shortlist_as_long_as_the_library_is_full_scoring() {
+    // shortlist >= P scores every pattern: the same updates, bit for bit; a short one still
+    // picks valid patterns and, on a random critic, mostly full scoring's.
+    let (pats, b, labels) = pattern_batch(40, 12);
+    let base = DqnConfig {
+        branch_advantage: true,
+        margin_weight: 1.0,
+        ..Default::default()
+    };
+    let run = |shortlist: usize| {
+        let cfg = DqnConfig { shortlist, ..base.clone() };
+        let mut a = DqnAgent::new(41, &pats, &cfg, &mut rng(6, 0)).unwrap();
+        let losses: Vec<u32> = (0..3).map(|_| a.update(&b, Some(&labels), None).unwrap().to_bits()).collect();
+        (a, losses)
+    };
+    let (full, l_full) = run(0);
+    let (long, l_long) = run(40);
+    assert_eq!(l_full, l_long);
+    let (short, _) = run(8);
+    let exact = short.greedy_exact(&b.next_obs, b.n).unwrap();
+    let picked = short.greedy_update(&b.next_obs, b.n).unwrap();
+    assert!(picked.iter().all(|&a| a < 40));
+    let agree = exact.iter().zip(&picked).filter(|(a, b)| a == b).count();
+    assert!(agree * 10 >= b.n * 8, "{agree} of {} agree", b.n);
+    assert_eq!(full.greedy_update(&b.obs, b.n).unwrap(), full.greedy_exact(&b.obs, b.n).unwrap());
+    assert_eq!(long.greedy_update(&b.obs, b.n).unwrap(), long.greedy_exact(&b.obs, b.n).unwrap());
+}

@@ -368,7 +368,11 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         self.library_actions = state.library_actions;
         if state.origin > 0 {
             self.origin = state.origin;
-            self.random_until = state.origin + self.cfg.ddpg.learning_starts;
+            self.random_until = if self.cfg.init_from.is_some() {
+                state.origin
+            } else {
+                state.origin + self.cfg.ddpg.learning_starts
+            };
         }
     }
 
@@ -380,6 +384,12 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             high: self.high.clone(),
         };
         self.agent = Agent::new(self.obs_dim, &space, d, &mut rng(self.cfg.seed, RESTART_STREAM + attempt))?;
+        // A warm-started run starts over from its source, as its first attempt did.
+        if let Some(src) = &self.cfg.init_from {
+            self.agent
+                .load(&ckpt_dir(src).join("model.safetensors"), true)
+                .with_context(|| format!("restart attempt {attempt} from init_from {}", src.display()))?;
+        }
         self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
         self.noise = ActionNoise::new(self.low.len());
         self.param_noise = ParamNoise {
@@ -387,7 +397,12 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         };
         self.perturbed = None;
         self.origin = step;
-        self.random_until = step + d.learning_starts;
+        // A warm start acts with its policy from the first step (as in `train_with`).
+        self.random_until = if self.cfg.init_from.is_some() {
+            step
+        } else {
+            step + d.learning_starts
+        };
         Ok(())
     }
 }

@@ -3,8 +3,9 @@
 //! for the whole set at once through [`LibraryQ`].
 
 use super::DqnConfig;
-use super::q_library::LibraryQ;
+use super::q_library::{LibraryQ, argmax};
 use crate::ddpg::replay::{Batch, load_tensors, save_tensors};
+use crate::nn::dense::{self, Shape, with_params};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::util::Rng;
@@ -37,6 +38,10 @@ struct Branch {
     codes_t: Tensor,
     /// `[P, a]`.
     codes: Tensor,
+    /// `[a, P]` as a plain array (the dense path's product).
+    codes_flat_t: Option<Vec<f32>>,
+    /// `[P, a]` as a plain array.
+    codes_flat: Vec<f32>,
 }
 
 impl Branch {
@@ -91,6 +96,8 @@ impl DqnAgent {
                 u,
                 target,
                 codes_t: codes.t()?.contiguous()?,
+                codes_flat_t: Some(crate::nn::flat(&codes.t()?.contiguous()?)?),
+                codes_flat: crate::nn::flat(&codes)?,
                 codes,
             })
         } else {
@@ -118,12 +125,157 @@ impl DqnAgent {
             (&self.lib, &self.q)
         };
         let mut q = lib.q_rows(critic, obs, n)?;
-        if let Some(br) = &self.branch {
-            let x = Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?;
-            let adv = br.values(if target { &br.target } else { &br.u }, &x)?;
+        if let Some(adv) = self.advantages(obs, n, target)? {
             q.iter_mut().zip(&adv).for_each(|(q, a)| *q += a);
         }
         Ok(q)
+    }
+
+    /// `Q(s, a)` at one action per state, `actions[i]` for state `i` of `n` (critic plus
+    /// advantage; `target` picks the target networks): the same bits as `q_all`'s entries.
+    fn q_at(&self, obs: &[f32], n: usize, target: bool, actions: &[usize]) -> Result<Vec<f32>> {
+        let (lib, critic) = if target {
+            (&self.lib_target, &self.target)
+        } else {
+            (&self.lib, &self.q)
+        };
+        let pairs: Vec<(u32, u32)> = actions.iter().enumerate().map(|(i, &a)| (i as u32, a as u32)).collect();
+        let mut q = lib.q_pairs(critic, obs, n, &pairs)?;
+        if let (Some(u), Some(br)) = (self.advantage_weights(obs, n, target)?, &self.branch) {
+            let ad = u.len() / n.max(1);
+            for (i, (q, &a)) in q.iter_mut().zip(actions).enumerate() {
+                *q += u[i * ad..(i + 1) * ad]
+                    .iter()
+                    .zip(&br.codes_flat[a * ad..(a + 1) * ad])
+                    .map(|(u, c)| u * c)
+                    .sum::<f32>();
+            }
+        }
+        Ok(q)
+    }
+
+    /// The per-muscle advantage `u(s) . (2 p - 1)` of every pattern for `n` states, `[n * P]`.
+    fn advantages(&self, obs: &[f32], n: usize, target: bool) -> Result<Option<Vec<f32>>> {
+        let Some(br) = &self.branch else {
+            return Ok(None);
+        };
+        let net = if target { &br.target } else { &br.u };
+        if let (true, Some(codes_t)) = (dense::supports(net), &br.codes_flat_t) {
+            // u(s) on the dense path, then one [n, a] x [a, P] product with the codes.
+            let u = with_params(net, |p| Shape::of(net).map(|sh| sh.forward(p, obs, n).out))??;
+            let (a, p) = (net.out_dim(), codes_t.len() / net.out_dim());
+            return Ok(Some(super::q_library::product(n, a, p, &u, codes_t)));
+        }
+        let x = Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?;
+        Ok(Some(br.values(net, &x)?))
+    }
+
+    /// The greedy action of each of `n` states under the online or `target` networks; with
+    /// `bonus = (labels, m)`, of `Q(s, a) + m (a != label)` (the margin loss's maximum), for
+    /// the states whose label is not `usize::MAX`.
+    ///
+    /// `dqn.shortlist = 0` scores every action. Otherwise the critic is modelled to first
+    /// order around an anchor `p0`: the advantage's best unconstrained pattern `u(s) > 0`, else
+    /// the set's first: `Q(s, p) ~ Q(s, p0) + (dC/da + 2 u) . (p - p0)` (the advantage
+    /// `u . (2p - 1)` is linear in `p`). The `shortlist` best patterns of that model, with the
+    /// label, are scored exactly and the best of them wins: `n * shortlist` critic rows
+    /// instead of `n * P`, and one `[n, a] x [a, P]` product.
+    fn greedy(&self, obs: &[f32], n: usize, target: bool, bonus: Option<(&[usize], f32)>) -> Result<Vec<usize>> {
+        let (lib, critic) = if target {
+            (&self.lib_target, &self.target)
+        } else {
+            (&self.lib, &self.q)
+        };
+        let p = lib.len();
+        let label = |i: usize| bonus.map(|(l, _)| l[i]).filter(|&l| l != usize::MAX);
+        let shift = |i: usize, a: usize, q: f32| match (label(i), bonus) {
+            (Some(l), Some((_, m))) if l != a => q + m,
+            _ => q,
+        };
+        let k = self.cfg.shortlist;
+        let ad = lib.actions().dim(1)?;
+        let u = self.advantage_weights(obs, n, target)?;
+        let anchors: Vec<f32> = match &u {
+            Some(u) => u.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect(),
+            None => (0..n).flat_map(|_| lib.actions_flat()[..ad].iter().copied()).collect(),
+        };
+        let slopes = if k == 0 || k >= p {
+            None
+        } else {
+            lib.action_slopes(obs, n, &anchors)?
+        };
+        let Some(mut slopes) = slopes else {
+            let q = self.q_all(obs, n, target)?;
+            return Ok((0..n)
+                .map(|i| {
+                    let row: Vec<f32> = q[i * p..(i + 1) * p].iter().enumerate().map(|(a, &v)| shift(i, a, v)).collect();
+                    argmax(&row)
+                })
+                .collect());
+        };
+        if let Some(u) = &u {
+            slopes.iter_mut().zip(u).for_each(|(s, u)| *s += 2.0 * u);
+        }
+        let model = lib.linear_scores(&slopes, n)?; // [n * P]
+        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(n * (k + 1));
+        for i in 0..n {
+            let mut cand = top_k(&model[i * p..(i + 1) * p], k);
+            if let Some(l) = label(i) {
+                cand.push(l as u32);
+            }
+            // In index order, so ties go to the first index as a full argmax's do.
+            cand.sort_unstable();
+            cand.dedup();
+            pairs.extend(cand.into_iter().map(|a| (i as u32, a)));
+        }
+        let mut q = lib.q_pairs(critic, obs, n, &pairs)?;
+        if let (Some(u), Some(br)) = (&u, &self.branch) {
+            for (q, &(i, a)) in q.iter_mut().zip(&pairs) {
+                let (i, a) = (i as usize, a as usize);
+                *q += u[i * ad..(i + 1) * ad]
+                    .iter()
+                    .zip(&br.codes_flat[a * ad..(a + 1) * ad])
+                    .map(|(u, c)| u * c)
+                    .sum::<f32>();
+            }
+        }
+        let mut best: Vec<(usize, f32)> = vec![(usize::MAX, f32::NEG_INFINITY); n];
+        for (&(i, a), &c) in pairs.iter().zip(&q) {
+            let (i, a) = (i as usize, a as usize);
+            let v = shift(i, a, c);
+            if best[i].0 == usize::MAX || v > best[i].1 || best[i].1.is_nan() {
+                best[i] = (a, v);
+            }
+        }
+        Ok(best.into_iter().map(|(a, _)| a).collect())
+    }
+
+    /// `u(s)` of the per-muscle advantage for `n` states, `[n, a]` (None without one).
+    fn advantage_weights(&self, obs: &[f32], n: usize, target: bool) -> Result<Option<Vec<f32>>> {
+        let Some(br) = &self.branch else {
+            return Ok(None);
+        };
+        let net = if target { &br.target } else { &br.u };
+        Ok(Some(if dense::supports(net) {
+            with_params(net, |p| Shape::of(net).map(|sh| sh.forward(p, obs, n).out))??
+        } else {
+            net.forward_detached(&Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?)?
+                .flatten_all()?
+                .to_vec1()?
+        }))
+    }
+
+    /// The greedy actions of `n` states scoring every action (the reference a shortlist is
+    /// measured against), under the online networks.
+    pub fn greedy_exact(&self, obs: &[f32], n: usize) -> Result<Vec<usize>> {
+        let p = self.lib.len();
+        let q = self.q_all(obs, n, false)?;
+        Ok((0..n).map(|i| argmax(&q[i * p..(i + 1) * p])).collect())
+    }
+
+    /// The greedy actions the update uses (`dqn.shortlist`), under the online networks.
+    pub fn greedy_update(&self, obs: &[f32], n: usize) -> Result<Vec<usize>> {
+        self.greedy(obs, n, false, None)
     }
 
     /// `Q(s, a)` with gradients, for batch states `obs` and action rows `act` (`[n, a]`,
@@ -187,13 +339,13 @@ impl DqnAgent {
         if self.cfg.tau >= 1.0 {
             self.target.copy_from(&self.q)?;
         } else {
-            self.target.soft_update_from(&self.q, self.cfg.tau as f32)?;
+            dense::soft_update(&self.target, &self.q, self.cfg.tau as f32)?;
         }
         if let Some(br) = &self.branch {
             if self.cfg.tau >= 1.0 {
                 br.target.copy_from(&br.u)?;
             } else {
-                br.target.soft_update_from(&br.u, self.cfg.tau as f32)?;
+                dense::soft_update(&br.target, &br.u, self.cfg.tau as f32)?;
             }
         }
         self.lib_target.refresh(&self.target)
@@ -215,30 +367,182 @@ impl DqnAgent {
     /// values that choice instead of the greedy one: a conservative target that never
     /// bootstraps from patterns the demonstrator does not take.
     pub fn update(&mut self, b: &Batch, labels: Option<&[usize]>, next_labels: Option<&[usize]>) -> Result<f32> {
+        if self.dense_update_applies() {
+            return self.update_dense(b, labels, next_labels);
+        }
+        self.update_candle(b, labels, next_labels)
+    }
+
+    /// Whether [`Self::update`] runs on the dense path: ReLU networks without layer norm (every
+    /// shipped DQN preset).
+    fn dense_update_applies(&self) -> bool {
+        dense::supports(&self.q) && self.branch.as_ref().is_none_or(|br| dense::supports(&br.u))
+    }
+
+    /// The Bellman targets of a batch: `r + gamma^k (1 - done) Q'(s', a')`, `a'` the online
+    /// greedy choice (Double DQN), the target's, or the demonstrator's (`next_labels`).
+    fn targets(&self, b: &Batch, next_labels: Option<&[usize]>) -> Result<Vec<f32>> {
+        let a_next = match next_labels {
+            Some(l) => l.to_vec(),
+            None => self.greedy(&b.next_obs, b.n, !self.cfg.double_dqn, None)?,
+        };
+        self.targets_at(b, &a_next)
+    }
+
+    /// The Bellman targets with the next actions `a_next` given.
+    fn targets_at(&self, b: &Batch, a_next: &[usize]) -> Result<Vec<f32>> {
+        let n = b.n;
+        let q_next = self.q_at(&b.next_obs, n, true, a_next)?;
+        Ok((0..n)
+            .map(|i| {
+                let disc = (1.0 - b.done[i]) * (self.cfg.gamma as f32).powi(b.act[2 * i + 1] as i32);
+                b.rew[i] + disc * q_next[i]
+            })
+            .collect())
+    }
+
+    /// The update of [`Self::update_candle`] on plain arrays ([`crate::nn::dense`]): one
+    /// critic pass over the TD rows and, with labels, the margin loss's two rows per state, one
+    /// pass of the advantage network, gradients by hand, global-norm clipping, Adam in place.
+    /// The same loss and gradients up to float rounding (not candle's bits).
+    fn update_dense(&mut self, b: &Batch, labels: Option<&[usize]>, next_labels: Option<&[usize]>) -> Result<f32> {
+        let (n, od) = (b.n, self.obs_dim);
+        let margin = labels.filter(|_| self.cfg.margin_weight > 0.0);
+        let m = self.cfg.margin as f32;
+        // Double DQN's next actions and the margin's maxima both use the online networks: one
+        // pass over the next states and the batch states together.
+        let (y, star) = match margin {
+            Some(l) if next_labels.is_none() && self.cfg.double_dqn => {
+                let both = [b.next_obs.as_slice(), &b.obs].concat();
+                let tags: Vec<usize> = std::iter::repeat_n(usize::MAX, n).chain(l.iter().copied()).collect();
+                let picks = self.greedy(&both, 2 * n, false, Some((&tags, m)))?;
+                (self.targets_at(b, &picks[..n])?, Some(picks[n..].to_vec()))
+            }
+            Some(l) => (self.targets(b, next_labels)?, Some(self.greedy(&b.obs, n, false, Some((l, m)))?)),
+            None => (self.targets(b, next_labels)?, None),
+        };
+        let taken: Vec<usize> = (0..n).map(|i| b.act[2 * i] as usize).collect();
+        // The critic's rows: each distinct (state, action) the loss reads once. TD reads
+        // (s, a taken); the margin (s, its maximiser) and (s, label) where they differ (where
+        // they agree its term is 0 with zero gradient). A demonstrator's own transitions share
+        // the taken and label rows.
+        let mut rows: Vec<(usize, usize)> = taken.iter().copied().enumerate().collect();
+        let row_of = |rows: &mut Vec<(usize, usize)>, i: usize, a: usize| {
+            if taken[i] == a {
+                return i;
+            }
+            match rows[n..].iter().position(|&r| r == (i, a)) {
+                Some(j) => n + j,
+                None => {
+                    rows.push((i, a));
+                    rows.len() - 1
+                }
+            }
+        };
+        // (row of the maximiser, row of the label) per state whose margin term is live.
+        let mut live: Vec<(usize, usize)> = Vec::new();
+        if let (Some(l), Some(star)) = (margin, &star) {
+            for i in 0..n {
+                if star[i] != l[i] {
+                    let hi = row_of(&mut rows, i, star[i]);
+                    let lo = row_of(&mut rows, i, l[i]);
+                    live.push((hi, lo));
+                }
+            }
+        }
+        let ad = self.lib.actions().dim(1)?;
+        let acts = self.lib.actions_flat();
+        let mut x = Vec::with_capacity(rows.len() * (od + ad));
+        for &(i, a) in &rows {
+            x.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            x.extend_from_slice(&acts[a * ad..(a + 1) * ad]);
+        }
+        let shape = Shape::of(&self.q)?;
+        let tape = with_params(&self.q, |p| shape.forward(p, &x, rows.len()))?;
+        let mut q = tape.out.clone();
+        let branch = match &self.branch {
+            Some(br) => {
+                let bs = Shape::of(&br.u)?;
+                let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
+                for (r, &(i, a)) in rows.iter().enumerate() {
+                    let u = &bt.out[i * ad..(i + 1) * ad];
+                    q[r] += u.iter().zip(&br.codes_flat[a * ad..(a + 1) * ad]).map(|(u, c)| u * c).sum::<f32>();
+                }
+                Some((bs, bt))
+            }
+            None => None,
+        };
+        // dL/dQ per row: the TD loss's mean, then the margin's, weighted.
+        let inv_n = 1.0 / n as f32;
+        let mut grad_q = vec![0.0f32; rows.len()];
+        let mut loss = 0.0f64;
+        for i in 0..n {
+            let e = q[i] - y[i];
+            let (l, g) = if self.cfg.huber {
+                if e.abs() < 1.0 {
+                    (0.5 * e * e, e)
+                } else {
+                    (e.abs() - 0.5, e.signum())
+                }
+            } else {
+                (0.5 * e * e, e)
+            };
+            loss += f64::from(l) / n as f64;
+            grad_q[i] = g * inv_n;
+        }
+        let w = self.cfg.margin_weight as f32;
+        for &(hi, lo) in &live {
+            loss += f64::from(w * (q[hi] + m - q[lo])) / n as f64;
+            grad_q[hi] += w * inv_n;
+            grad_q[lo] -= w * inv_n;
+        }
+        let mut grads = with_params(&self.q, |p| shape.backward(p, &tape, &grad_q, None, true, None))?.params;
+        let mut branch_grads = Vec::new();
+        if let (Some(br), Some((bs, bt))) = (&self.branch, &branch) {
+            // dL/du(s_i) = sum over state i's rows of dL/dQ * code(a).
+            let mut gu = vec![0.0f32; n * ad];
+            for (r, &(i, a)) in rows.iter().enumerate() {
+                for (g, c) in gu[i * ad..(i + 1) * ad].iter_mut().zip(&br.codes_flat[a * ad..(a + 1) * ad]) {
+                    *g += grad_q[r] * c;
+                }
+            }
+            branch_grads = with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params;
+        }
+        if self.cfg.max_grad_norm > 0.0 {
+            let sq: f64 = grads
+                .iter()
+                .chain(&branch_grads)
+                .flatten()
+                .map(|&g| f64::from(g) * f64::from(g))
+                .sum();
+            let norm = sq.sqrt();
+            if norm > self.cfg.max_grad_norm {
+                let s = (self.cfg.max_grad_norm / (norm + 1e-6)) as f32;
+                grads.iter_mut().chain(branch_grads.iter_mut()).flatten().for_each(|g| *g *= s);
+            }
+        }
+        self.opt.step_in_place(&self.q.vars(), &grads)?;
+        if let Some(br) = &mut self.branch {
+            br.opt.step_in_place(&br.u.vars(), &branch_grads)?;
+        }
+        self.lib.refresh(&self.q)?;
+        self.updates += 1;
+        Ok(loss as f32)
+    }
+
+    /// [`Self::update`] through candle's autograd whatever the networks: the reference the
+    /// dense path is tested against.
+    pub fn update_autograd(&mut self, b: &Batch, labels: Option<&[usize]>, next_labels: Option<&[usize]>) -> Result<f32> {
+        self.update_candle(b, labels, next_labels)
+    }
+
+    /// The update through candle's autograd, for every network shape.
+    fn update_candle(&mut self, b: &Batch, labels: Option<&[usize]>, next_labels: Option<&[usize]>) -> Result<f32> {
         let n = b.n;
         let dev = &Device::Cpu;
         let obs = Tensor::from_slice(&b.obs, (n, self.obs_dim), dev)?;
         let idx: Vec<u32> = (0..n).map(|i| b.act[2 * i] as u32).collect();
-        let disc: Vec<f32> = (0..n)
-            .map(|i| (1.0 - b.done[i]) * (self.cfg.gamma as f32).powi(b.act[2 * i + 1] as i32))
-            .collect();
-        // Double DQN: the online critic picks a', the target critic values it.
-        let p = self.lib.len();
-        let q_next_t = self.q_all(&b.next_obs, n, true)?; // [n * P]
-        let q_pick = if self.cfg.double_dqn && next_labels.is_none() {
-            self.q_all(&b.next_obs, n, false)?
-        } else {
-            q_next_t.clone()
-        };
-        let y: Vec<f32> = (0..n)
-            .map(|i| {
-                let a = match next_labels {
-                    Some(l) => l[i],
-                    None => super::q_library::argmax(&q_pick[i * p..(i + 1) * p]),
-                };
-                b.rew[i] + disc[i] * q_next_t[i * p + a]
-            })
-            .collect();
+        let y = self.targets(b, next_labels)?;
         let y = Tensor::from_vec(y, (n, 1), dev)?;
         let idx = Tensor::from_vec(idx, n, dev)?;
         let act = self.lib.actions().index_select(&idx, 0)?;
@@ -277,19 +581,11 @@ impl DqnAgent {
     /// (the max's subgradient), so its cost is two critic rows per state, not the library's.
     fn margin_loss(&self, obs_flat: &[f32], obs: &Tensor, labels: &[usize]) -> Result<Tensor> {
         let n = labels.len();
-        let p = self.lib.len();
-        let q_all = self.q_all(obs_flat, n, false)?;
         let m = self.cfg.margin as f32;
-        let star: Vec<u32> = (0..n)
-            .map(|i| {
-                let row = &q_all[i * p..(i + 1) * p];
-                let shifted: Vec<f32> = row
-                    .iter()
-                    .enumerate()
-                    .map(|(a, &q)| if a == labels[i] { q } else { q + m })
-                    .collect();
-                super::q_library::argmax(&shifted) as u32
-            })
+        let star: Vec<u32> = self
+            .greedy(obs_flat, n, false, Some((labels, m)))?
+            .into_iter()
+            .map(|a| a as u32)
             .collect();
         let margins: Vec<f32> = (0..n).map(|i| if star[i] as usize == labels[i] { 0.0 } else { m }).collect();
         let dev = &Device::Cpu;
@@ -326,6 +622,39 @@ impl DqnAgent {
         self.lib.refresh(&self.q)?;
         self.lib_target.refresh(&self.target)
     }
+}
+
+/// Indices of the `k` largest values (at least `k`, all of them when `k >= len`; NaN never
+/// counts), in no particular order: one pass keeping a small sorted buffer.
+fn top_k(v: &[f32], k: usize) -> Vec<u32> {
+    const W: usize = 16;
+    // Each block's maximum (a vectorised pass); the k-th largest of those is at most the k-th
+    // largest value, so only blocks whose maximum reaches it can hold one of the top k.
+    let maxima: Vec<f32> = v
+        .chunks(W)
+        .map(|b| b.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m }))
+        .collect();
+    let floor = if maxima.len() > k {
+        let mut m = maxima.clone();
+        *m.select_nth_unstable_by(k - 1, |x, y| y.total_cmp(x)).1
+    } else {
+        f32::NEG_INFINITY
+    };
+    let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+    for (b, (block, &top)) in v.chunks(W).zip(&maxima).enumerate() {
+        if top < floor {
+            continue;
+        }
+        for (j, &x) in block.iter().enumerate() {
+            if x.is_nan() || (best.len() == k && x <= best[k - 1].0) {
+                continue;
+            }
+            let at = best.partition_point(|&(y, _)| y >= x);
+            best.insert(at, (x, (W * b + j) as u32));
+            best.truncate(k);
+        }
+    }
+    best.into_iter().map(|(_, i)| i).collect()
 }
 
 /// Scale the gradients of `vars` so their global L2 norm is at most `max` (as

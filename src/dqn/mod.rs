@@ -104,6 +104,11 @@ pub struct DqnConfig {
     pub branch_advantage: bool,
     /// Scale of the actor's pre-sigmoid outputs when they start `u` (Q units per logit).
     pub branch_scale: f64,
+    /// Patterns the update scores exactly per state for its maxima (Double DQN's next
+    /// action, the margin loss's): the best of a first-order model of the critic plus the
+    /// exact advantage. 0 (default): every pattern. The acting policy always scores every
+    /// pattern.
+    pub shortlist: usize,
 }
 
 impl Default for DqnConfig {
@@ -137,6 +142,7 @@ impl Default for DqnConfig {
             demo_targets: false,
             branch_advantage: false,
             branch_scale: 1.0,
+            shortlist: 0,
         }
     }
 }

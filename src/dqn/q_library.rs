@@ -14,16 +14,98 @@ use candle_core::{Device, Tensor};
 #[derive(Debug, Clone)]
 struct Fused {
     w_s: Vec<f32>,                                 // [obs, h1]
+    w_a: Vec<f32>,                                 // [a, h1]
+    b1: Vec<f32>,                                  // [h1]
     pre_t: Vec<f32>,                               // [h1, P] = (P W_a + b1)^T
+    pre_rows: Vec<f32>,                            // [P, h1], the same values
     rest: Vec<(Vec<f32>, Vec<f32>, usize, usize)>, // (w [in, out], b, in, out) of layers 2..
+}
+
+impl Fused {
+    /// [`Self::after_first`] on row-major activations (`cur[..rows * h1]`, one row per pair).
+    fn after_first_rows(&self, rows: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
+        let mut width = h1;
+        for (w, bias, inp, out) in &self.rest[..self.rest.len() - 1] {
+            debug_assert_eq!(*inp, width);
+            sgemm(
+                rows,
+                *inp,
+                *out,
+                &cur[..rows * inp],
+                (*inp, 1),
+                w,
+                (*out, 1),
+                &mut nxt[..rows * out],
+            );
+            for row in nxt[..rows * out].chunks_exact_mut(*out) {
+                for (v, bb) in row.iter_mut().zip(bias) {
+                    *v += bb;
+                    *v = v.max(0.0);
+                }
+            }
+            std::mem::swap(cur, nxt);
+            width = *out;
+        }
+        let (w, bias, inp, _) = self.rest.last().expect("a critic has an output layer");
+        debug_assert_eq!(*inp, width);
+        for row in cur[..rows * width].chunks_exact(width) {
+            let mut a = -0.0f32;
+            for (x, wk) in row.iter().zip(w) {
+                a += x * wk;
+            }
+            q.push(a + bias[0]);
+        }
+    }
+
+    /// Layers 2.. and the value head on `rows` first-layer activations held feature-major in
+    /// `cur[..h1 * rows]`; appends one value per row to `q`.
+    fn after_first(&self, rows: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
+        let mut width = h1;
+        for (w, bias, inp, out) in &self.rest[..self.rest.len() - 1] {
+            debug_assert_eq!(*inp, width);
+            // [out, rows] = W^T [out, in] x [in, rows]; W is stored [in, out].
+            sgemm(
+                *out,
+                *inp,
+                rows,
+                w,
+                (1, *out),
+                &cur[..inp * rows],
+                (rows, 1),
+                &mut nxt[..out * rows],
+            );
+            for (row, bb) in nxt[..out * rows].chunks_exact_mut(rows).zip(bias) {
+                for v in row {
+                    *v += bb;
+                    *v = v.max(0.0);
+                }
+            }
+            std::mem::swap(cur, nxt);
+            width = *out;
+        }
+        // The value head: a dot product per row, over the features in order, starting from
+        // -0.0 as `Iterator::sum` does.
+        let (w, bias, inp, _) = self.rest.last().expect("a critic has an output layer");
+        debug_assert_eq!(*inp, width);
+        let start = q.len();
+        q.resize(start + rows, -0.0);
+        let acc = &mut q[start..];
+        for (feature, wk) in cur[..width * rows].chunks_exact(rows).zip(w) {
+            for (a, x) in acc.iter_mut().zip(feature) {
+                *a += x * wk;
+            }
+        }
+        acc.iter_mut().for_each(|a| *a += bias[0]);
+    }
 }
 
 /// A critic's view of an action set, with the action half of its first layer precomputed.
 #[derive(Debug)]
 pub struct LibraryQ {
     obs_dim: usize,
-    actions: Tensor, // [P, a]
-    pre: Tensor,     // [P, h] = P W_a + b
+    actions: Tensor,        // [P, a]
+    actions_t: Vec<f32>,    // [a, P]
+    actions_flat: Vec<f32>, // [P, a]
     n: usize,
     fused: Option<Fused>,
 }
@@ -52,8 +134,9 @@ impl LibraryQ {
         let actions = Tensor::from_vec(flat, (actions.len(), a), &Device::Cpu)?;
         let n = actions.dim(0)?;
         let mut q = Self {
+            actions_t: crate::nn::flat(&actions.t()?.contiguous()?)?,
+            actions_flat: crate::nn::flat(&actions)?,
             obs_dim,
-            pre: actions.clone(),
             actions,
             n,
             fused: None,
@@ -64,14 +147,12 @@ impl LibraryQ {
 
     /// Recompute the action half after the critic's weights changed.
     pub fn refresh(&mut self, critic: &Mlp) -> Result<()> {
-        let (_, w_a, b) = critic.first_layer_split(self.obs_dim)?;
-        self.pre = self.actions.matmul(&w_a)?.broadcast_add(&b)?;
         let c = critic.config();
         // The fused path needs a hidden layer (its first product feeds the rest).
         self.fused = if c.activation == Activation::Relu && !c.layer_norm && c.head == Head::Linear && !c.hidden.is_empty() {
             let mut layers = critic.layer_params()?;
             let h1 = layers[0].1.len();
-            let (w0, _) = layers.remove(0);
+            let (w0, b0) = layers.remove(0);
             let rest = layers
                 .into_iter()
                 .map(|(w, b)| {
@@ -80,9 +161,26 @@ impl LibraryQ {
                     (w, b, inp, out)
                 })
                 .collect();
+            // (P W_a + b)^T = W_a^T P^T + b: [h1, a] x [a, P], each row plus its bias.
+            let w_a = w0[self.obs_dim * h1..].to_vec();
+            let a = w_a.len() / h1;
+            let mut pre_t = vec![0.0f32; h1 * self.n];
+            sgemm(h1, a, self.n, &w_a, (1, h1), &self.actions_t, (self.n, 1), &mut pre_t);
+            for (row, bb) in pre_t.chunks_exact_mut(self.n).zip(&b0) {
+                row.iter_mut().for_each(|v| *v += bb);
+            }
+            let mut pre_rows = vec![0.0f32; h1 * self.n];
+            for (j, row) in pre_t.chunks_exact(self.n).enumerate() {
+                for (k, &v) in row.iter().enumerate() {
+                    pre_rows[k * h1 + j] = v;
+                }
+            }
             Some(Fused {
+                pre_rows,
                 w_s: w0[..self.obs_dim * h1].to_vec(),
-                pre_t: crate::nn::flat(&self.pre.t()?.contiguous()?)?,
+                w_a,
+                b1: b0,
+                pre_t,
                 rest,
             })
         } else {
@@ -163,44 +261,132 @@ impl LibraryQ {
                     }
                 }
             }
-            let mut width = h1;
-            for (w, bias, inp, out) in &f.rest[..f.rest.len() - 1] {
-                debug_assert_eq!(*inp, width);
-                // [out, rows] = W^T [out, in] x [in, rows]; W is stored [in, out].
-                sgemm(
-                    *out,
-                    *inp,
-                    rows,
-                    w,
-                    (1, *out),
-                    &cur[..inp * rows],
-                    (rows, 1),
-                    &mut nxt[..out * rows],
-                );
-                for (row, bb) in nxt[..out * rows].chunks_exact_mut(rows).zip(bias) {
-                    for v in row {
-                        *v += bb;
-                        *v = v.max(0.0);
-                    }
-                }
-                std::mem::swap(cur, nxt);
-                width = *out;
-            }
-            // The value head: a dot product per row, over the features in order, starting from
-            // -0.0 as `Iterator::sum` does.
-            let (w, bias, inp, _) = f.rest.last().expect("a critic has an output layer");
-            debug_assert_eq!(*inp, width);
-            let start = q.len();
-            q.resize(start + rows, -0.0);
-            let acc = &mut q[start..];
-            for (feature, wk) in cur[..width * rows].chunks_exact(rows).zip(w) {
-                for (a, x) in acc.iter_mut().zip(feature) {
-                    *a += x * wk;
-                }
-            }
-            acc.iter_mut().for_each(|a| *a += bias[0]);
+            f.after_first(rows, h1, cur, nxt, &mut q);
         }
         q
+    }
+
+    /// `Q(s, p)` at chosen (state, action) pairs: `pairs[r] = (i, k)` scores state `i` of `obs`
+    /// (row-major `[b, obs]`) with action `k`. Each value equals [`Self::q_rows`]'s entry for
+    /// that pair bit for bit on the fused path (the same operations per row, in the same order),
+    /// so a caller may score a shortlist instead of the whole set.
+    pub fn q_pairs(&self, critic: &Mlp, obs: &[f32], b: usize, pairs: &[(u32, u32)]) -> Result<Vec<f32>> {
+        if obs.len() != b * self.obs_dim {
+            bail!("{} observation values for {b} rows of {}", obs.len(), self.obs_dim);
+        }
+        if let Some(&(i, k)) = pairs.iter().find(|&&(i, k)| i as usize >= b || k as usize >= self.n) {
+            bail!("pair (state {i}, action {k}) is outside {b} states and {} actions", self.n);
+        }
+        if pairs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let Some(f) = &self.fused else {
+            // The tensor path: score every action of the states asked for, then pick.
+            let all = self.q_rows(critic, obs, b)?;
+            return Ok(pairs.iter().map(|&(i, k)| all[i as usize * self.n + k as usize]).collect());
+        };
+        let h1 = f.pre_t.len() / self.n;
+        let per_block = 1024;
+        let widest = f.rest.iter().map(|l| l.3).max().unwrap_or(1).max(h1);
+        SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
+            for (v, n) in [(&mut *s, b * h1), (&mut *cur, per_block * widest), (&mut *nxt, per_block * widest)] {
+                if v.len() < n {
+                    v.resize(n, 0.0);
+                }
+            }
+            let s = &mut s[..b * h1];
+            sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), s);
+            let mut q = Vec::with_capacity(pairs.len());
+            // Row-major here (one row per pair, its first layer a contiguous add): the same
+            // operations per value as the feature-major blocks of `q_rows`, in the same order.
+            for block in pairs.chunks(per_block) {
+                let rows = block.len();
+                for (dst, &(i, k)) in cur[..rows * h1].chunks_exact_mut(h1).zip(block) {
+                    let (pre, x) = (
+                        &f.pre_rows[k as usize * h1..(k as usize + 1) * h1],
+                        &s[i as usize * h1..(i as usize + 1) * h1],
+                    );
+                    for ((d, p), x) in dst.iter_mut().zip(pre).zip(x) {
+                        *d = (p + x).max(0.0);
+                    }
+                }
+                f.after_first_rows(rows, h1, cur, nxt, &mut q);
+            }
+            Ok(q)
+        })
+    }
+
+    /// `dQ/da` at `(state i, anchors[i])` for each of `b` states (row-major `[b, obs]`), the
+    /// anchors any action vectors (`[b, a]`, not necessarily in the set): `[b, a]`, the
+    /// critic's slope in its action input there. A first-order model of the critic around the
+    /// anchor ranks the set cheaply (`DqnAgent`'s shortlist). None when the critic is not on
+    /// the fused path (ReLU MLP, linear head).
+    pub fn action_slopes(&self, obs: &[f32], b: usize, anchors: &[f32]) -> Result<Option<Vec<f32>>> {
+        let Some(f) = &self.fused else {
+            return Ok(None);
+        };
+        let h1 = f.b1.len();
+        let a = f.w_a.len() / h1;
+        if obs.len() != b * self.obs_dim || anchors.len() != b * a {
+            bail!(
+                "{} observation values and {} anchor values for {b} rows of {} and {a}",
+                obs.len(),
+                anchors.len(),
+                self.obs_dim
+            );
+        }
+        if b == 0 {
+            return Ok(Some(Vec::new()));
+        }
+        let mut z = vec![0.0f32; b * h1];
+        sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), &mut z);
+        let mut za = vec![0.0f32; b * h1];
+        sgemm(b, a, h1, anchors, (a, 1), &f.w_a, (h1, 1), &mut za);
+        for (row, ra) in z.chunks_exact_mut(h1).zip(za.chunks_exact(h1)) {
+            for ((v, x), bb) in row.iter_mut().zip(ra).zip(&f.b1) {
+                *v += x + bb;
+            }
+        }
+        // Forward at the anchors, keeping each layer's pre-activation for the ReLU masks.
+        let mut zs = vec![z];
+        for (w, bias, inp, out) in &f.rest[..f.rest.len() - 1] {
+            let x: Vec<f32> = zs.last().expect("a layer").iter().map(|v| v.max(0.0)).collect();
+            let mut z = vec![0.0f32; b * out];
+            sgemm(b, *inp, *out, &x, (*inp, 1), w, (*out, 1), &mut z);
+            for row in z.chunks_exact_mut(*out) {
+                row.iter_mut().zip(bias).for_each(|(v, bb)| *v += bb);
+            }
+            zs.push(z);
+        }
+        // Backward from the linear head: g is dQ/d(the last hidden layer's output), per state.
+        let (w_head, _, _, _) = f.rest.last().expect("a critic has an output layer");
+        let mut g: Vec<f32> = (0..b).flat_map(|_| w_head.iter().copied()).collect();
+        for (l, (w, _, inp, out_w)) in f.rest[..f.rest.len() - 1].iter().enumerate().rev() {
+            g.iter_mut().zip(&zs[l + 1]).for_each(|(g, z)| *g = if *z > 0.0 { *g } else { 0.0 });
+            // [b, in] = [b, out] x W^T, W stored [in, out].
+            let mut gi = vec![0.0f32; b * inp];
+            sgemm(b, *out_w, *inp, &g, (*out_w, 1), w, (1, *out_w), &mut gi);
+            g = gi;
+        }
+        g.iter_mut().zip(&zs[0]).for_each(|(g, z)| *g = if *z > 0.0 { *g } else { 0.0 });
+        // dQ/da = g W_a^T, W_a stored [a, h1].
+        let mut out = vec![0.0f32; b * a];
+        sgemm(b, h1, a, &g, (h1, 1), &f.w_a, (1, h1), &mut out);
+        Ok(Some(out))
+    }
+
+    /// `slopes . a` for every action `a` of the set and each of `n` slope rows (`[n, a]`):
+    /// `[n * P]`, a first-order model's action term.
+    pub fn linear_scores(&self, slopes: &[f32], n: usize) -> Result<Vec<f32>> {
+        let a = self.actions.dim(1)?;
+        if slopes.len() != n * a {
+            bail!("{} slope values for {n} rows of {a}", slopes.len());
+        }
+        let mut out = vec![0.0f32; n * self.n];
+        if n > 0 {
+            sgemm(n, a, self.n, slopes, (a, 1), &self.actions_t, (self.n, 1), &mut out);
+        }
+        Ok(out)
     }
 
     /// Number of actions.
@@ -213,6 +399,11 @@ impl LibraryQ {
         self.n == 0
     }
 
+    /// The actions as a row-major `[P, a]` array.
+    pub fn actions_flat(&self) -> &[f32] {
+        &self.actions_flat
+    }
+
     /// The actions as a `[P, a]` tensor.
     pub fn actions(&self) -> &Tensor {
         &self.actions
@@ -221,10 +412,11 @@ impl LibraryQ {
     /// `Q(s, p)` for a `[B, obs]` batch: `[B, P]` (no gradient).
     pub fn q(&self, critic: &Mlp, obs: &Tensor) -> Result<Tensor> {
         let (b, _) = obs.dims2()?;
-        let (w_s, _, _) = critic.first_layer_split(self.obs_dim)?;
+        let (w_s, w_a, bias) = critic.first_layer_split(self.obs_dim)?;
+        let pre_a = self.actions.matmul(&w_a.detach())?.broadcast_add(&bias.detach())?; // [P, h]
         let s = obs.matmul(&w_s.detach())?; // [B, h]
         let h = s.dim(1)?;
-        let pre = s.unsqueeze(1)?.broadcast_add(&self.pre.unsqueeze(0)?)?.reshape((b * self.n, h))?;
+        let pre = s.unsqueeze(1)?.broadcast_add(&pre_a.unsqueeze(0)?)?.reshape((b * self.n, h))?;
         Ok(critic.forward_from_first(&pre)?.reshape((b, self.n))?)
     }
 
@@ -261,6 +453,15 @@ pub fn argmax(v: &[f32]) -> usize {
         }
     }
     best
+}
+
+/// `[m, n] = a [m, k] x b [k, n]`, both row-major.
+pub(crate) fn product(m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
+    let mut out = vec![0.0f32; m * n];
+    if m > 0 && k > 0 && n > 0 {
+        sgemm(m, k, n, a, (k, 1), b, (n, 1), &mut out);
+    }
+    out
 }
 
 type Scratch = (Vec<f32>, Vec<f32>, Vec<f32>);
