@@ -8,7 +8,7 @@ use musclepat::env::{self, RunnerConfig};
 use musclepat::harvest::{self, PatternLibrary, View};
 use musclepat::run::agent_dirs;
 use musclepat::util::{read_number_rows, write_atomic};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc; // keeps freed pages: no page-fault storms on large forwards
@@ -436,6 +436,18 @@ struct EvalArgs {
     /// 0.005). Without it, the agent's own setting (0 unless trained otherwise).
     #[arg(long)]
     reset_noise: Option<f64>,
+    /// Runner difficulty in place of the agent's own (0: flat; 1: obstacles; 2: obstacles and
+    /// per-episode psoas strengths).
+    #[arg(long)]
+    difficulty: Option<u32>,
+    /// Change a runner setting for the evaluation, `runner.KEY=VALUE` (repeatable; e.g.
+    /// `runner.max_obstacles=10`, 2017 round 2).
+    #[arg(long = "set", value_name = "runner.KEY=VALUE")]
+    sets: Vec<String>,
+    /// Compare with another agent (folder) on the same episodes: the probability that an
+    /// episode of each agent of --run beats one of this agent's, with its 95% interval.
+    #[arg(long)]
+    against: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -555,9 +567,11 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     };
     let changes = musclepat::run::EvalEnv {
         reset_noise_scale: a.reset_noise,
+        difficulty: a.difficulty,
+        sets: a.sets.clone(),
     };
-    for d in &dirs {
-        let (kind, s) = if dqn::is_dqn_run(d)? {
+    let evaluate = |d: &Path| -> Result<(&'static str, musclepat::run::EvalStats)> {
+        Ok(if dqn::is_dqn_run(d)? {
             if a.target_actor {
                 bail!("{}: --target-actor is for DDPG agents; a DQN has no actor", d.display());
             }
@@ -572,19 +586,47 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         } else {
             let kind = if a.target_actor { "ddpg-target" } else { "ddpg" };
             (kind, ddpg::evaluate_in(d, a.episodes, actor, &changes)?)
-        };
+        })
+    };
+    // The agent compared against: its final weights (its `best/` folder is an agent too).
+    let baseline = match &a.against {
+        Some(dir) => {
+            let s = if dqn::is_dqn_run(dir)? {
+                dqn::evaluate_in(dir, a.episodes, &changes)?
+            } else {
+                ddpg::evaluate_in(dir, a.episodes, ddpg::EvalActor::Online, &changes)?
+            };
+            if !a.json {
+                println!("{} (against): {}", dir.display(), eval_line(&s));
+            }
+            Some((dir, s))
+        }
+        None => None,
+    };
+    for d in &dirs {
+        let (kind, s) = evaluate(d)?;
+        let improvement = baseline
+            .as_ref()
+            .and_then(|(_, b)| musclepat::run::stats::probability_of_improvement_ci(&s.episode_scores, &b.episode_scores));
         if a.json {
             let mut v = serde_json::to_value(&s)?;
             v["name"] = serde_json::Value::String(d.display().to_string());
             v["agent"] = kind.into();
             v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
             v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
-            if let Some(x) = a.reset_noise {
-                v["reset_noise_scale"] = x.into();
+            for (k, x) in changes.record() {
+                v[k] = x;
+            }
+            if let (Some((dir, b)), Some((p, ci))) = (&baseline, improvement) {
+                v["against"] = serde_json::json!({"agent": dir.display().to_string(), "mean_distance": b.mean_distance,
+                    "mean_return": b.mean_return, "falls": b.falls, "probability_of_improvement": p, "ci95_probability_of_improvement": ci});
             }
             println!("{v}");
         } else {
             println!("{} ({kind}): {}", d.display(), eval_line(&s));
+            if let Some((p, [lo, hi])) = improvement {
+                println!("  P(beats the --against agent on an episode) = {p:.3} (95% CI {lo:.3}-{hi:.3})");
+            }
         }
         all.push(s);
     }
@@ -998,7 +1040,9 @@ fn eval_line(s: &musclepat::run::EvalStats) -> String {
         s.episodes,
         s.mean_distance
             .map(|m| format!(
-                ", distance mean {m:.2} m max {:.2} m, falls {}",
+                ", distance mean {m:.2} m (95% CI {}, IQM {:.2} m) max {:.2} m, falls {}",
+                s.ci95_distance.map(|[lo, hi]| format!("{lo:.2}-{hi:.2}")).unwrap_or_default(),
+                s.iqm_distance.unwrap_or(m),
                 s.max_distance.unwrap_or(0.0),
                 s.falls
             ))

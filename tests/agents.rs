@@ -64,9 +64,7 @@ fn shipped_paper_agents_run_their_difficulty_2_figures() {
 fn shipped_quick_agents_survive_perturbed_starts() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents");
-    let perturbed = musclepat::run::EvalEnv {
-        reset_noise_scale: Some(0.005),
-    };
+    let perturbed = musclepat::run::EvalEnv::reset_noise(Some(0.005));
     // The best of ten episodes, against each agent's deterministic distance (the test above).
     let agents = [
         ("quick/seed_0", 10.0),
@@ -88,9 +86,23 @@ fn shipped_quick_agents_survive_perturbed_starts() {
             s.falls
         );
     }
-    let bad = musclepat::run::EvalEnv {
-        reset_noise_scale: Some(-1.0),
-    };
+    let bad = musclepat::run::EvalEnv::reset_noise(Some(-1.0));
     let err = musclepat::ddpg::evaluate_in(&root.join("quick-seed0"), 1, musclepat::ddpg::EvalActor::Online, &bad).unwrap_err();
     assert!(format!("{err:#}").contains("reset_noise_scale"), "{err:#}");
+    // Other conditions: a difficulty and runner settings, each checked and named.
+    let round2 = musclepat::run::EvalEnv {
+        difficulty: Some(2),
+        sets: vec!["runner.max_obstacles=10".into()],
+        ..Default::default()
+    };
+    let r = round2.apply(&musclepat::env::RunnerConfig::default()).unwrap();
+    assert_eq!((r.difficulty, r.max_obstacles), (2, 10));
+    for (sets, needle) in [(vec!["ddpg.gamma=0.5"], "only runner."), (vec!["runner.no_such_key=1"], "no_such_key")] {
+        let e = musclepat::run::EvalEnv {
+            sets: sets.into_iter().map(String::from).collect(),
+            ..Default::default()
+        };
+        let err = e.apply(&musclepat::env::RunnerConfig::default()).unwrap_err();
+        assert!(format!("{err:#}").contains(needle), "{err:#}");
+    }
 }

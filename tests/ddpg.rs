@@ -191,9 +191,7 @@ fn quick_preset_learns_a_gait_on_every_seed() {
     let dir = tempfile::tempdir().unwrap();
     let seeds = [0, 1, 2, 3, 4];
     ddpg::train_many(&quick_preset(), &seeds, dir.path(), false, false).unwrap();
-    let perturbed = musclepat::run::EvalEnv {
-        reset_noise_scale: Some(0.005),
-    };
+    let perturbed = musclepat::run::EvalEnv::reset_noise(Some(0.005));
     for seed in seeds {
         let best = dir.path().join(format!("seed_{seed}/best"));
         let d = ddpg::evaluate(&best, 1).unwrap().mean_distance.unwrap();

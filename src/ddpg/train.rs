@@ -149,10 +149,8 @@ pub fn train_with(
         agent,
     };
     let validation = TrainConfig {
-        runner: EvalEnv {
-            reset_noise_scale: cfg.eval_reset_noise_scale,
-        }
-        .apply(&cfg.runner)
+        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
+            .apply(&cfg.runner)
         .context("eval_reset_noise_scale")?,
         ..cfg.clone()
     };

@@ -23,10 +23,26 @@ pub struct EvalStats {
     pub mean_distance: Option<f64>,
     /// Best distance.
     pub max_distance: Option<f64>,
+    /// Interquartile mean of the distance (rliable's IQM: the mean of the middle half).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iqm_distance: Option<f64>,
+    /// 95% percentile bootstrap interval of the mean distance, `[low, high]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ci95_distance: Option<[f64; 2]>,
+    /// Interquartile mean of the return.
+    #[serde(default)]
+    pub iqm_return: f64,
+    /// 95% percentile bootstrap interval of the mean return.
+    #[serde(default)]
+    pub ci95_return: [f64; 2],
     /// Episodes ended by a fall before the time limit.
     pub falls: usize,
     /// Env steps per second during evaluation.
     pub steps_per_s: f64,
+    /// Each episode's distance (or, without one, its return), in episode order: what a
+    /// comparison of two agents resamples (`eval --against`).
+    #[serde(default)]
+    pub episode_scores: Vec<f64>,
     /// Fraction of the policy's action entries within 0.05 of their bounds (DDPG actors; the
     /// paper's observation that trained outputs become 0 or 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -43,24 +59,67 @@ pub const EVAL_SEED_BASE: u64 = 1 << 40;
 /// and harvest seeds.
 pub const VALIDATION_SEED_BASE: u64 = 1 << 39;
 
-/// What an evaluation changes in the env an agent was trained on (`eval --reset-noise`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// What an evaluation changes in the env an agent was trained on (`eval --reset-noise`,
+/// `--difficulty`, `--set runner.KEY=VALUE`).
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct EvalEnv {
     /// Start-state noise in place of the agent's own `runner.reset_noise_scale`: the
     /// perturbed-start evaluation, which shows whether a difficulty-0 gait survives more than
     /// the one deterministic trajectory.
     pub reset_noise_scale: Option<f64>,
+    /// The runner's difficulty in place of the agent's own.
+    pub difficulty: Option<u32>,
+    /// Runner settings as `runner.KEY=VALUE` overrides (e.g. `runner.max_obstacles=10`, 2017
+    /// round 2's course), applied last.
+    pub sets: Vec<String>,
 }
 
 impl EvalEnv {
-    /// The agent's runner settings with this evaluation's changes.
+    /// Perturbed starts of scale `x` only.
+    pub fn reset_noise(x: Option<f64>) -> Self {
+        Self {
+            reset_noise_scale: x,
+            ..Default::default()
+        }
+    }
+
+    /// The agent's runner settings with this evaluation's changes; an override outside
+    /// `runner.` or unknown to it is an error naming it.
     pub fn apply(&self, runner: &RunnerConfig) -> Result<RunnerConfig> {
         let mut r = runner.clone();
         if let Some(x) = self.reset_noise_scale {
             r.reset_noise_scale = x;
         }
+        if let Some(d) = self.difficulty {
+            r.difficulty = d;
+        }
+        let mut inner = Vec::new();
+        for s in &self.sets {
+            let Some(rest) = s.strip_prefix("runner.") else {
+                bail!("evaluation override {s:?}: only runner.KEY=VALUE settings change an evaluation's env");
+            };
+            inner.push(rest.to_string());
+        }
+        if !inner.is_empty() {
+            r = crate::util::apply_overrides(&r, &inner).map_err(|e| anyhow::anyhow!("{e} (as runner.*)"))?;
+        }
         r.check()?;
         Ok(r)
+    }
+
+    /// What this evaluation changed, for its JSON record (empty when nothing).
+    pub fn record(&self) -> serde_json::Map<String, serde_json::Value> {
+        let mut m = serde_json::Map::new();
+        if let Some(x) = self.reset_noise_scale {
+            m.insert("reset_noise_scale".into(), x.into());
+        }
+        if let Some(d) = self.difficulty {
+            m.insert("difficulty".into(), d.into());
+        }
+        if !self.sets.is_empty() {
+            m.insert("sets".into(), self.sets.clone().into());
+        }
+        m
     }
 }
 
@@ -111,8 +170,14 @@ pub fn evaluate_policy_from(
             Some(dists.iter().cloned().fold(f64::MIN, f64::max)),
         )
     };
+    use super::stats::{bootstrap_ci, iqm};
     Ok(EvalStats {
         episodes,
+        iqm_distance: iqm(&dists),
+        ci95_distance: bootstrap_ci(&dists, super::stats::mean),
+        iqm_return: iqm(&rets).expect("at least one episode"),
+        ci95_return: bootstrap_ci(&rets, super::stats::mean).expect("at least one episode"),
+        episode_scores: if dists.is_empty() { rets.clone() } else { dists.clone() },
         mean_return: mean,
         std_return: std,
         max_return: rets.iter().cloned().fold(f64::MIN, f64::max),

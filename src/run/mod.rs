@@ -9,6 +9,7 @@ pub mod offpolicy;
 pub mod progress;
 pub mod restart;
 pub mod stall;
+pub mod stats;
 
 pub use action_set::{ActionSet, Expansion};
 pub use eval::{
