@@ -16,7 +16,7 @@ use crate::ddpg::train::{build_env, load_agent};
 use crate::dqn::{self, LibraryQ, library_actions};
 use crate::env::Env;
 use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
-use crate::run::{EvalStats, evaluate_policy};
+use crate::run::{EvalEnv, EvalStats, evaluate_policy};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -44,6 +44,9 @@ pub struct LadderConfig {
     pub top: Option<usize>,
     /// Runner difficulty (default: the agent's own).
     pub difficulty: Option<u32>,
+    /// Perturbed starts of this scale for every rung (`eval --reset-noise`; default: the
+    /// agent's own starts).
+    pub reset_noise_scale: Option<f64>,
 }
 
 impl Default for LadderConfig {
@@ -52,6 +55,7 @@ impl Default for LadderConfig {
             episodes: 10,
             top: None,
             difficulty: None,
+            reset_noise_scale: None,
         }
     }
 }
@@ -81,9 +85,12 @@ pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig
 
 fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: &LadderConfig) -> Result<Rung> {
     let (agent, mut tcfg) = load_agent(agent_dir)?;
-    if let Some(d) = cfg.difficulty {
-        tcfg.runner.difficulty = d;
-    }
+    let conditions = EvalEnv {
+        reset_noise_scale: cfg.reset_noise_scale,
+        difficulty: cfg.difficulty,
+        sets: Vec::new(),
+    };
+    tcfg.runner = conditions.apply(&tcfg.runner)?;
     let threshold = lib.threshold();
     let set = library_actions(lib, agent.low.len(), cfg.top, Expansion::None)?;
     let patterns: Vec<Pattern> = lib.action_set(cfg.top, Expansion::None)?;
@@ -125,9 +132,7 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
                 );
             }
             let mut qenv_cfg = qcfg.clone();
-            if let Some(d) = cfg.difficulty {
-                qenv_cfg.runner.difficulty = d;
-            }
+            qenv_cfg.runner = conditions.apply(&qcfg.runner)?;
             let mut env = dqn::build_env(&qenv_cfg)?;
             evaluate_policy(&mut env, cfg.episodes, |o| {
                 let bin = binarize(&agent.act_continuous(o)?, threshold)?;

@@ -408,6 +408,10 @@ struct LadderArgs {
     /// Runner difficulty (default: each agent's own).
     #[arg(long)]
     difficulty: Option<u32>,
+    /// Perturbed starts for every rung, as `eval --reset-noise` (at difficulty 0 the
+    /// unperturbed start is one trajectory).
+    #[arg(long)]
+    reset_noise: Option<f64>,
     /// One JSON object per rung.
     #[arg(long)]
     json: bool,
@@ -897,6 +901,7 @@ fn cmd_ladder(a: LadderArgs) -> Result<()> {
         episodes: a.episodes,
         top: a.top,
         difficulty: a.difficulty,
+        reset_noise_scale: a.reset_noise,
     };
     let mut dqns = Vec::new();
     for d in &a.dqn {

@@ -119,7 +119,15 @@ pub struct AgentRow {
     pub kind: String,
     /// The protocol's numbers.
     pub stats: EvalStats,
+    /// The same agent from perturbed starts ([`PERTURBED_STARTS`]), at difficulty 0 only,
+    /// where the unperturbed start is the one trajectory validation may also have seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub perturbed: Option<EvalStats>,
 }
+
+/// The start-pose noise of the report's perturbed evaluation at difficulty 0 (`eval
+/// --reset-noise 0.005`, Gymnasium's Walker2d scale).
+pub const PERTURBED_STARTS: f64 = 0.005;
 
 fn done(out: &Path, stage: &str) -> PathBuf {
     out.join("stages").join(format!("{stage}.json"))
@@ -263,36 +271,47 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         if cfg.binary_steps > 0 {
             stages.push(("binary", &binary_dir));
         }
+        // At difficulty 0 every agent is also evaluated from perturbed starts.
+        let perturbed = (cfg.train.runner.difficulty == 0).then(|| crate::run::EvalEnv::reset_noise(Some(PERTURBED_STARTS)));
+        let ddpg_eval = |a: &Path, best: bool, env: &crate::run::EvalEnv| {
+            let actor = crate::ddpg::EvalActor::Online;
+            if best {
+                crate::ddpg::evaluate_best_in(a, cfg.eval_episodes, actor, env)
+            } else {
+                crate::ddpg::evaluate_in(a, cfg.eval_episodes, actor, env)
+            }
+        };
+        let dqn_eval = |a: &Path, best: bool, env: &crate::run::EvalEnv| {
+            if best {
+                crate::dqn::evaluate_best_in(a, cfg.eval_episodes, env)
+            } else {
+                crate::dqn::evaluate_in(a, cfg.eval_episodes, env)
+            }
+        };
+        let mut row = |name: String, kind: String, a: &Path, best: bool, is_dqn: bool| -> Result<()> {
+            let eval = |env: &crate::run::EvalEnv| if is_dqn { dqn_eval(a, best, env) } else { ddpg_eval(a, best, env) };
+            rows.push(AgentRow {
+                name,
+                kind,
+                stats: eval(&crate::run::EvalEnv::default())?,
+                perturbed: perturbed.as_ref().map(eval).transpose()?,
+            });
+            Ok(())
+        };
         for (kind, dir) in stages {
             for a in agent_dirs(dir)? {
                 let name = format!("{kind}/{}", a.file_name().unwrap_or_default().to_string_lossy());
-                rows.push(AgentRow {
-                    name: name.clone(),
-                    kind: kind.into(),
-                    stats: crate::ddpg::evaluate(&a, cfg.eval_episodes)?,
-                });
+                row(name.clone(), kind.into(), &a, false, false)?;
                 if a.join("best/config.toml").exists() {
-                    rows.push(AgentRow {
-                        name: format!("{name}/best"),
-                        kind: format!("{kind}-best"),
-                        stats: crate::ddpg::evaluate_best(&a, cfg.eval_episodes)?,
-                    });
+                    row(format!("{name}/best"), format!("{kind}-best"), &a, true, false)?;
                 }
             }
         }
         for a in agent_dirs(&dqn_dir)? {
             let name = format!("dqn/{}", a.file_name().unwrap_or_default().to_string_lossy());
-            rows.push(AgentRow {
-                name: name.clone(),
-                kind: "dqn".into(),
-                stats: crate::dqn::evaluate(&a, cfg.eval_episodes)?,
-            });
+            row(name.clone(), "dqn".into(), &a, false, true)?;
             if crate::run::best_weights(&a).is_some() {
-                rows.push(AgentRow {
-                    name: format!("{name}/best"),
-                    kind: "dqn-best".into(),
-                    stats: crate::dqn::evaluate_best(&a, cfg.eval_episodes)?,
-                });
+                row(format!("{name}/best"), "dqn-best".into(), &a, true, true)?;
             }
         }
         let n = cfg.seeds.len();
@@ -310,6 +329,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 name: format!("A{actors}C{critics}{}", if lib { "+library" } else { "" }),
                 kind: "ace".into(),
                 stats,
+                perturbed: None,
             });
         }
         write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
@@ -317,41 +337,52 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     }
     if !done(out, "ladder").exists() {
         let t0 = Instant::now();
-        let lc = crate::ladder::LadderConfig {
-            episodes: cfg.eval_episodes,
-            top: cfg.dqn.top,
-            difficulty: None,
-        };
         let mut ladders = Vec::new();
-        // The continuous agents over their own library: where the gait is lost without
-        // binary fine-tuning.
-        if cfg.binary_steps > 0 {
-            for a in &ddpg_agents {
-                ladders.push(LadderRows {
-                    source: relative(out, a),
-                    library: relative(out, &lib_path),
-                    rungs: crate::ladder::ladder(a, &lib_path, &[], &lc)?,
-                });
-            }
-        }
-        // The DQN's sources over the DQN's library, each with the DQN agents it started.
-        // Each DQN agent's saved config names the source it started from.
+        // At difficulty 0 each ladder runs twice: from the 2017 start and from perturbed ones.
+        let noises: Vec<Option<f64>> = if cfg.train.runner.difficulty == 0 {
+            vec![None, Some(PERTURBED_STARTS)]
+        } else {
+            vec![None]
+        };
+        // The DQN's sources, each with the DQN agents it started (each DQN agent's saved
+        // config names the source it started from).
         let mut dqn_agents = Vec::new();
         for d in agent_dirs(&dqn_dir)? {
             let started = DqnTrainConfig::load_saved(&d.join("config.toml"))?.init_critic;
             dqn_agents.push((d, started));
         }
-        for src in &sources {
-            let mine: Vec<PathBuf> = dqn_agents
-                .iter()
-                .filter(|(_, started)| started.as_ref() == Some(src))
-                .map(|(d, _)| d.clone())
-                .collect();
-            ladders.push(LadderRows {
-                source: relative(out, src),
-                library: relative(out, &dqn_lib),
-                rungs: crate::ladder::ladder(src, &dqn_lib, &mine, &lc)?,
-            });
+        for noise in noises {
+            let lc = crate::ladder::LadderConfig {
+                episodes: cfg.eval_episodes,
+                top: cfg.dqn.top,
+                difficulty: None,
+                reset_noise_scale: noise,
+            };
+            // The continuous agents over their own library: where the gait is lost without
+            // binary fine-tuning.
+            if cfg.binary_steps > 0 {
+                for a in &ddpg_agents {
+                    ladders.push(LadderRows {
+                        source: relative(out, a),
+                        library: relative(out, &lib_path),
+                        reset_noise_scale: noise,
+                        rungs: crate::ladder::ladder(a, &lib_path, &[], &lc)?,
+                    });
+                }
+            }
+            for src in &sources {
+                let mine: Vec<PathBuf> = dqn_agents
+                    .iter()
+                    .filter(|(_, started)| started.as_ref() == Some(src))
+                    .map(|(d, _)| d.clone())
+                    .collect();
+                ladders.push(LadderRows {
+                    source: relative(out, src),
+                    library: relative(out, &dqn_lib),
+                    reset_noise_scale: noise,
+                    rungs: crate::ladder::ladder(src, &dqn_lib, &mine, &lc)?,
+                });
+            }
         }
         for l in &mut ladders {
             for r in &mut l.rungs {
@@ -400,6 +431,9 @@ pub struct LadderRows {
     pub source: String,
     /// The library (relative to the pipeline folder).
     pub library: String,
+    /// Perturbed starts of this scale (None: the agents' own starts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reset_noise_scale: Option<f64>,
     /// The rungs.
     pub rungs: Vec<crate::ladder::Rung>,
 }
@@ -431,14 +465,20 @@ fn report_json(out: &Path) -> Result<serde_json::Value> {
     let agents: Vec<serde_json::Value> = rows
         .iter()
         .map(|r| {
-            serde_json::json!({"agent": r.name, "kind": r.kind, "mean_distance": r.stats.mean_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "mean_return": r.stats.mean_return})
+            let mut v = serde_json::json!({"agent": r.name, "kind": r.kind, "mean_distance": r.stats.mean_distance, "iqm_distance": r.stats.iqm_distance,
+                "ci95_distance": r.stats.ci95_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "mean_return": r.stats.mean_return});
+            if let Some(p) = &r.perturbed {
+                v["perturbed"] = serde_json::json!({"reset_noise_scale": PERTURBED_STARTS, "mean_distance": p.mean_distance,
+                    "iqm_distance": p.iqm_distance, "ci95_distance": p.ci95_distance, "falls": p.falls, "episodes": p.episodes});
+            }
+            v
         })
         .collect();
     let ladder: Vec<serde_json::Value> = ladders
         .iter()
         .flat_map(|l| {
             l.rungs.iter().map(|r| {
-                serde_json::json!({"source": l.source, "library": l.library, "rung": r.rung, "agent": r.agent, "mean_distance": r.stats.mean_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "agreement": r.agreement})
+                serde_json::json!({"source": l.source, "library": l.library, "reset_noise_scale": l.reset_noise_scale, "rung": r.rung, "agent": r.agent, "mean_distance": r.stats.mean_distance, "ci95_distance": r.stats.ci95_distance, "falls": r.stats.falls, "episodes": r.stats.episodes, "agreement": r.agreement})
             })
         })
         .collect();
@@ -491,13 +531,21 @@ fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
     for stage in ["ddpg", "harvest", "binary", "explore", "dqn", "eval", "ladder", "figures"] {
         s += &format!("| {stage} | {:.0} |\n", stage_seconds(out, stage));
     }
-    s += "\n## Agents (true 2017 reward; distance = pelvis x travelled in 10 s)\n\n| agent | kind | mean distance (m) | max distance (m) | falls | mean return | steps/s |\n|---|---|---:|---:|---:|---:|---:|\n";
+    s += "\n## Agents (true 2017 reward; distance = pelvis x travelled in 10 s)\n\n| agent | kind | mean distance (m) | 95% CI (m) | IQM (m) | max distance (m) | falls | perturbed starts: mean (m), falls | mean return | steps/s |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    let ci = |e: &EvalStats| e.ci95_distance.map(|[lo, hi]| format!("{lo:.2}-{hi:.2}")).unwrap_or_default();
     for r in &rows {
+        let perturbed = r
+            .perturbed
+            .as_ref()
+            .map(|p| format!("{:.2} ({}), {}/{}", p.mean_distance.unwrap_or(f64::NAN), ci(p), p.falls, p.episodes))
+            .unwrap_or_else(|| "-".into());
         s += &format!(
-            "| {} | {} | {:.2} | {:.2} | {}/{} | {:.2} | {:.0} |\n",
+            "| {} | {} | {:.2} | {} | {:.2} | {:.2} | {}/{} | {perturbed} | {:.2} | {:.0} |\n",
             r.name,
             r.kind,
             r.stats.mean_distance.unwrap_or(f64::NAN),
+            ci(&r.stats),
+            r.stats.iqm_distance.unwrap_or(f64::NAN),
             r.stats.max_distance.unwrap_or(f64::NAN),
             r.stats.falls,
             r.stats.episodes,
@@ -509,7 +557,16 @@ fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> {
     let ladders: Vec<LadderRows> = serde_json::from_str(&read_to_string(&out.join("ladder.json"))?)?;
     s += "\n## The ladder: from a continuous actor to a pattern policy\n\nEach rung runs the same evaluation: the actor's raw outputs, binarized at the library's threshold, the library pattern nearest to that, the critic's greedy pattern `argmax_p Q(s, p)`, and the DQN agents over the library (final and kept weights). The last column: decisions whose executed pattern equals the binarized actor's.\n";
     for l in &ladders {
-        s += &format!("\n`{}` over `{}`:\n\n{}", l.source, l.library, crate::ladder::markdown(&l.rungs));
+        let starts = l
+            .reset_noise_scale
+            .map(|x| format!(", perturbed starts ({x} rad)"))
+            .unwrap_or_default();
+        s += &format!(
+            "\n`{}` over `{}`{starts}:\n\n{}",
+            l.source,
+            l.library,
+            crate::ladder::markdown(&l.rungs)
+        );
     }
     s += &format!(
         "\n## Pattern library\n\n{} steps harvested; {} unique patterns of 2^18 ({} folded with mirrors, {} per leg), {} singletons, the top 8 cover {:.1}% of steps; rank-frequency exponent {}; {:.1}% of the raw actor outputs lie within 0.05 of 0 or 1.\n\n",

@@ -97,7 +97,10 @@ fn shipped_quick_agents_survive_perturbed_starts() {
     };
     let r = round2.apply(&musclepat::env::RunnerConfig::default()).unwrap();
     assert_eq!((r.difficulty, r.max_obstacles), (2, 10));
-    for (sets, needle) in [(vec!["ddpg.gamma=0.5"], "only runner."), (vec!["runner.no_such_key=1"], "no_such_key")] {
+    for (sets, needle) in [
+        (vec!["ddpg.gamma=0.5"], "only runner."),
+        (vec!["runner.no_such_key=1"], "no_such_key"),
+    ] {
         let e = musclepat::run::EvalEnv {
             sets: sets.into_iter().map(String::from).collect(),
             ..Default::default()

@@ -95,8 +95,21 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
         .iter()
         .map(|r| r["rung"].as_str().unwrap())
         .collect();
-    assert_eq!(rungs.iter().filter(|r| **r == "continuous").count(), 4, "{rungs:?}");
-    assert_eq!(rungs.iter().filter(|r| **r == "dqn").count(), 1, "{rungs:?}");
+    // Difficulty 0: every ladder twice, from the 2017 start and from perturbed starts, and
+    // every agent evaluated both ways.
+    assert_eq!(rungs.iter().filter(|r| **r == "continuous").count(), 8, "{rungs:?}");
+    assert_eq!(rungs.iter().filter(|r| **r == "dqn").count(), 2, "{rungs:?}");
+    let perturbed_rungs = report["ladder"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["reset_noise_scale"] == 0.005)
+        .count();
+    assert_eq!(perturbed_rungs * 2, rungs.len());
+    for a in agents.iter().filter(|a| a["kind"] != "ace") {
+        assert_eq!(a["perturbed"]["reset_noise_scale"], 0.005, "{a}");
+        assert!(a["perturbed"]["falls"].is_u64() && a["ci95_distance"].is_array(), "{a}");
+    }
     let dqn_lib = std::fs::read_to_string(out.join("patterns-binary.json")).unwrap();
     assert!(
         dqn_lib.contains("binary/seed_0/best"),

@@ -151,7 +151,7 @@ pub fn train_with(
     let validation = TrainConfig {
         runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
             .apply(&cfg.runner)
-        .context("eval_reset_noise_scale")?,
+            .context("eval_reset_noise_scale")?,
         ..cfg.clone()
     };
     if cfg.eval_unperturbed_episodes > 0 && cfg.eval_reset_noise_scale.is_none() {

@@ -179,6 +179,14 @@ pub struct DqnTrainConfig {
     pub eval_every: u64,
     /// Validation episodes per evaluation.
     pub eval_episodes: usize,
+    /// Validation starts perturbed by this scale (radians; see
+    /// [`RunnerConfig::reset_noise_scale`]); None: the training env's. At difficulty 0, where
+    /// every unperturbed episode is one trajectory, it keeps weights whose gait survives more
+    /// than that trajectory, and the evaluation's perturbed episodes are not validation's.
+    pub eval_reset_noise_scale: Option<f64>,
+    /// With `eval_reset_noise_scale`, validation also runs this many episodes from the
+    /// training env's own starts and ranks weights by the lower of the two mean scores (0: off).
+    pub eval_unperturbed_episodes: usize,
     /// Hyper-parameters.
     pub dqn: DqnConfig,
 }
@@ -198,6 +206,8 @@ impl Default for DqnTrainConfig {
             demo: None,
             eval_every: 0,
             eval_episodes: 5,
+            eval_reset_noise_scale: None,
+            eval_unperturbed_episodes: 0,
             dqn: DqnConfig::default(),
         }
     }
@@ -369,8 +379,24 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         loss: f32::NAN,
         obs_dim,
     };
-    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
-    let lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, vec![("actions.json", names)]);
+    if cfg.eval_unperturbed_episodes > 0 && cfg.eval_reset_noise_scale.is_none() {
+        bail!(
+            "eval_unperturbed_episodes = {} needs eval_reset_noise_scale",
+            cfg.eval_unperturbed_episodes
+        );
+    }
+    let validation = DqnTrainConfig {
+        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
+            .apply(&cfg.runner)
+            .context("eval_reset_noise_scale")?,
+        ..cfg.clone()
+    };
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
+    let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, vec![("actions.json", names)]);
+    if cfg.eval_unperturbed_episodes > 0 {
+        lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
+    }
     let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
     Ok(DqnSummary {
         steps: s.steps,

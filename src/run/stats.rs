@@ -58,7 +58,19 @@ pub fn probability_of_improvement(x: &[f64], y: &[f64]) -> Option<f64> {
     }
     let wins: f64 = x
         .iter()
-        .map(|a| y.iter().map(|b| if a > b { 1.0 } else if a == b { 0.5 } else { 0.0 }).sum::<f64>())
+        .map(|a| {
+            y.iter()
+                .map(|b| {
+                    if a > b {
+                        1.0
+                    } else if a == b {
+                        0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .sum::<f64>()
+        })
         .sum();
     Some(wins / (x.len() * y.len()) as f64)
 }
