@@ -87,7 +87,30 @@ impl PipelineConfig {
     }
 
     fn from_toml(text: &str, source: &str) -> Result<Self> {
-        toml::from_str(text).with_context(|| format!("{source}: invalid pipeline config"))
+        let cfg: Self = toml::from_str(text).with_context(|| format!("{source}: invalid pipeline config"))?;
+        cfg.validate().with_context(|| format!("{source}: invalid pipeline config"))?;
+        Ok(cfg)
+    }
+
+    /// Every setting in its range: the pipeline's own, then its DDPG and DQN stages' (their
+    /// fields as `train.FIELD` and `dqn.FIELD`).
+    pub fn validate(&self) -> Result<()> {
+        use crate::util::{ensure_in, ensure_min, ensure_setting};
+        ensure_setting("seeds", format!("{:?}", self.seeds), "at least one seed", !self.seeds.is_empty())?;
+        ensure_setting(
+            "dqn_seeds",
+            format!("{:?}", self.dqn_seeds),
+            "at least one seed",
+            !self.dqn_seeds.is_empty(),
+        )?;
+        ensure_min("harvest_episodes", self.harvest_episodes as u64, 1)?;
+        ensure_min("eval_episodes", self.eval_episodes as u64, 1)?;
+        ensure_in("explore_prob", self.explore_prob, 0.0, 1.0)?;
+        if let Some(p) = self.explore_prob_final {
+            ensure_in("explore_prob_final", p, 0.0, 1.0)?;
+        }
+        self.train.validate().context("train")?;
+        self.dqn.validate().context("dqn")
     }
 }
 

@@ -156,3 +156,42 @@ pub fn per_core<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> Result<R> + S
     }
     Ok(results)
 }
+
+/// A setting's check: `Ok` when `ok`, else an error naming the field, its value and what it
+/// must be (`must` reads after "must be", e.g. "in [0, 1]").
+pub fn ensure_setting(field: &str, value: impl std::fmt::Display, must: &str, ok: bool) -> Result<()> {
+    if ok {
+        return Ok(());
+    }
+    anyhow::bail!("{field} = {value}: must be {must}")
+}
+
+/// Checks of a finite `f64` setting in a closed range.
+pub fn ensure_in(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    ensure_setting(field, v, &format!("in [{lo}, {hi}]"), v.is_finite() && (lo..=hi).contains(&v))
+}
+
+/// A finite `f64` setting of at least `lo`.
+pub fn ensure_at_least(field: &str, v: f64, lo: f64) -> Result<()> {
+    ensure_setting(field, v, &format!("a finite number >= {lo}"), v.is_finite() && v >= lo)
+}
+
+/// A finite `f64` setting above 0.
+pub fn ensure_positive(field: &str, v: f64) -> Result<()> {
+    ensure_setting(field, v, "a finite number > 0", v.is_finite() && v > 0.0)
+}
+
+/// An integer setting of at least `lo`.
+pub fn ensure_min(field: &str, v: u64, lo: u64) -> Result<()> {
+    ensure_setting(field, v, &format!("at least {lo}"), v >= lo)
+}
+
+/// Hidden layer widths: each at least 1 and at most 4096.
+pub fn ensure_widths(field: &str, widths: &[usize]) -> Result<()> {
+    ensure_setting(
+        field,
+        format!("{widths:?}"),
+        "widths from 1 to 4096",
+        widths.iter().all(|&w| (1..=4096).contains(&w)),
+    )
+}

@@ -270,7 +270,9 @@ impl TrainConfig {
     /// Read a TOML config, naming the file on error.
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::util::read_to_string(path)?;
-        toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))
+        let cfg: Self = toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))?;
+        cfg.validate().with_context(|| format!("{}", path.display()))?;
+        Ok(cfg)
     }
 
     /// Read the config a run folder saved, with the physics of its version
@@ -281,6 +283,74 @@ impl TrainConfig {
 
     /// Apply `key.path=value` overrides (see [`crate::util::apply_overrides`]).
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        crate::util::apply_overrides(self, sets)
+        let cfg = crate::util::apply_overrides(self, sets)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+impl DdpgConfig {
+    /// Every setting in its range (an error names the field as `ddpg.FIELD`, its value and
+    /// the range; docs/robustness.md lists them).
+    pub fn validate(&self) -> Result<()> {
+        use crate::util::{ensure_at_least, ensure_in, ensure_min, ensure_positive, ensure_setting, ensure_widths};
+        ensure_widths("ddpg.actor_hidden", &self.actor_hidden)?;
+        ensure_widths("ddpg.critic_hidden", &self.critic_hidden)?;
+        ensure_positive("ddpg.actor_lr", self.actor_lr)?;
+        ensure_positive("ddpg.critic_lr", self.critic_lr)?;
+        ensure_at_least("ddpg.critic_weight_decay", self.critic_weight_decay, 0.0)?;
+        ensure_at_least("ddpg.actor_preact_l2", self.actor_preact_l2, 0.0)?;
+        ensure_in("ddpg.gamma", self.gamma, 0.0, 1.0)?;
+        ensure_setting("ddpg.n_step", self.n_step, "from 1 to 1000", (1..=1000).contains(&self.n_step))?;
+        ensure_setting("ddpg.tau", self.tau, "in (0, 1]", self.tau > 0.0 && self.tau <= 1.0)?;
+        ensure_min("ddpg.batch_size", self.batch_size as u64, 1)?;
+        ensure_setting(
+            "ddpg.buffer_size",
+            self.buffer_size,
+            &format!("at least ddpg.batch_size ({}) and at most 100000000", self.batch_size),
+            self.buffer_size >= self.batch_size && self.buffer_size <= 100_000_000,
+        )?;
+        ensure_min("ddpg.train_freq", self.train_freq as u64, 1)?;
+        ensure_min("ddpg.updates_per_step", self.updates_per_step as u64, 1)?;
+        ensure_min("ddpg.policy_delay", self.policy_delay as u64, 1)?;
+        ensure_at_least("ddpg.target_noise", self.target_noise, 0.0)?;
+        ensure_at_least("ddpg.target_noise_clip", self.target_noise_clip, 0.0)?;
+        ensure_setting(
+            "ddpg.action_repeat",
+            self.action_repeat,
+            "from 1 to 1000",
+            (1..=1000).contains(&self.action_repeat),
+        )?;
+        ensure_positive("ddpg.reward_scale", self.reward_scale)?;
+        self.noise.validate()
+    }
+}
+
+impl TrainConfig {
+    /// Every setting in its range, and the combinations that depend on each other: the
+    /// runner's, DDPG's with its noise, exploration's, the restart judge's and the stall's.
+    pub fn validate(&self) -> Result<()> {
+        use crate::util::{ensure_at_least, ensure_in, ensure_min, ensure_setting};
+        ensure_min("total_steps", self.total_steps, 1)?;
+        ensure_min("checkpoint_every", self.checkpoint_every, 1)?;
+        ensure_setting(
+            "eval_episodes",
+            self.eval_episodes,
+            &format!("at least 1 with eval_every = {}", self.eval_every),
+            self.eval_every == 0 || self.eval_episodes >= 1,
+        )?;
+        if let Some(x) = self.eval_reset_noise_scale {
+            ensure_at_least("eval_reset_noise_scale", x, 0.0)?;
+        }
+        self.runner.check()?;
+        self.ddpg.validate()?;
+        let e = &self.explore;
+        ensure_in("explore.prob", e.prob, 0.0, 1.0)?;
+        ensure_in("explore.prob_final", e.prob_final, 0.0, 1.0)?;
+        if let Some(t) = e.top {
+            ensure_min("explore.top", t as u64, 1)?;
+        }
+        self.restart.validate()?;
+        self.stall.check()
     }
 }

@@ -63,6 +63,21 @@ pub struct NoiseConfig {
     pub param_noise_probe: ParamNoiseProbe,
 }
 
+impl NoiseConfig {
+    /// Every setting in its range (`ddpg.noise.FIELD` in errors).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use crate::util::{ensure_at_least, ensure_in, ensure_min, ensure_positive};
+        ensure_at_least("ddpg.noise.sigma", self.sigma, 0.0)?;
+        ensure_at_least("ddpg.noise.sigma_final", self.sigma_final, 0.0)?;
+        ensure_at_least("ddpg.noise.theta", self.theta, 0.0)?;
+        ensure_positive("ddpg.noise.dt", self.dt)?;
+        ensure_in("ddpg.noise.param_noise_prob", self.param_noise_prob, 0.0, 1.0)?;
+        ensure_at_least("ddpg.noise.param_noise_std", self.param_noise_std, 0.0)?;
+        ensure_at_least("ddpg.noise.param_noise_target", self.param_noise_target, 0.0)?;
+        ensure_min("ddpg.noise.param_noise_adapt_every", self.param_noise_adapt_every, 1)
+    }
+}
+
 impl Default for NoiseConfig {
     fn default() -> Self {
         Self {

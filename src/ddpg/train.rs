@@ -85,16 +85,7 @@ pub fn train_with(
     explorer: Option<&mut dyn Explorer>,
 ) -> Result<TrainSummary> {
     let d = &cfg.ddpg;
-    if d.train_freq == 0 {
-        bail!("ddpg.train_freq = 0: learning needs a step count of at least 1");
-    }
-    if d.n_step == 0 {
-        bail!("ddpg.n_step = 0: a transition spans at least 1 decision");
-    }
-    if !(d.actor_preact_l2.is_finite() && d.actor_preact_l2 >= 0.0) {
-        bail!("ddpg.actor_preact_l2 must be a finite number >= 0, got {}", d.actor_preact_l2);
-    }
-    cfg.stall.check()?;
+    cfg.validate()?;
     let (mut agent, mut env) = agent_for(cfg)?;
     let ActionSpace::Box { low, high } = env.action_space() else {
         bail!("{}: DDPG needs a continuous action space", cfg.env)
@@ -297,6 +288,14 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             for _ in 0..d.updates_per_step {
                 let batch = self.replay.sample(d.batch_size, rng);
                 self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
+                if !self.losses.qf_loss.is_finite() {
+                    bail!(
+                        "step {step}: the critic's loss is {} (training diverged; lower ddpg.critic_lr = {} or ddpg.reward_scale = {})",
+                        self.losses.qf_loss,
+                        d.critic_lr,
+                        d.reward_scale
+                    );
+                }
             }
         }
         // Adapt the parameter-noise scale to a target distance in action space.

@@ -217,7 +217,9 @@ impl DqnTrainConfig {
     /// Read a TOML config, naming the file on error.
     pub fn load(path: &Path) -> Result<Self> {
         let text = read_to_string(path)?;
-        toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))
+        let cfg: Self = toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))?;
+        cfg.validate().with_context(|| format!("{}", path.display()))?;
+        Ok(cfg)
     }
     /// Read the config a run folder saved, with the physics of its version
     /// ([`crate::run::load_saved_config`]).
@@ -226,7 +228,9 @@ impl DqnTrainConfig {
     }
     /// Apply `--set key=value` overrides.
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        crate::util::apply_overrides(self, sets)
+        let cfg = crate::util::apply_overrides(self, sets)?;
+        cfg.validate()?;
+        Ok(cfg)
     }
 }
 
@@ -352,9 +356,7 @@ pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> 
 /// slice of a longer run, e.g. a batch job's wall-clock limit); `resume` continues it.
 pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
     let d = &cfg.dqn;
-    if d.n_step == 0 || d.train_freq == 0 || d.target_update_interval == 0 {
-        bail!("dqn.n_step, dqn.train_freq and dqn.target_update_interval must be at least 1");
-    }
+    cfg.validate()?;
     let (agent, mut env, set) = agent_for(cfg)?;
     let obs_dim = env.observation_size();
     let demo = match (&cfg.demo, &cfg.library) {
@@ -495,6 +497,14 @@ impl offpolicy::Learner for Dqn<'_> {
                     None => (None, None),
                 };
                 self.loss = self.agent.update(&batch, labels.as_deref(), next_labels.as_deref())?;
+                if !self.loss.is_finite() {
+                    bail!(
+                        "step {step}: the DQN loss is {} (training diverged; lower dqn.lr = {} or dqn.reward_scale = {})",
+                        self.loss,
+                        d.lr,
+                        d.reward_scale
+                    );
+                }
             }
         }
         if step.is_multiple_of(d.target_update_interval) {
@@ -596,5 +606,71 @@ mod loop_tests {
     fn the_csv_header_is_the_loops_columns_then_dqns() {
         use crate::run::offpolicy::{CSV_COLUMNS, Learner};
         assert_eq!(format!("{CSV_COLUMNS}{}", <super::Dqn as Learner>::COLUMNS), super::CSV_HEADER);
+    }
+}
+
+impl DqnConfig {
+    /// Every setting in its range (an error names the field as `dqn.FIELD`, its value and the
+    /// range; docs/robustness.md lists them).
+    pub fn validate(&self) -> Result<()> {
+        use crate::util::{ensure_at_least, ensure_in, ensure_min, ensure_positive, ensure_setting, ensure_widths};
+        ensure_widths("dqn.hidden", &self.hidden)?;
+        ensure_positive("dqn.lr", self.lr)?;
+        if let Some(l) = self.lr_final {
+            ensure_at_least("dqn.lr_final", l, 0.0)?;
+        }
+        ensure_in("dqn.gamma", self.gamma, 0.0, 1.0)?;
+        ensure_min("dqn.batch_size", self.batch_size as u64, 1)?;
+        ensure_setting(
+            "dqn.buffer_size",
+            self.buffer_size,
+            &format!("at least dqn.batch_size ({}) and at most 100000000", self.batch_size),
+            self.buffer_size >= self.batch_size && self.buffer_size <= 100_000_000,
+        )?;
+        ensure_min("dqn.train_freq", self.train_freq, 1)?;
+        ensure_min("dqn.gradient_steps", self.gradient_steps as u64, 1)?;
+        ensure_min("dqn.target_update_interval", self.target_update_interval, 1)?;
+        ensure_setting("dqn.tau", self.tau, "in (0, 1]", self.tau > 0.0 && self.tau <= 1.0)?;
+        ensure_in("dqn.exploration_fraction", self.exploration_fraction, 0.0, 1.0)?;
+        ensure_in("dqn.exploration_initial_eps", self.exploration_initial_eps, 0.0, 1.0)?;
+        ensure_in("dqn.exploration_final_eps", self.exploration_final_eps, 0.0, 1.0)?;
+        ensure_setting("dqn.n_step", self.n_step, "from 1 to 1000", (1..=1000).contains(&self.n_step))?;
+        ensure_at_least("dqn.max_grad_norm", self.max_grad_norm, 0.0)?;
+        ensure_positive("dqn.reward_scale", self.reward_scale)?;
+        ensure_setting(
+            "dqn.action_repeat",
+            self.action_repeat,
+            "from 1 to 1000",
+            (1..=1000).contains(&self.action_repeat),
+        )?;
+        ensure_at_least("dqn.margin", self.margin, 0.0)?;
+        ensure_at_least("dqn.margin_weight", self.margin_weight, 0.0)?;
+        ensure_setting("dqn.branch_scale", self.branch_scale, "finite", self.branch_scale.is_finite())?;
+        Ok(())
+    }
+}
+
+impl DqnTrainConfig {
+    /// Every setting in its range, and the combinations that depend on each other.
+    pub fn validate(&self) -> Result<()> {
+        use crate::util::{ensure_at_least, ensure_min, ensure_setting};
+        ensure_min("total_steps", self.total_steps, 1)?;
+        ensure_min("checkpoint_every", self.checkpoint_every, 1)?;
+        ensure_setting(
+            "eval_episodes",
+            self.eval_episodes,
+            &format!("at least 1 with eval_every = {}", self.eval_every),
+            self.eval_every == 0 || self.eval_episodes >= 1,
+        )?;
+        if let Some(x) = self.eval_reset_noise_scale {
+            ensure_at_least("eval_reset_noise_scale", x, 0.0)?;
+        }
+        if let Some(t) = self.top {
+            ensure_min("top", t as u64, 1)?;
+        }
+        if self.env == "runner" {
+            self.runner.check()?;
+        }
+        self.dqn.validate()
     }
 }

@@ -87,6 +87,18 @@ impl Attempt {
 }
 
 impl RestartConfig {
+    /// Every setting in its range (`restart.FIELD` in errors).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use crate::util::{ensure_min, ensure_setting};
+        ensure_min("restart.max_attempts", self.max_attempts, 1)?;
+        ensure_setting("restart.min_score", self.min_score, "finite", self.min_score.is_finite())?;
+        ensure_setting("restart.validate_min", self.validate_min, "finite", self.validate_min.is_finite())?;
+        if self.enabled() {
+            ensure_min("restart.window", self.window, 1)?;
+        }
+        Ok(())
+    }
+
     /// Whether restarts are on.
     pub fn enabled(&self) -> bool {
         self.check_after > 0

@@ -6,20 +6,22 @@ use super::*;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunnerConfig {
-    /// 0: flat; 1: obstacles; 2: obstacles and psoas strength randomisation.
+    /// 0: flat; 1: obstacles; 2: obstacles and psoas strength randomisation (0, 1 or 2;
+    /// default 0).
     pub difficulty: u32,
-    /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2).
+    /// Obstacles at difficulty >= 1: 3 (round 1) or 10 (round 2) (0-100; default 3).
     pub max_obstacles: usize,
     /// Physics substeps per 0.01 s control step (default 1); muscles, limits and the knee
     /// anchor are updated once per substep. [`MuscleCoupling::Implicit`] is sound at 1,
-    /// [`MuscleCoupling::Held`] needs 2 (a tension held for 10 ms flings the light foot).
+    /// [`MuscleCoupling::Held`] needs 2 (a tension held for 10 ms flings the light foot)
+    /// (1-64; default 1).
     pub substeps: usize,
     /// Rapier solver iterations per substep (rapier 0.36 runs them as internal substeps of
-    /// the multibody and contact solve).
+    /// the multibody and contact solve) (1-1000; default 1).
     pub solver_iterations: usize,
     /// Rapier's separate position-correction passes per iteration (default 0, rapier's is 1):
     /// with 0 the correction rides in the velocity solve, which keeps the contacts from
-    /// jittering (docs/runner.md).
+    /// jittering (docs/runner.md) (0-1000; default 0).
     pub stabilization_iterations: usize,
     /// How each fibre's implicit-Euler step is solved: `newton` (default) or `regula_falsi`
     /// (the same root, slower; see [`FibreSolver`]).
@@ -85,10 +87,34 @@ pub enum MuscleCoupling {
 impl RunnerConfig {
     /// Reject settings the runner cannot honour, naming the field.
     pub fn check(&self) -> anyhow::Result<()> {
+        use crate::util::ensure_setting;
         let x = self.reset_noise_scale;
         if !(x.is_finite() && x >= 0.0) {
             anyhow::bail!("runner.reset_noise_scale must be a finite number >= 0, got {x}");
         }
+        ensure_setting("runner.difficulty", self.difficulty, "0, 1 or 2", self.difficulty <= 2)?;
+        ensure_setting("runner.max_obstacles", self.max_obstacles, "at most 100", self.max_obstacles <= 100)?;
+        ensure_setting("runner.substeps", self.substeps, "from 1 to 64", (1..=64).contains(&self.substeps))?;
+        ensure_setting(
+            "runner.solver_iterations",
+            self.solver_iterations,
+            "from 1 to 1000",
+            (1..=1000).contains(&self.solver_iterations),
+        )?;
+        ensure_setting(
+            "runner.stabilization_iterations",
+            self.stabilization_iterations,
+            "at most 1000",
+            self.stabilization_iterations <= 1000,
+        )?;
+        let o = &self.observation;
+        ensure_setting("runner.observation.history", o.history, "at most 64", o.history <= 64)?;
+        ensure_setting(
+            "runner.observation.history_lag",
+            o.history_lag,
+            "at most 1000",
+            o.history_lag <= 1000,
+        )?;
         self.shaping.check()
     }
 

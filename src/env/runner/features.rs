@@ -40,9 +40,9 @@ use serde::{Deserialize, Serialize};
 pub struct ObservationConfig {
     /// The 49-value normalised feature frame (module docs) instead of the 2017 41 values.
     pub features: bool,
-    /// Past feature frames appended (frame stack; features only).
+    /// Past feature frames appended (frame stack; features only) (0-64; default 0).
     pub history: usize,
-    /// Control steps between stacked frames.
+    /// Control steps between stacked frames (0-1000, 0 read as 1; default 4).
     pub history_lag: usize,
 }
 
