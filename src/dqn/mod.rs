@@ -600,15 +600,6 @@ pub fn evaluate_best_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Resul
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
 
-#[cfg(test)]
-mod loop_tests {
-    #[test]
-    fn the_csv_header_is_the_loops_columns_then_dqns() {
-        use crate::run::offpolicy::{CSV_COLUMNS, Learner};
-        assert_eq!(format!("{CSV_COLUMNS}{}", <super::Dqn as Learner>::COLUMNS), super::CSV_HEADER);
-    }
-}
-
 impl DqnConfig {
     /// Every setting in its range (an error names the field as `dqn.FIELD`, its value and the
     /// range; docs/robustness.md lists them).
@@ -672,5 +663,14 @@ impl DqnTrainConfig {
             self.runner.check()?;
         }
         self.dqn.validate()
+    }
+}
+
+#[cfg(test)]
+mod loop_tests {
+    #[test]
+    fn the_csv_header_is_the_loops_columns_then_dqns() {
+        use crate::run::offpolicy::{CSV_COLUMNS, Learner};
+        assert_eq!(format!("{CSV_COLUMNS}{}", <super::Dqn as Learner>::COLUMNS), super::CSV_HEADER);
     }
 }
