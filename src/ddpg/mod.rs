@@ -40,9 +40,9 @@ pub enum ActorHead {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DdpgConfig {
-    /// Actor hidden widths.
+    /// Actor hidden widths. Range: each width 1-4096.
     pub actor_hidden: Vec<usize>,
-    /// Critic hidden widths (the action joins the critic's input).
+    /// Critic hidden widths (the action joins the critic's input). Range: each width 1-4096.
     pub critic_hidden: Vec<usize>,
     /// Hidden nonlinearity of both networks.
     pub activation: Activation,
@@ -50,39 +50,39 @@ pub struct DdpgConfig {
     pub layer_norm: bool,
     /// Actor output head.
     pub actor_head: ActorHead,
-    /// Actor learning rate (Adam).
+    /// Actor learning rate (Adam). Range: > 0.
     pub actor_lr: f64,
-    /// Critic learning rate (Adam).
+    /// Critic learning rate (Adam). Range: > 0.
     pub critic_lr: f64,
-    /// Critic L2 weight decay.
+    /// Critic L2 weight decay. Range: >= 0.
     pub critic_weight_decay: f64,
     /// Weight of the actor's pre-activation penalty: the actor loss adds `actor_preact_l2 *
     /// mean(z^2)` over the output layer's pre-activations `z` (before the sigmoid or tanh).
     /// It keeps excitations off the saturated ends, where the head's gradient vanishes and
-    /// the policy stops changing. Default 0 (off, DDPG's loss).
+    /// the policy stops changing. Default 0 (off, DDPG's loss). Range: >= 0.
     pub actor_preact_l2: f64,
-    /// Discount per agent step.
+    /// Discount per agent step. Range: [0, 1].
     pub gamma: f64,
     /// Rewards summed into each stored transition (n-step returns; default 1, DDPG's one-step
     /// target): a transition holds `sum_k gamma^k r_(t+k)` over `n_step` decisions and
     /// bootstraps `gamma^n_step` from the observation after them. At a termination the last
     /// transitions hold the rest of the episode; at a time limit the last `n_step - 1`
-    /// decisions are not stored (no full window to bootstrap from).
+    /// decisions are not stored (no full window to bootstrap from). Range: 1-1000.
     pub n_step: usize,
-    /// Soft target update rate.
+    /// Soft target update rate. Range: (0, 1].
     pub tau: f64,
-    /// Minibatch size.
+    /// Minibatch size. Range: >= 1.
     pub batch_size: usize,
-    /// Replay capacity (transitions).
+    /// Replay capacity (transitions). Range: batch_size to 10^8.
     pub buffer_size: usize,
     /// Uniform-random actions before learning starts (agent steps).
     pub learning_starts: u64,
     /// Learn every this many agent steps (SB3's `train_freq`; default 1, at least 1): 2 halves
-    /// the updates per decision.
+    /// the updates per decision. Range: >= 1.
     pub train_freq: usize,
-    /// Gradient updates each time it learns (SB3's `gradient_steps`; default 1).
+    /// Gradient updates each time it learns (SB3's `gradient_steps`; default 1). Range: >= 1.
     pub updates_per_step: usize,
-    /// Actor and target updates every this many critic updates (TD3-style delay; 1 = DDPG).
+    /// Actor and target updates every this many critic updates (TD3-style delay; 1 = DDPG). Range: >= 1.
     pub policy_delay: usize,
     /// TD3's clipped double-Q: a second critic (with its own target and optimizer) and a
     /// Bellman target from the smaller of the two target critics, against the single critic's
@@ -90,15 +90,15 @@ pub struct DdpgConfig {
     pub twin_critics: bool,
     /// TD3's target-policy smoothing: Gaussian noise of this standard deviation, in units of
     /// half of each action's range (TD3's `policy_noise` on a [-1, 1] box: 0.2), on the target
-    /// actor's action; 0 = off (DDPG).
+    /// actor's action; 0 = off (DDPG). Range: >= 0.
     pub target_noise: f64,
-    /// Clip of the smoothing noise, in the same units (TD3's `noise_clip`: 0.5).
+    /// Clip of the smoothing noise, in the same units (TD3's `noise_clip`: 0.5). Range: >= 0.
     pub target_noise_clip: f64,
     /// Exploration.
     pub noise: NoiseConfig,
-    /// Repeat each action this many env steps (frame skip).
+    /// Repeat each action this many env steps (frame skip). Range: 1-1000.
     pub action_repeat: usize,
-    /// Multiply rewards by this before storing them.
+    /// Multiply rewards by this before storing them. Range: > 0.
     pub reward_scale: f64,
     /// Also train each batch on its left/right mirror image (envs with mirror maps): twice
     /// the rows per update.
@@ -159,20 +159,20 @@ pub struct TrainConfig {
     pub runner: RunnerConfig,
     /// Seed of this agent: network init, noise, sampling and env episodes.
     pub seed: u64,
-    /// Agent steps to train.
+    /// Agent steps to train. Range: >= 1.
     pub total_steps: u64,
-    /// Checkpoint at the first episode end after every this many agent steps.
+    /// Checkpoint at the first episode end after every this many agent steps. Range: >= 1.
     pub checkpoint_every: u64,
     /// Every this many agent steps (at the next episode end), evaluate the deterministic actor
     /// on validation seeds and keep the best weights in `best/`, itself an agent folder (SB3's
     /// EvalCallback; DDPG on the runner can collapse after its peak); 0: off.
     pub eval_every: u64,
-    /// Validation episodes per evaluation.
+    /// Validation episodes per evaluation. Range: >= 1 when eval_every > 0.
     pub eval_episodes: usize,
     /// Validation's start-state noise in place of `runner.reset_noise_scale` (radians, see
     /// [`RunnerConfig::reset_noise_scale`]); None: the training env's. At difficulty 0, with
     /// noise and several episodes, the kept weights are those whose gait survives perturbed
-    /// starts rather than the best single deterministic episode.
+    /// starts rather than the best single deterministic episode. Range: >= 0.
     pub eval_reset_noise_scale: Option<f64>,
     /// With `eval_reset_noise_scale`, validation also runs this many episodes from the
     /// training env's own starts and ranks weights by the lower of the two mean scores, so
@@ -206,13 +206,13 @@ pub struct TrainConfig {
 pub struct ExploreConfig {
     /// Pattern library (none: plain DDPG exploration).
     pub library: Option<std::path::PathBuf>,
-    /// Only its `top` most frequent patterns.
+    /// Only its `top` most frequent patterns. Range: >= 1.
     pub top: Option<usize>,
     /// Library widening.
     pub expansion: crate::run::Expansion,
-    /// Probability of a library action when exploration starts ...
+    /// Probability of a library action when exploration starts ... Range: [0, 1].
     pub prob: f64,
-    /// ... annealed linearly to this ...
+    /// ... annealed linearly to this ... Range: [0, 1].
     pub prob_final: f64,
     /// ... over this many agent steps.
     pub anneal_steps: u64,

@@ -41,23 +41,23 @@ pub enum ParamNoiseProbe {
 pub struct NoiseConfig {
     /// Action noise process.
     pub kind: NoiseKind,
-    /// Initial noise scale.
+    /// Initial noise scale. Range: >= 0.
     pub sigma: f64,
-    /// Floor the scale anneals to.
+    /// Floor the scale anneals to. Range: >= 0.
     pub sigma_final: f64,
     /// Agent steps over which sigma anneals linearly to its floor (0 = constant).
     pub anneal_steps: u64,
-    /// OU mean reversion.
+    /// OU mean reversion. Range: >= 0.
     pub theta: f64,
-    /// OU time step.
+    /// OU time step. Range: > 0.
     pub dt: f64,
-    /// Probability that an episode explores with parameter noise instead of action noise.
+    /// Probability that an episode explores with parameter noise instead of action noise. Range: [0, 1].
     pub param_noise_prob: f64,
-    /// Initial parameter-noise standard deviation.
+    /// Initial parameter-noise standard deviation. Range: >= 0.
     pub param_noise_std: f64,
-    /// Target action-space distance the parameter noise adapts to.
+    /// Target action-space distance the parameter noise adapts to. Range: >= 0.
     pub param_noise_target: f64,
-    /// Adapt the parameter-noise scale every this many agent steps.
+    /// Adapt the parameter-noise scale every this many agent steps. Range: >= 1.
     pub param_noise_adapt_every: u64,
     /// What the adaptation measures the distance to: `episode` (default) or `fresh`.
     pub param_noise_probe: ParamNoiseProbe,

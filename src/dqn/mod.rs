@@ -38,60 +38,60 @@ pub const CSV_HEADER: &str = "step,episode,return,length,terminated,truncated,di
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DqnConfig {
-    /// Critic hidden widths (match the DDPG critic to initialise from it).
+    /// Critic hidden widths (match the DDPG critic to initialise from it). Range: each width 1-4096.
     pub hidden: Vec<usize>,
     /// Hidden nonlinearity.
     pub activation: Activation,
     /// Layer norm before each hidden nonlinearity.
     pub layer_norm: bool,
-    /// Adam learning rate.
+    /// Adam learning rate. Range: > 0.
     pub lr: f64,
-    /// Discount per agent step.
+    /// Discount per agent step. Range: [0, 1].
     pub gamma: f64,
-    /// Minibatch size.
+    /// Minibatch size. Range: >= 1.
     pub batch_size: usize,
-    /// Replay capacity (transitions).
+    /// Replay capacity (transitions). Range: batch_size to 10^8.
     pub buffer_size: usize,
     /// Uniform-random actions before learning starts (agent steps).
     pub learning_starts: u64,
-    /// Train every this many agent steps ...
+    /// Train every this many agent steps ... Range: >= 1.
     pub train_freq: u64,
-    /// ... with this many gradient steps.
+    /// ... with this many gradient steps. Range: >= 1.
     pub gradient_steps: usize,
-    /// Update the target every this many agent steps.
+    /// Update the target every this many agent steps. Range: >= 1.
     pub target_update_interval: u64,
-    /// Target update rate: 1 copies (classic DQN), below 1 Polyak-averages.
+    /// Target update rate: 1 copies (classic DQN), below 1 Polyak-averages. Range: (0, 1].
     pub tau: f64,
-    /// Epsilon decays linearly over this fraction of `total_steps` ...
+    /// Epsilon decays linearly over this fraction of `total_steps` ... Range: [0, 1].
     pub exploration_fraction: f64,
-    /// ... from this ...
+    /// ... from this ... Range: [0, 1].
     pub exploration_initial_eps: f64,
-    /// ... to this.
+    /// ... to this. Range: [0, 1].
     pub exploration_final_eps: f64,
     /// Double DQN: the online critic picks the next action, the target values it.
     pub double_dqn: bool,
     /// Huber loss (delta 1) instead of squared error.
     pub huber: bool,
-    /// n-step returns (1 = one-step TD).
+    /// n-step returns (1 = one-step TD). Range: 1-1000.
     pub n_step: usize,
-    /// Clip the global gradient norm to this (0: off).
+    /// Clip the global gradient norm to this (0: off). Range: >= 0.
     pub max_grad_norm: f64,
-    /// Multiply rewards by this before storing them.
+    /// Multiply rewards by this before storing them. Range: > 0.
     pub reward_scale: f64,
-    /// Repeat each action this many env steps.
+    /// Repeat each action this many env steps. Range: 1-1000.
     pub action_repeat: usize,
     /// Anneal the critic's learning rate linearly from `lr` to this over `total_steps` (a
     /// rate that ends low keeps the final policy where training left it); the per-muscle
-    /// advantage network keeps `lr` (the measured pattern-agent runs); None: constant.
+    /// advantage network keeps `lr` (the measured pattern-agent runs); None: constant. Range: >= 0.
     pub lr_final: Option<f64>,
     /// With a demonstrator (`demo`), it acts for this many agent steps first
     /// (epsilon-greedy around its choice), filling the replay with its transitions.
     pub demo_steps: u64,
     /// DQfD's large-margin loss (Hester et al. 2018), in reward-scaled Q units: every other
-    /// pattern must score at least this much below the demonstrator's choice.
+    /// pattern must score at least this much below the demonstrator's choice. Range: >= 0.
     pub margin: f64,
     /// Weight of the large-margin loss against the TD loss, on every batch state the
-    /// demonstrator labels (0: off; DQfD's lambda_2 is 1).
+    /// demonstrator labels (0: off; DQfD's lambda_2 is 1). Range: >= 0.
     pub margin_weight: f64,
     /// With a demonstrator: Bellman targets value its choice at the next state instead of
     /// the greedy one (conservative: no bootstrapping from patterns it never takes).
@@ -102,7 +102,7 @@ pub struct DqnConfig {
     /// pre-sigmoid outputs times `branch_scale`), so the greedy pattern starts as the one
     /// that best matches the actor's binarized output. Off: the critic alone.
     pub branch_advantage: bool,
-    /// Scale of the actor's pre-sigmoid outputs when they start `u` (Q units per logit).
+    /// Scale of the actor's pre-sigmoid outputs when they start `u` (Q units per logit). Range: finite.
     pub branch_scale: f64,
     /// Patterns the update scores exactly per state for its maxima (Double DQN's next
     /// action, the margin loss's): the best of a first-order model of the critic plus the
@@ -157,14 +157,14 @@ pub struct DqnTrainConfig {
     pub runner: RunnerConfig,
     /// Seed: init, exploration, sampling and env episodes.
     pub seed: u64,
-    /// Agent steps to train.
+    /// Agent steps to train. Range: >= 1.
     pub total_steps: u64,
-    /// Checkpoint at the first episode end after every this many agent steps.
+    /// Checkpoint at the first episode end after every this many agent steps. Range: >= 1.
     pub checkpoint_every: u64,
     /// Pattern library whose patterns are the actions (needed for continuous envs; a
     /// discrete env's actions are its own, as one-hot critic inputs).
     pub library: Option<PathBuf>,
-    /// Only the `top` most frequent patterns.
+    /// Only the `top` most frequent patterns. Range: >= 1.
     pub top: Option<usize>,
     /// Widen the library (mirrors, per-leg product).
     pub expansion: Expansion,
@@ -177,12 +177,12 @@ pub struct DqnTrainConfig {
     /// Every this many agent steps (at the next episode end), evaluate the greedy policy on
     /// validation seeds and keep the best weights in `best/` (SB3's EvalCallback); 0: off.
     pub eval_every: u64,
-    /// Validation episodes per evaluation.
+    /// Validation episodes per evaluation. Range: >= 1 when eval_every > 0.
     pub eval_episodes: usize,
     /// Validation starts perturbed by this scale (radians; see
     /// [`RunnerConfig::reset_noise_scale`]); None: the training env's. At difficulty 0, where
     /// every unperturbed episode is one trajectory, it keeps weights whose gait survives more
-    /// than that trajectory, and the evaluation's perturbed episodes are not validation's.
+    /// than that trajectory, and the evaluation's perturbed episodes are not validation's. Range: >= 0.
     pub eval_reset_noise_scale: Option<f64>,
     /// With `eval_reset_noise_scale`, validation also runs this many episodes from the
     /// training env's own starts and ranks weights by the lower of the two mean scores (0: off).

@@ -17,18 +17,18 @@ pub struct RestartConfig {
     /// Agent steps into an attempt after which it is judged, once, at the next episode end
     /// (0: never restart).
     pub check_after: u64,
-    /// The judged episodes: those ending in the last `window` agent steps before the check.
+    /// The judged episodes: those ending in the last `window` agent steps before the check. Range: >= 1 when check_after > 0.
     pub window: u64,
     /// The mean score (distance on the runner, return elsewhere) of the judged training
-    /// episodes that an attempt needs to go on.
+    /// episodes that an attempt needs to go on. Range: finite.
     pub min_score: f64,
-    /// Attempts at most, the first one included; the last one is never restarted.
+    /// Attempts at most, the first one included; the last one is never restarted. Range: >= 1.
     pub max_attempts: u64,
     /// A second deadline, on validation: from this many agent steps into an attempt, each
     /// validation restarts it while its best validation score is below `validate_min`, which
     /// catches an attempt that passed the first check and then stood (0: off).
     pub validate_after: u64,
-    /// The best validation score an attempt needs by `validate_after`.
+    /// The best validation score an attempt needs by `validate_after`. Range: finite.
     pub validate_min: f64,
 }
 
