@@ -164,3 +164,17 @@ def test_velocity_match_shaping_is_reported_apart_and_checked():
     assert abs(info["shaping"]) < 0.005
     with pytest.raises(ValueError, match="velocity_match"):
         musclepat.RunnerEnv(config={"shaping": {"velocity_match": -1.0}})
+
+
+@pytest.mark.parametrize(
+    "config, field",
+    [
+        ({"difficulty": 3}, "runner.difficulty = 3"),
+        ({"difficulty": 7}, "runner.difficulty = 7"),
+        ({"substeps": 0}, "runner.substeps = 0"),
+        ({"observation": {"history": 500}}, "runner.observation.history = 500"),
+    ],
+)
+def test_out_of_range_settings_raise_value_error_naming_the_field(config, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        musclepat.RunnerEnv(config=config)
