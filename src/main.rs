@@ -452,6 +452,10 @@ struct EvalArgs {
     /// episode of each agent of --run beats one of this agent's, with its 95% interval.
     #[arg(long)]
     against: Option<PathBuf>,
+    /// DQN agents: the share of their decisions on patterns found in only one source of this
+    /// library (e.g. a merged harvest), in several, or in none.
+    #[arg(long)]
+    sources: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -607,8 +611,28 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         }
         None => None,
     };
+    let source_lib = a.sources.as_deref().map(musclepat::harvest::PatternLibrary::load).transpose()?;
     for d in &dirs {
-        let (kind, s) = evaluate(d)?;
+        let (kind, s, shares) = match &source_lib {
+            Some(lib) => {
+                if !dqn::is_dqn_run(d)? {
+                    bail!(
+                        "{}: --sources is for DQN agents (their decisions are library patterns)",
+                        d.display()
+                    );
+                }
+                let (s, used) = dqn::evaluate_usage(d, a.episodes, &changes, a.best)?;
+                let used: Vec<(musclepat::harvest::Pattern, u64)> = used
+                    .iter()
+                    .map(|(x, n)| Ok((musclepat::harvest::binarize(x, lib.threshold())?, *n)))
+                    .collect::<Result<_>>()?;
+                (if a.best { "dqn-best" } else { "dqn" }, s, Some(lib.source_shares(&used)))
+            }
+            None => {
+                let (kind, s) = evaluate(d)?;
+                (kind, s, None)
+            }
+        };
         let improvement = baseline
             .as_ref()
             .and_then(|(_, b)| musclepat::run::stats::probability_of_improvement_ci(&s.episode_scores, &b.episode_scores));
@@ -621,6 +645,9 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             for (k, x) in changes.record() {
                 v[k] = x;
             }
+            if let Some(sh) = &shares {
+                v["decisions_by_source"] = serde_json::to_value(sh)?;
+            }
             if let (Some((dir, b)), Some((p, ci))) = (&baseline, improvement) {
                 v["against"] = serde_json::json!({"agent": dir.display().to_string(), "mean_distance": b.mean_distance,
                     "mean_return": b.mean_return, "falls": b.falls, "probability_of_improvement": p, "ci95_probability_of_improvement": ci});
@@ -630,6 +657,14 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             println!("{} ({kind}): {}", d.display(), eval_line(&s));
             if let Some((p, [lo, hi])) = improvement {
                 println!("  P(beats the --against agent on an episode) = {p:.3} (95% CI {lo:.3}-{hi:.3})");
+            }
+            for (source, share) in shares.iter().flatten() {
+                let whose = match source.as_str() {
+                    "shared" => "found in several sources".to_string(),
+                    "not in library" => "not in the library".to_string(),
+                    id => format!("found only in {id}"),
+                };
+                println!("  decisions on patterns {whose}: {:.1}%", 100.0 * share);
             }
         }
         all.push(s);

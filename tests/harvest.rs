@@ -428,3 +428,18 @@ fn committed_libraries_hold_no_absolute_path_and_harvests_record_relative_ones()
         std::path::Path::new("/elsewhere/x")
     );
 }
+
+#[test]
+fn source_shares_attribute_decisions_to_the_sources_holding_their_patterns() {
+    let mut lib = PatternLibrary::new(names(), 0.5).unwrap();
+    lib.add_source(source("a")).unwrap();
+    lib.add_source(source("b")).unwrap();
+    for (src, t) in [("a", P1), ("a", P2), ("b", P2), ("b", P5)] {
+        lib.record(src, 0, &outputs(t.parse().unwrap(), false)).unwrap();
+    }
+    let p = |t: &str| t.parse::<Pattern>().unwrap();
+    // 6 decisions on P1 (a only), 2 on P2 (both), 1 on P5 (b only), 1 on P9 (neither).
+    let shares = lib.source_shares(&[(p(P1), 6), (p(P2), 2), (p(P5), 1), (p(P9), 1)]);
+    let got: Vec<(&str, f64)> = shares.iter().map(|(k, v)| (k.as_str(), (v * 10.0).round() / 10.0)).collect();
+    assert_eq!(got, [("a", 0.6), ("b", 0.1), ("not in library", 0.1), ("shared", 0.2)]);
+}

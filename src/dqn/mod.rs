@@ -582,6 +582,34 @@ pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<Eva
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
 
+/// [`evaluate_in`] (or, with `best`, [`evaluate_best_in`]) counting the decisions that
+/// executed each action: `(excitations, decisions)` per action used, most used first.
+pub fn evaluate_usage(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -> Result<(EvalStats, Vec<(Vec<f32>, u64)>)> {
+    let (mut agent, mut cfg, set) = load_agent(dir)?;
+    if best {
+        let Some(b) = best_weights(dir) else {
+            bail!("{}: no best weights (train with eval_every > 0)", dir.display());
+        };
+        agent.load(&b, false)?;
+    }
+    cfg.runner = changes.apply(&cfg.runner)?;
+    let mut env = build_env(&cfg)?;
+    let mut counts = vec![0u64; set.env_actions.len()];
+    let stats = evaluate_policy(&mut env, episodes, |o| {
+        let a = agent.act(o)?;
+        counts[a] += 1;
+        Ok(set.env_actions[a].clone())
+    })?;
+    let mut used: Vec<(Vec<f32>, u64)> = counts
+        .into_iter()
+        .enumerate()
+        .filter(|(_, n)| *n > 0)
+        .map(|(i, n)| (set.env_actions[i].clone(), n))
+        .collect();
+    used.sort_by(|a, b| b.1.cmp(&a.1));
+    Ok((stats, used))
+}
+
 /// Evaluate the best weights kept by validation (`best/`), on the evaluation seeds (which
 /// validation never saw).
 pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {

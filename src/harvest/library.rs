@@ -678,6 +678,22 @@ impl PatternLibrary {
             partial: self.partial,
         }
     }
+    /// Where an agent's decisions came from: for `used` (patterns with the decisions that
+    /// executed each), the share of decisions on patterns found in only one source (per
+    /// source id), in several (`"shared"`), and in none (`"not in library"`). Shares sum to 1.
+    pub fn source_shares(&self, used: &[(Pattern, u64)]) -> BTreeMap<String, f64> {
+        let total: u64 = used.iter().map(|(_, n)| n).sum();
+        let mut shares: BTreeMap<String, f64> = BTreeMap::new();
+        for (p, n) in used {
+            let key = match self.counts.get(p).map(|e| e.sources.keys().collect::<Vec<_>>()) {
+                None => "not in library".to_string(),
+                Some(ids) if ids.len() == 1 => ids[0].clone(),
+                Some(_) => "shared".to_string(),
+            };
+            *shares.entry(key).or_default() += *n as f64 / total.max(1) as f64;
+        }
+        shares
+    }
 
     /// Patterns, most frequent first (ties by bits).
     pub fn patterns(&self) -> Vec<Pattern> {
