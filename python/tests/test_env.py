@@ -167,14 +167,14 @@ def test_velocity_match_shaping_is_reported_apart_and_checked():
 
 
 @pytest.mark.parametrize(
-    "config, field",
+    "kwargs, field",
     [
         ({"difficulty": 3}, "runner.difficulty = 3"),
         ({"difficulty": 7}, "runner.difficulty = 7"),
-        ({"substeps": 0}, "runner.substeps = 0"),
-        ({"observation": {"history": 500}}, "runner.observation.history = 500"),
+        ({"config": {"substeps": 0}}, "runner.substeps = 0"),
+        ({"config": {"observation": {"history": 500}}}, "runner.observation.history = 500"),
     ],
 )
-def test_out_of_range_settings_raise_value_error_naming_the_field(config, field):
+def test_out_of_range_settings_raise_value_error_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
-        musclepat.RunnerEnv(config=config)
+        musclepat.RunnerEnv(**kwargs)
