@@ -582,9 +582,12 @@ pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<Eva
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
 
+/// The actions an evaluation executed: `(excitations, decisions)` per action used.
+pub type ActionUsage = Vec<(Vec<f32>, u64)>;
+
 /// [`evaluate_in`] (or, with `best`, [`evaluate_best_in`]) counting the decisions that
-/// executed each action: `(excitations, decisions)` per action used, most used first.
-pub fn evaluate_usage(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -> Result<(EvalStats, Vec<(Vec<f32>, u64)>)> {
+/// executed each action, most used first.
+pub fn evaluate_usage(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -> Result<(EvalStats, ActionUsage)> {
     let (mut agent, mut cfg, set) = load_agent(dir)?;
     if best {
         let Some(b) = best_weights(dir) else {
@@ -600,13 +603,13 @@ pub fn evaluate_usage(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool
         counts[a] += 1;
         Ok(set.env_actions[a].clone())
     })?;
-    let mut used: Vec<(Vec<f32>, u64)> = counts
+    let mut used: ActionUsage = counts
         .into_iter()
         .enumerate()
         .filter(|(_, n)| *n > 0)
         .map(|(i, n)| (set.env_actions[i].clone(), n))
         .collect();
-    used.sort_by(|a, b| b.1.cmp(&a.1));
+    used.sort_by_key(|u| std::cmp::Reverse(u.1));
     Ok((stats, used))
 }
 
