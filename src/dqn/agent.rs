@@ -192,26 +192,28 @@ impl DqnAgent {
             (Some(l), Some((_, m))) if l != a => q + m,
             _ => q,
         };
+        let full_scoring = || -> Result<Vec<usize>> {
+            let q = self.q_all(obs, n, target)?;
+            Ok((0..n)
+                .map(|i| {
+                    let row: Vec<f32> = q[i * p..(i + 1) * p].iter().enumerate().map(|(a, &v)| shift(i, a, v)).collect();
+                    argmax(&row)
+                })
+                .collect())
+        };
         let k = self.cfg.shortlist;
+        if k == 0 || k >= p {
+            return full_scoring();
+        }
         let ad = lib.actions().dim(1)?;
         let u = self.advantage_weights(obs, n, target)?;
         let anchors: Vec<f32> = match &u {
             Some(u) => u.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect(),
             None => (0..n).flat_map(|_| lib.actions_flat()[..ad].iter().copied()).collect(),
         };
-        let slopes = if k == 0 || k >= p {
-            None
-        } else {
-            lib.action_slopes(obs, n, &anchors)?
-        };
-        let Some(mut slopes) = slopes else {
-            let q = self.q_all(obs, n, target)?;
-            return Ok((0..n)
-                .map(|i| {
-                    let row: Vec<f32> = q[i * p..(i + 1) * p].iter().enumerate().map(|(a, &v)| shift(i, a, v)).collect();
-                    argmax(&row)
-                })
-                .collect());
+        // A critic off the fused path (layer norm, other activations) is scored in full.
+        let Some(mut slopes) = lib.action_slopes(obs, n, &anchors)? else {
+            return full_scoring();
         };
         if let Some(u) = &u {
             slopes.iter_mut().zip(u).for_each(|(s, u)| *s += 2.0 * u);
