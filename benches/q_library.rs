@@ -8,7 +8,11 @@
 //! state twice) as the library grows, for the plain critic and for the pattern agent's update
 //! (per-muscle advantage + large-margin loss toward demonstrator labels), side by side.
 //!
-//! `cargo bench --bench q_library [-- --json]`
+//! First, the pattern agent's update from `agents/paper/seed_0` over 214, 1,000 and 2,000
+//! harvested patterns, scoring the whole library and a shortlist of 8, beside the DDPG update
+//! at the same widths and batch (`dqn_update` objects; `--dqn-update` runs only these).
+//!
+//! `cargo bench --bench q_library [-- --json] [--dqn-update]`
 use candle_core::{Device, Tensor};
 use musclepat::dqn::LibraryQ;
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
