@@ -330,18 +330,15 @@ impl TrainConfig {
     /// Every setting in its range, and the combinations that depend on each other: the
     /// runner's, DDPG's with its noise, exploration's, the restart judge's and the stall's.
     pub fn validate(&self) -> Result<()> {
-        use crate::util::{ensure_at_least, ensure_in, ensure_min, ensure_setting};
-        ensure_min("total_steps", self.total_steps, 1)?;
-        ensure_min("checkpoint_every", self.checkpoint_every, 1)?;
-        ensure_setting(
-            "eval_episodes",
+        use crate::util::{ensure_in, ensure_min};
+        crate::run::check_schedule(
+            self.total_steps,
+            self.checkpoint_every,
+            self.eval_every,
             self.eval_episodes,
-            &format!("at least 1 with eval_every = {}", self.eval_every),
-            self.eval_every == 0 || self.eval_episodes >= 1,
+            self.eval_reset_noise_scale,
+            self.eval_unperturbed_episodes,
         )?;
-        if let Some(x) = self.eval_reset_noise_scale {
-            ensure_at_least("eval_reset_noise_scale", x, 0.0)?;
-        }
         self.runner.check()?;
         self.ddpg.validate()?;
         let e = &self.explore;

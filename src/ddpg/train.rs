@@ -145,12 +145,6 @@ pub fn train_with(
             .context("eval_reset_noise_scale")?,
         ..cfg.clone()
     };
-    if cfg.eval_unperturbed_episodes > 0 && cfg.eval_reset_noise_scale.is_none() {
-        bail!(
-            "eval_unperturbed_episodes = {} needs eval_reset_noise_scale",
-            cfg.eval_unperturbed_episodes
-        );
-    }
     let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
     let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
     let mut lc = crate::loop_config!(cfg, TrainConfig, &make_env, None, Vec::new());

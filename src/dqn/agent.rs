@@ -39,7 +39,7 @@ struct Branch {
     /// `[P, a]`.
     codes: Tensor,
     /// `[a, P]` as a plain array (the dense path's product).
-    codes_flat_t: Option<Vec<f32>>,
+    codes_flat_t: Vec<f32>,
     /// `[P, a]` as a plain array.
     codes_flat: Vec<f32>,
 }
@@ -48,6 +48,12 @@ impl Branch {
     /// `u(s) . (2 p - 1)` for every pattern: `[n, P]` values, row-major.
     fn values(&self, net: &Mlp, obs: &Tensor) -> Result<Vec<f32>> {
         Ok(net.forward_detached(obs)?.matmul(&self.codes_t)?.flatten_all()?.to_vec1()?)
+    }
+
+    /// `u . (2 p_a - 1)` for one state's advantage `u` and pattern `a`.
+    fn term(&self, u: &[f32], a: usize) -> f32 {
+        let ad = u.len();
+        u.iter().zip(&self.codes_flat[a * ad..(a + 1) * ad]).map(|(u, c)| u * c).sum()
     }
 }
 
@@ -96,7 +102,7 @@ impl DqnAgent {
                 u,
                 target,
                 codes_t: codes.t()?.contiguous()?,
-                codes_flat_t: Some(crate::nn::flat(&codes.t()?.contiguous()?)?),
+                codes_flat_t: crate::nn::flat(&codes.t()?.contiguous()?)?,
                 codes_flat: crate::nn::flat(&codes)?,
                 codes,
             })
@@ -144,11 +150,7 @@ impl DqnAgent {
         if let (Some(u), Some(br)) = (self.advantage_weights(obs, n, target)?, &self.branch) {
             let ad = u.len() / n.max(1);
             for (i, (q, &a)) in q.iter_mut().zip(actions).enumerate() {
-                *q += u[i * ad..(i + 1) * ad]
-                    .iter()
-                    .zip(&br.codes_flat[a * ad..(a + 1) * ad])
-                    .map(|(u, c)| u * c)
-                    .sum::<f32>();
+                *q += br.term(&u[i * ad..(i + 1) * ad], a);
             }
         }
         Ok(q)
@@ -160,14 +162,14 @@ impl DqnAgent {
             return Ok(None);
         };
         let net = if target { &br.target } else { &br.u };
-        if let (true, Some(codes_t)) = (dense::supports(net), &br.codes_flat_t) {
-            // u(s) on the dense path, then one [n, a] x [a, P] product with the codes.
-            let u = with_params(net, |p| Shape::of(net).map(|sh| sh.forward(p, obs, n).out))??;
-            let (a, p) = (net.out_dim(), codes_t.len() / net.out_dim());
-            return Ok(Some(super::q_library::product(n, a, p, &u, codes_t)));
+        if !dense::supports(net) {
+            let x = Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?;
+            return Ok(Some(br.values(net, &x)?));
         }
-        let x = Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?;
-        Ok(Some(br.values(net, &x)?))
+        // u(s) on the dense path, then one [n, a] x [a, P] product with the codes.
+        let u = self.advantage_weights(obs, n, target)?.expect("a branch");
+        let (a, p) = (net.out_dim(), br.codes_flat_t.len() / net.out_dim());
+        Ok(Some(super::q_library::product(n, a, p, &u, &br.codes_flat_t)))
     }
 
     /// The greedy action of each of `n` states under the online or `target` networks; with
@@ -233,12 +235,8 @@ impl DqnAgent {
         let mut q = lib.q_pairs(critic, obs, n, &pairs)?;
         if let (Some(u), Some(br)) = (&u, &self.branch) {
             for (q, &(i, a)) in q.iter_mut().zip(&pairs) {
-                let (i, a) = (i as usize, a as usize);
-                *q += u[i * ad..(i + 1) * ad]
-                    .iter()
-                    .zip(&br.codes_flat[a * ad..(a + 1) * ad])
-                    .map(|(u, c)| u * c)
-                    .sum::<f32>();
+                let i = i as usize;
+                *q += br.term(&u[i * ad..(i + 1) * ad], a as usize);
             }
         }
         let mut best: Vec<(usize, f32)> = vec![(usize::MAX, f32::NEG_INFINITY); n];
@@ -467,8 +465,7 @@ impl DqnAgent {
                 let bs = Shape::of(&br.u)?;
                 let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
                 for (r, &(i, a)) in rows.iter().enumerate() {
-                    let u = &bt.out[i * ad..(i + 1) * ad];
-                    q[r] += u.iter().zip(&br.codes_flat[a * ad..(a + 1) * ad]).map(|(u, c)| u * c).sum::<f32>();
+                    q[r] += br.term(&bt.out[i * ad..(i + 1) * ad], a);
                 }
                 Some((bs, bt))
             }

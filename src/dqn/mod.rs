@@ -381,12 +381,6 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         loss: f32::NAN,
         obs_dim,
     };
-    if cfg.eval_unperturbed_episodes > 0 && cfg.eval_reset_noise_scale.is_none() {
-        bail!(
-            "eval_unperturbed_episodes = {} needs eval_reset_noise_scale",
-            cfg.eval_unperturbed_episodes
-        );
-    }
     let validation = DqnTrainConfig {
         runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
             .apply(&cfg.runner)
@@ -675,18 +669,15 @@ impl DqnConfig {
 impl DqnTrainConfig {
     /// Every setting in its range, and the combinations that depend on each other.
     pub fn validate(&self) -> Result<()> {
-        use crate::util::{ensure_at_least, ensure_min, ensure_setting};
-        ensure_min("total_steps", self.total_steps, 1)?;
-        ensure_min("checkpoint_every", self.checkpoint_every, 1)?;
-        ensure_setting(
-            "eval_episodes",
+        use crate::util::ensure_min;
+        crate::run::check_schedule(
+            self.total_steps,
+            self.checkpoint_every,
+            self.eval_every,
             self.eval_episodes,
-            &format!("at least 1 with eval_every = {}", self.eval_every),
-            self.eval_every == 0 || self.eval_episodes >= 1,
+            self.eval_reset_noise_scale,
+            self.eval_unperturbed_episodes,
         )?;
-        if let Some(x) = self.eval_reset_noise_scale {
-            ensure_at_least("eval_reset_noise_scale", x, 0.0)?;
-        }
         if let Some(t) = self.top {
             ensure_min("top", t as u64, 1)?;
         }

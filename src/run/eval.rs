@@ -123,6 +123,35 @@ impl EvalEnv {
     }
 }
 
+/// The checks every learner's run schedule shares: step counts of at least 1, validation
+/// with at least one episode when it is on, a perturbed-start scale >= 0, and unperturbed
+/// validation episodes only beside perturbed ones.
+pub fn check_schedule(
+    total_steps: u64,
+    checkpoint_every: u64,
+    eval_every: u64,
+    eval_episodes: usize,
+    eval_reset_noise_scale: Option<f64>,
+    eval_unperturbed_episodes: usize,
+) -> Result<()> {
+    use crate::util::{ensure_at_least, ensure_min, ensure_setting};
+    ensure_min("total_steps", total_steps, 1)?;
+    ensure_min("checkpoint_every", checkpoint_every, 1)?;
+    ensure_setting(
+        "eval_episodes",
+        eval_episodes,
+        &format!("at least 1 with eval_every = {eval_every}"),
+        eval_every == 0 || eval_episodes >= 1,
+    )?;
+    if let Some(x) = eval_reset_noise_scale {
+        ensure_at_least("eval_reset_noise_scale", x, 0.0)?;
+    }
+    if eval_unperturbed_episodes > 0 && eval_reset_noise_scale.is_none() {
+        bail!("eval_unperturbed_episodes = {eval_unperturbed_episodes} needs eval_reset_noise_scale");
+    }
+    Ok(())
+}
+
 /// Run `episodes` deterministic episodes of `policy` on `env` (evaluation seeds).
 pub fn evaluate_policy(env: &mut dyn Env, episodes: usize, policy: impl FnMut(&[f32]) -> Result<Vec<f32>>) -> Result<EvalStats> {
     evaluate_policy_from(env, episodes, EVAL_SEED_BASE, policy)

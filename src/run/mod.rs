@@ -13,8 +13,8 @@ pub mod stats;
 
 pub use action_set::{ActionSet, Expansion};
 pub use eval::{
-    EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, evaluate_policy, evaluate_policy_from, record_validation,
-    validation_score,
+    EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, check_schedule, evaluate_policy, evaluate_policy_from,
+    record_validation, validation_score,
 };
 pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};
