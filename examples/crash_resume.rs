@@ -6,8 +6,9 @@
 //! ```sh
 //! cargo run --release --example crash_resume -- --kills 20 --json
 //! ```
-//! Files are compared byte for byte, except wall-clock figures: the `sps` column of CSV logs
-//! and `steps_per_s` / `sps` / `seconds` JSON keys; `plots/`, `report.md` and `stages/` (the
+//! Files are compared byte for byte, except wall-clock figures: the `sps` column of CSV logs,
+//! `steps_per_s` / `sps` / `seconds` JSON keys, and the wall times and `charts/SPS` of
+//! TensorBoard event files (compared as their other scalars); `plots/`, `report.md` and `stages/` (the
 //! pipeline's timings) are left out. Hidden files (`.name.tmpPID`, `.checkpoint.new`) are the
 //! debris of a killed write and are counted, not compared.
 use anyhow::{Context, Result, bail};
@@ -148,7 +149,16 @@ fn snapshot(dir: &Path) -> Result<(BTreeMap<String, Vec<u8>>, usize)> {
             }
             let bytes = std::fs::read(&p)?;
             let rel = p.strip_prefix(root)?.to_string_lossy().to_string();
-            let content = if name.ends_with(".csv") {
+            let content = if name.contains("tfevents") {
+                // TensorBoard's event file: its scalars, without wall times and SPS.
+                let scalars = musclepat::run::tensorboard::read_scalars(&p)?;
+                let kept: Vec<String> = scalars
+                    .iter()
+                    .filter(|s| s.tag != "charts/SPS")
+                    .map(|s| format!("{} {} {}", s.tag, s.step, s.value))
+                    .collect();
+                kept.join("\n").into_bytes()
+            } else if name.ends_with(".csv") {
                 musclepat::run::offpolicy::without_sps_column(&String::from_utf8_lossy(&bytes)).into_bytes()
             } else if name.ends_with(".json") {
                 match serde_json::from_slice::<serde_json::Value>(&bytes) {

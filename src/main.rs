@@ -58,6 +58,9 @@ enum Cmd {
         /// Run folder (default: runs/<preset>-pipeline).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// No TensorBoard event files beside the stages' `train.csv`.
+        #[arg(long)]
+        no_tensorboard: bool,
     },
 }
 
@@ -202,6 +205,9 @@ struct ExploreArgs {
     /// Overrides of the continued agents' config, e.g. `--set eval_every=10000` (repeatable).
     #[arg(long = "set")]
     sets: Vec<String>,
+    /// No TensorBoard event file beside `train.csv` (as `--set tensorboard=false`).
+    #[arg(long)]
+    no_tensorboard: bool,
 }
 
 #[derive(Args)]
@@ -386,6 +392,9 @@ struct RunArgs {
     /// Runner difficulty (0, 1, 2).
     #[arg(long)]
     difficulty: Option<u32>,
+    /// No TensorBoard event file beside `train.csv` (as `--set tensorboard=false`).
+    #[arg(long)]
+    no_tensorboard: bool,
 }
 
 #[derive(Args)]
@@ -553,6 +562,7 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
     if let Some(p) = a.init_from {
         cfg.init_from = Some(p);
     }
+    cfg.tensorboard &= !a.run.no_tensorboard;
     let cfg = cfg.with_overrides(&a.run.sets)?;
     // A config with `explore.library` explores over it (scenario A) from the start.
     let res = musclepat::explore::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
@@ -892,6 +902,7 @@ fn cmd_dqn(a: DqnArgs) -> Result<()> {
     if let Some(d) = a.run.difficulty {
         cfg.runner.difficulty = d;
     }
+    cfg.tensorboard &= !a.run.no_tensorboard;
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(
@@ -917,7 +928,11 @@ fn cmd_explore(a: ExploreArgs) -> Result<()> {
     } else {
         musclepat::explore::ExploreStart::Checkpoint
     };
-    for (dir, r) in musclepat::explore::explore(&a.run, &a.out, a.steps, &cfg, start, &a.sets, true)? {
+    let mut sets = a.sets.clone();
+    if a.no_tensorboard {
+        sets.push("tensorboard=false".into());
+    }
+    for (dir, r) in musclepat::explore::explore(&a.run, &a.out, a.steps, &cfg, start, &sets, true)? {
         println!(
             "{}: {} steps, {} episodes, recent return {:.2}, {} library actions, {:.0} steps/s",
             dir.display(),
@@ -1109,8 +1124,14 @@ fn main() -> Result<()> {
         Cmd::Explore(a) => cmd_explore(a),
         Cmd::Ladder(a) => cmd_ladder(a),
         Cmd::Plot(c) => cmd_plot(c),
-        Cmd::Pipeline { preset, out } => {
-            let cfg = musclepat::pipeline::PipelineConfig::shipped(&preset)?;
+        Cmd::Pipeline {
+            preset,
+            out,
+            no_tensorboard,
+        } => {
+            let mut cfg = musclepat::pipeline::PipelineConfig::shipped(&preset)?;
+            cfg.train.tensorboard &= !no_tensorboard;
+            cfg.dqn.tensorboard &= !no_tensorboard;
             let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{preset}-pipeline")));
             let report = musclepat::pipeline::run(&cfg, &out, true)?;
             println!("wrote {}", report.display());

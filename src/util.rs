@@ -75,6 +75,11 @@ fn swap_sibling(dir: &Path, tag: &str) -> Result<PathBuf> {
     Ok(dir.with_file_name(format!(".{}.{tag}", name.to_string_lossy())))
 }
 
+/// For `skip_serializing_if`: a switch left at its default `true` stays out of saved configs.
+pub fn is_true(b: &bool) -> bool {
+    *b
+}
+
 /// Read a whole file, naming it on error.
 pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))

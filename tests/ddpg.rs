@@ -1,6 +1,7 @@
 //! DDPG: real learning at small scale, bit-for-bit determinism and resume, clear errors.
 use musclepat::ddpg::{self, TrainConfig};
 use musclepat::env::RunnerConfig;
+use musclepat::run::tensorboard::{EVENT_FILE, read_scalars};
 
 fn small(seed: u64, steps: u64) -> TrainConfig {
     let mut c = TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/pendulum.toml")).unwrap();
@@ -292,6 +293,67 @@ fn resume_is_bit_for_bit(cfg: TrainConfig) {
             .collect::<Vec<_>>()
     };
     assert_eq!(rows(a.path()), rows(b.path()));
+    // The event file: the same scalars at the same steps, none twice (SPS is wall-clock).
+    let events = |d: &std::path::Path| {
+        read_scalars(&d.join(EVENT_FILE))
+            .unwrap()
+            .into_iter()
+            .filter(|s| s.tag != "charts/SPS")
+            .map(|s| (s.tag, s.step, s.value))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(events(a.path()), events(b.path()));
+}
+
+/// The TensorBoard event file beside `train.csv`: each column under CleanRL's tag with one
+/// point per row and the row's value, validation under `eval/` at its steps; off, no file.
+#[test]
+fn the_event_file_holds_train_csv_and_validation() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = small(0, 1400);
+    cfg.eval_every = 400;
+    cfg.eval_episodes = 1;
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    let scalars = read_scalars(&dir.path().join(EVENT_FILE)).unwrap();
+    let series = |tag: &str| {
+        scalars
+            .iter()
+            .filter(|s| s.tag == tag)
+            .map(|s| (s.step, s.value))
+            .collect::<Vec<_>>()
+    };
+    let column = |file: &str, col: &str| {
+        let text = std::fs::read_to_string(dir.path().join(file)).unwrap();
+        let mut lines = text.lines();
+        let i = lines.next().unwrap().split(',').position(|c| c == col).unwrap();
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].parse::<i64>().unwrap(), f[i].parse::<f32>().unwrap())
+            })
+            .filter(|(_, v)| v.is_finite())
+            .collect::<Vec<_>>()
+    };
+    for (col, tag) in [
+        ("return", "charts/episodic_return"),
+        ("length", "charts/episodic_length"),
+        ("qf_loss", "losses/qf_loss"),
+    ] {
+        let want = column("train.csv", col);
+        // 7 episodes of 200 steps; the loss from the first update (learning_starts = 1000).
+        assert_eq!(want.len(), if col == "qf_loss" { 2 } else { 7 }, "{col}");
+        assert_eq!(series(tag), want, "{tag}");
+    }
+    assert_eq!(series("charts/SPS").len(), 7);
+    assert_eq!(series("eval/mean_return"), column("validation.csv", "mean_return"));
+    assert_eq!(series("eval/mean_return").len(), 3);
+    assert_eq!(series("eval/falls").len(), 3);
+    let off = tempfile::tempdir().unwrap();
+    cfg.tensorboard = false;
+    ddpg::train(&cfg, off.path(), false, false).unwrap();
+    assert!(!off.path().join(EVENT_FILE).exists());
+    assert!(!std::fs::read_to_string(off.path().join("config.toml")).unwrap().is_empty());
 }
 
 #[test]

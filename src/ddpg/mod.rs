@@ -178,6 +178,10 @@ pub struct TrainConfig {
     /// training env's own starts and ranks weights by the lower of the two mean scores, so
     /// that the kept gait runs from the 2017 start and survives perturbed ones (0: off).
     pub eval_unperturbed_episodes: usize,
+    /// Write a TensorBoard event file (`events.out.tfevents.musclepat`) beside `train.csv`:
+    /// the same scalars under CleanRL's tags, and validation under `eval/`. Default true.
+    #[serde(skip_serializing_if = "crate::util::is_true")]
+    pub tensorboard: bool,
     /// Population-style restarts of an attempt that has not learned by a deadline (off by
     /// default): fresh weights from the seed and the attempt number, an empty replay and the
     /// noise schedule from its start; `best/` keeps the best weights of all attempts and
@@ -257,6 +261,7 @@ impl Default for TrainConfig {
             eval_episodes: 5,
             eval_reset_noise_scale: None,
             eval_unperturbed_episodes: 0,
+            tensorboard: true,
             restart: crate::run::RestartConfig::default(),
             stall: crate::run::StallConfig::default(),
             ddpg: DdpgConfig::default(),

@@ -187,6 +187,10 @@ pub struct DqnTrainConfig {
     /// With `eval_reset_noise_scale`, validation also runs this many episodes from the
     /// training env's own starts and ranks weights by the lower of the two mean scores (0: off).
     pub eval_unperturbed_episodes: usize,
+    /// Write a TensorBoard event file (`events.out.tfevents.musclepat`) beside `train.csv`:
+    /// the same scalars under CleanRL's tags, and validation under `eval/`. Default true.
+    #[serde(skip_serializing_if = "crate::util::is_true")]
+    pub tensorboard: bool,
     /// Hyper-parameters.
     pub dqn: DqnConfig,
 }
@@ -208,6 +212,7 @@ impl Default for DqnTrainConfig {
             eval_episodes: 5,
             eval_reset_noise_scale: None,
             eval_unperturbed_episodes: 0,
+            tensorboard: true,
             dqn: DqnConfig::default(),
         }
     }

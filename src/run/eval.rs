@@ -224,6 +224,21 @@ pub fn validation_score(v: &EvalStats) -> f64 {
     v.mean_distance.unwrap_or(v.mean_return)
 }
 
+/// The `validation.csv` header and row of one validation round at agent step `step`.
+pub fn validation_row(step: u64, v: &EvalStats, unperturbed: Option<&EvalStats>) -> (&'static str, String) {
+    let distance = |e: &EvalStats| e.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default();
+    let mut row = format!("{step},{:.6},{},{},{}", v.mean_return, distance(v), v.falls, v.episodes);
+    if let Some(u) = unperturbed {
+        row += &format!(",{},{}", distance(u), u.falls);
+        (
+            "step,mean_return,mean_distance,falls,episodes,unperturbed_distance,unperturbed_falls",
+            row,
+        )
+    } else {
+        ("step,mean_return,mean_distance,falls,episodes", row)
+    }
+}
+
 /// Log one validation to `dir/validation.csv` (`step,mean_return,mean_distance,falls,episodes`,
 /// then `unperturbed_distance,unperturbed_falls` when `unperturbed` is given) and, when it beats
 /// the best score so far, update `best`, save the weights with `save(dir/best)` and then
@@ -238,25 +253,18 @@ pub fn record_validation(
     save: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<f64> {
     let path = dir.join("validation.csv");
+    let (header, row) = validation_row(step, v, unperturbed);
     let mut text = if path.exists() {
         read_to_string(&path)?
-    } else if unperturbed.is_some() {
-        "step,mean_return,mean_distance,falls,episodes,unperturbed_distance,unperturbed_falls\n".to_string()
     } else {
-        "step,mean_return,mean_distance,falls,episodes\n".to_string()
+        format!("{header}\n")
     };
     // A resumed run validates again at the steps after its checkpoint: keep one row per step.
     let keep: Vec<&str> = text
         .lines()
         .filter(|l| l.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_none_or(|s| s < step))
         .collect();
-    text = keep.join("\n") + "\n";
-    let distance = |e: &EvalStats| e.mean_distance.map(|d| format!("{d:.4}")).unwrap_or_default();
-    text += &format!("{step},{:.6},{},{},{}", v.mean_return, distance(v), v.falls, v.episodes);
-    if let Some(u) = unperturbed {
-        text += &format!(",{},{}", distance(u), u.falls);
-    }
-    text += "\n";
+    text = keep.join("\n") + "\n" + &row + "\n";
     write_atomic(&path, text.as_bytes())?;
     let score = match unperturbed {
         Some(u) => validation_score(v).min(validation_score(u)),

@@ -10,11 +10,12 @@ pub mod progress;
 pub mod restart;
 pub mod stall;
 pub mod stats;
+pub mod tensorboard;
 
 pub use action_set::{ActionSet, Expansion};
 pub use eval::{
     EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, check_schedule, evaluate_policy, evaluate_policy_from,
-    record_validation, validation_score,
+    record_validation, validation_row, validation_score,
 };
 pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};

@@ -5,7 +5,7 @@
 
 use super::{
     Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar,
-    progress_visible, record_validation,
+    progress_visible, record_validation, tensorboard::EventLog, validation_row,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
@@ -116,6 +116,8 @@ pub struct LoopConfig<'a, C: Serialize> {
     pub restart: RestartConfig,
     /// When a training episode that stands still ends (off unless the config sets it).
     pub stall: StallConfig,
+    /// Write a TensorBoard event file beside `train.csv` ([`super::tensorboard`]).
+    pub tensorboard: bool,
 }
 
 /// The [`LoopConfig`] of a training config with the usual fields (`seed`, `total_steps`,
@@ -137,6 +139,7 @@ macro_rules! loop_config {
             files: $files,
             restart: Default::default(),
             stall: Default::default(),
+            tensorboard: $cfg.tensorboard,
         }
     };
 }
@@ -234,6 +237,12 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         write_atomic(&csv_path, format!("{CSV_COLUMNS}{}\n", L::COLUMNS).as_bytes())?;
         truncate_restarts(dir, 0)?;
     }
+    let header = format!("{CSV_COLUMNS}{}", L::COLUMNS);
+    let mut events = if c.tensorboard {
+        EventLog::create(dir, &read_to_string(&csv_path)?, step)?
+    } else {
+        EventLog::off()
+    };
     let mut csv = std::fs::OpenOptions::new()
         .append(true)
         .open(&csv_path)
@@ -268,14 +277,15 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         };
         episode += 1;
         let sps = (step - step0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        writeln!(
-            csv,
+        let row = format!(
             "{step},{episode},{ep_ret:.6},{ep_len},{},{},{},{sps:.1}{}",
             u8::from(s.terminated),
             u8::from(!s.terminated),
             s.info.distance.map(|d| format!("{d:.4}")).unwrap_or_default(),
             learner.log_values()
-        )?;
+        );
+        writeln!(csv, "{row}")?;
+        events.train_row(&header, &row)?;
         csv_rows += 1;
         recent.push(ep_ret);
         if recent.len() > 10 {
@@ -300,6 +310,8 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             let v = validate(c.make_env, c.eval_episodes)?;
             let u = c.unperturbed.map(|(make, episodes)| validate(make, episodes)).transpose()?;
             let score = record_validation(dir, step, &v, u.as_ref(), &mut best_score, |best| learner.save_best(best))?;
+            let (eval_header, eval_row) = validation_row(step, &v, u.as_ref());
+            events.eval_row(eval_header, &eval_row)?;
             verdict = c.restart.judge_validation(&mut attempt, step, score);
         }
         // Judged after validation, so that `best/` has seen the attempt's last weights.
