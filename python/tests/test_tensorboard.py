@@ -3,11 +3,7 @@ import csv
 import math
 
 import pytest
-
-event_accumulator = pytest.importorskip(
-    "tensorboard.backend.event_processing.event_accumulator",
-    reason="tensorboard is in the [test] extras",
-)
+from tensorboard.backend.event_processing import event_accumulator  # in the [test] extras
 
 
 def test_event_file_holds_train_csv_under_cleanrl_tags(cli, tmp_path):
