@@ -273,6 +273,10 @@ struct HarvestArgs {
     /// Runner difficulty of the harvest episodes (default: each run's own).
     #[arg(long)]
     difficulty: Option<u32>,
+    /// Perturbed starts for the harvest episodes (radians, as `eval --reset-noise`): at
+    /// difficulty 0 each episode is its own trajectory.
+    #[arg(long)]
+    reset_noise: Option<f64>,
     /// An output is "on" above this.
     #[arg(long, default_value_t = harvest::HarvestConfig::default().threshold)]
     threshold: f32,
@@ -750,6 +754,7 @@ fn cmd_harvest(a: HarvestArgs) -> Result<()> {
         let cfg = harvest::HarvestConfig {
             episodes: a.episodes,
             difficulty: a.difficulty,
+            reset_noise_scale: a.reset_noise,
             threshold: a.threshold,
             threads: a.threads,
             per: a.per,

@@ -119,13 +119,24 @@ fn shipped_pattern_agents_reproduce_their_eval_json() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
-    let names = ["dqn-paper/seed_0", "dqn-paper/seed_1", "dqn-paper/seed_2", "dqn-paper/seed_3", "dqn-merged"];
+    let names = [
+        "dqn-paper/seed_0",
+        "dqn-paper/seed_1",
+        "dqn-paper/seed_2",
+        "dqn-paper/seed_3",
+        "dqn-merged",
+    ];
     for name in names {
         for best in [false, true] {
             let dir = root.join("agents").join(name);
             let file = if best { dir.join("best/eval.json") } else { dir.join("eval.json") };
             let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-            let scores: Vec<f64> = saved["episode_scores"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let scores: Vec<f64> = saved["episode_scores"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
             assert_eq!((scores.len(), saved["episodes"].as_u64()), (100, Some(100)), "{}", file.display());
             // The config names its library relative to the repository root, where the README's
             // commands run and cargo runs its tests.
@@ -135,7 +146,10 @@ fn shipped_pattern_agents_reproduce_their_eval_json() {
                 musclepat::dqn::evaluate(&dir, 10).unwrap()
             };
             for (i, (got, want)) in s.episode_scores.iter().zip(&scores).enumerate() {
-                assert!((got - want).abs() < 1e-4, "{name} (best: {best}) episode {i}: {got} m, eval.json {want} m");
+                assert!(
+                    (got - want).abs() < 1e-4,
+                    "{name} (best: {best}) episode {i}: {got} m, eval.json {want} m"
+                );
             }
             let row = format!(
                 "{:.2} m, {} falls",

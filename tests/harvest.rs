@@ -443,3 +443,34 @@ fn source_shares_attribute_decisions_to_the_sources_holding_their_patterns() {
     let got: Vec<(&str, f64)> = shares.iter().map(|(k, v)| (k.as_str(), (v * 10.0).round() / 10.0)).collect();
     assert_eq!(got, [("a", 0.6), ("b", 0.1), ("not in library", 0.1), ("shared", 0.2)]);
 }
+
+/// `harvest --reset-noise`: at difficulty 0 the 2017 start repeats one trajectory, so two
+/// episodes count every pattern twice; from perturbed starts they are two trajectories.
+#[test]
+fn harvest_from_perturbed_starts_meets_more_than_one_trajectory() {
+    musclepat::init_threads();
+    let agent = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_1");
+    let run = |noise| {
+        harvest::harvest_runs(
+            std::slice::from_ref(&agent),
+            &HarvestConfig {
+                episodes: 2,
+                reset_noise_scale: noise,
+                threads: Some(1),
+                ..Default::default()
+            },
+        )
+    };
+    let plain = run(None).unwrap().library;
+    assert!(
+        plain.patterns().iter().all(|p| plain.count(p) % 2 == 0),
+        "the 2017 start twice: even counts"
+    );
+    let noisy = run(Some(0.005)).unwrap().library;
+    assert!(
+        noisy.patterns().iter().any(|p| noisy.count(p) % 2 == 1),
+        "two perturbed starts: two trajectories"
+    );
+    let err = run(Some(-1.0)).unwrap_err().to_string();
+    assert!(err.contains("harvest --reset-noise"), "{err}");
+}

@@ -30,6 +30,10 @@ pub struct HarvestConfig {
     pub episodes: usize,
     /// Runner difficulty of the harvest episodes (default: each run's own).
     pub difficulty: Option<u32>,
+    /// Start-state noise of the harvest episodes in radians, as `eval --reset-noise` (default:
+    /// each run's own `runner.reset_noise_scale`): at difficulty 0 every episode is then its
+    /// own trajectory. Range: >= 0.
+    pub reset_noise_scale: Option<f64>,
     /// Binarization threshold.
     pub threshold: f32,
     /// Worker threads (default: all cores).
@@ -43,6 +47,7 @@ impl Default for HarvestConfig {
         Self {
             episodes: 10,
             difficulty: None,
+            reset_noise_scale: None,
             threshold: 0.5,
             threads: None,
             per: StepUnit::Decision,
@@ -145,6 +150,10 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
     let (agent, mut tcfg) = load_agent(&job.dir).with_context(|| format!("harvest {}", job.dir.display()))?;
     if let Some(d) = cfg.difficulty {
         tcfg.runner.difficulty = d;
+    }
+    if let Some(x) = cfg.reset_noise_scale {
+        crate::util::ensure_at_least("harvest --reset-noise", x, 0.0)?;
+        tcfg.runner.reset_noise_scale = x;
     }
     let mut env = build_env(&tcfg)?;
     let names = env.action_names();
