@@ -451,12 +451,13 @@ fn pattern_batch(p: usize, seed: u64) -> (Vec<Vec<f32>>, musclepat::ddpg::replay
 
 #[test]
 fn dense_dqn_update_matches_candles_autograd() {
-    // Branching advantage, margin loss, Huber, clipping that bites: the dense update and the
-    // autograd one move the same weights the same way, up to float rounding.
+    // Branching advantage (centred too), margin loss, Huber, clipping that bites: the dense
+    // update and the autograd one move the same weights the same way, up to float rounding.
     let (pats, b, labels) = pattern_batch(50, 11);
-    for (branch, huber) in [(true, true), (false, false)] {
+    for (branch, huber, centered) in [(true, true, false), (false, false, false), (true, false, true)] {
         let cfg = DqnConfig {
             branch_advantage: branch,
+            branch_centered: centered,
             huber,
             lr: 1e-3,
             max_grad_norm: 0.5,

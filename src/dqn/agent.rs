@@ -42,18 +42,48 @@ struct Branch {
     codes_flat_t: Vec<f32>,
     /// `[P, a]` as a plain array.
     codes_flat: Vec<f32>,
+    /// `dqn.branch_centered`: the term less `|u|_1`.
+    centered: bool,
 }
 
 impl Branch {
     /// `u(s) . (2 p - 1)` for every pattern: `[n, P]` values, row-major.
     fn values(&self, net: &Mlp, obs: &Tensor) -> Result<Vec<f32>> {
-        Ok(net.forward_detached(obs)?.matmul(&self.codes_t)?.flatten_all()?.to_vec1()?)
+        let u = net.forward_detached(obs)?;
+        let v = u.matmul(&self.codes_t)?;
+        let v = if self.centered {
+            v.broadcast_sub(&u.abs()?.sum_keepdim(1)?)?
+        } else {
+            v
+        };
+        Ok(v.flatten_all()?.to_vec1()?)
     }
 
-    /// `u . (2 p_a - 1)` for one state's advantage `u` and pattern `a`.
+    /// `u . (2 p_a - 1)` (centred: less `|u|_1`) for one state's advantage `u` and pattern `a`.
     fn term(&self, u: &[f32], a: usize) -> f32 {
         let ad = u.len();
-        u.iter().zip(&self.codes_flat[a * ad..(a + 1) * ad]).map(|(u, c)| u * c).sum()
+        let t: f32 = u.iter().zip(&self.codes_flat[a * ad..(a + 1) * ad]).map(|(u, c)| u * c).sum();
+        if self.centered { t - self.offset(u) } else { t }
+    }
+
+    /// What centring subtracts from one state's terms: `|u|_1`.
+    fn offset(&self, u: &[f32]) -> f32 {
+        u.iter().map(|x| x.abs()).sum()
+    }
+
+    /// `d term / d u_j` for pattern `a`'s code `c`: `c_j`, centred `c_j - sign(u_j)`.
+    fn grad(&self, u: f32, c: f32) -> f32 {
+        if self.centered {
+            c - if u > 0.0 {
+                1.0
+            } else if u < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        } else {
+            c
+        }
     }
 }
 
@@ -105,6 +135,7 @@ impl DqnAgent {
                 codes_flat_t: crate::nn::flat(&codes.t()?.contiguous()?)?,
                 codes_flat: crate::nn::flat(&codes)?,
                 codes,
+                centered: cfg.branch_centered,
             })
         } else {
             None
@@ -169,7 +200,14 @@ impl DqnAgent {
         // u(s) on the dense path, then one [n, a] x [a, P] product with the codes.
         let u = self.advantage_weights(obs, n, target)?.expect("a branch");
         let (a, p) = (net.out_dim(), br.codes_flat_t.len() / net.out_dim());
-        Ok(Some(super::q_library::product(n, a, p, &u, &br.codes_flat_t)))
+        let mut v = super::q_library::product(n, a, p, &u, &br.codes_flat_t);
+        if br.centered {
+            for (row, u) in v.chunks_mut(p).zip(u.chunks(a)) {
+                let off = br.offset(u);
+                row.iter_mut().for_each(|x| *x -= off);
+            }
+        }
+        Ok(Some(v))
     }
 
     /// The greedy action of each of `n` states under the online or `target` networks; with
@@ -285,7 +323,10 @@ impl DqnAgent {
         Ok(match &self.branch {
             Some(br) => {
                 let codes = br.codes.index_select(idx, 0)?;
-                (q + (br.u.forward(obs)? * codes)?.sum_keepdim(1)?)?
+                let u = br.u.forward(obs)?;
+                let t = (&u * codes)?.sum_keepdim(1)?;
+                let t = if br.centered { (t - u.abs()?.sum_keepdim(1)?)? } else { t };
+                (q + t)?
             }
             None => q,
         })
@@ -501,8 +542,9 @@ impl DqnAgent {
             // dL/du(s_i) = sum over state i's rows of dL/dQ * code(a).
             let mut gu = vec![0.0f32; n * ad];
             for (r, &(i, a)) in rows.iter().enumerate() {
-                for (g, c) in gu[i * ad..(i + 1) * ad].iter_mut().zip(&br.codes_flat[a * ad..(a + 1) * ad]) {
-                    *g += grad_q[r] * c;
+                let u = &bt.out[i * ad..(i + 1) * ad];
+                for ((g, c), &u) in gu[i * ad..(i + 1) * ad].iter_mut().zip(&br.codes_flat[a * ad..(a + 1) * ad]).zip(u) {
+                    *g += grad_q[r] * br.grad(u, *c);
                 }
             }
             branch_grads = with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params;

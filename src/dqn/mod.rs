@@ -104,6 +104,13 @@ pub struct DqnConfig {
     pub branch_advantage: bool,
     /// Scale of the actor's pre-sigmoid outputs when they start `u` (Q units per logit). Range: finite.
     pub branch_scale: f64,
+    /// Centre the per-muscle advantage as dueling networks centre theirs:
+    /// `u(s) . (2 p - 1) - |u(s)|_1`, which is 0 at the pattern `u` prefers and negative
+    /// elsewhere, so the critic alone values the greedy pattern (without it, the advantage adds
+    /// up to `|u(s)|_1` to every Q value, a state-dependent offset that terminal targets
+    /// never see). Default false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub branch_centered: bool,
     /// Patterns the update scores exactly per state for its maxima (Double DQN's next
     /// action, the margin loss's): the best of a first-order model of the critic plus the
     /// exact advantage. 0 (default): every pattern. The acting policy always scores every
@@ -142,6 +149,7 @@ impl Default for DqnConfig {
             demo_targets: false,
             branch_advantage: false,
             branch_scale: 1.0,
+            branch_centered: false,
             shortlist: 0,
         }
     }

@@ -213,8 +213,8 @@ impl LibraryQ {
             return Ok(self.q(critic, &x)?.flatten_all()?.to_vec1()?);
         };
         let h1 = f.pre_t.len() / self.n;
-        // Blocks of whole states, ~1024 rows each: intermediates stay in L2 (256 KB per buffer) and
-        // the weight packing of each product is amortised (256-row blocks were ~20% slower).
+        // Blocks of whole states, ~1024 rows each: intermediates stay in L2 and the weight
+        // packing of each product is amortised over many rows.
         let per_block = (1024 / self.n).max(1);
         let widest = f.rest.iter().map(|l| l.3).max().unwrap_or(1).max(h1);
         // Scratch reused across calls (per thread): allocating and zeroing ~110 KB per call

@@ -164,9 +164,8 @@ impl Rule {
     fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
         let Rule { b1, b2, step, eps, wd } = *self;
         // Moments of weights that stop receiving gradient (dead ReLUs) decay geometrically
-        // into subnormal floats, where every multiply costs ~100x: flushing them to zero
-        // made a 66k-parameter step ~10x faster late in a DQN run. Zipped iterators, no
-        // index bounds checks, so the loop vectorises.
+        // into subnormal floats, where every multiply is slow: they are flushed to zero.
+        // Zipped iterators, no index bounds checks, so the loop vectorises.
         super::wide(|| {
             for (((pj, gj), mj), vj) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                 let gj = gj + wd * *pj;
