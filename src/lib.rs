@@ -2,6 +2,20 @@
 //!
 //! The pipeline (Melnik, Schilling and Ritter, NIPS 2017 *Learning to Run*):
 //! env -> DDPG agents -> run directories -> harvester -> pattern library -> DQN -> figures.
+//!
+//! The runner is a Gymnasium-style env: 18 muscle excitations in, the 2017 observation out.
+//!
+//! ```
+//! use musclepat::env::{Env, RunEnv, RunnerConfig};
+//!
+//! let mut env = RunEnv::new(RunnerConfig::default());
+//! let obs = env.reset(Some(0));
+//! assert_eq!(obs.len(), env.observation_size());
+//! let step = env.step(&[0.0; 18])?;
+//! assert!(!step.terminated);
+//! assert_eq!(env.action_names().len(), 18);
+//! # Ok::<(), anyhow::Error>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod ddpg;

@@ -66,6 +66,21 @@ pub trait Explorer {
 
 /// Train one agent into `dir`. With `resume`, continue bit-for-bit from its last checkpoint.
 /// A config with `explore.library` trains through [`crate::explore::train`].
+///
+/// ```
+/// use musclepat::ddpg::{self, TrainConfig};
+///
+/// let dir = tempfile::tempdir()?;
+/// let cfg = TrainConfig { env: "pendulum".into(), total_steps: 400, checkpoint_every: 200, ..Default::default() };
+/// let summary = ddpg::train(&cfg, dir.path(), false, false)?;
+/// assert_eq!((summary.steps, summary.episodes), (400, 2));
+/// // An agent folder: config.toml, train.csv, the TensorBoard file, checkpoint/.
+/// let stats = ddpg::evaluate(dir.path(), 2)?;
+/// assert_eq!(stats.episodes, 2);
+/// let scalars = musclepat::run::tensorboard::read_scalars(&dir.path().join("events.out.tfevents.musclepat"))?;
+/// assert_eq!(scalars.iter().filter(|s| s.tag == "charts/episodic_return").count(), 2);
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
     if let Some(lib) = &cfg.explore.library {
         bail!(

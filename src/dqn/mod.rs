@@ -361,6 +361,20 @@ pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
 }
 
 /// Train one DQN agent into `dir`; with `resume`, continue bit-for-bit from its checkpoint.
+///
+/// Over a pattern library (`library`, its patterns the only actions) on the runner, or over
+/// CartPole's two actions:
+///
+/// ```
+/// use musclepat::dqn::{self, DqnTrainConfig};
+///
+/// let dir = tempfile::tempdir()?;
+/// let cfg = DqnTrainConfig { env: "cartpole".into(), total_steps: 600, checkpoint_every: 300, ..Default::default() };
+/// let summary = dqn::train(&cfg, dir.path(), false, false)?;
+/// assert_eq!((summary.steps, summary.actions), (600, 2));
+/// assert!(dqn::evaluate(dir.path(), 3)?.mean_return > 0.0);
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<DqnSummary> {
     train_until(cfg, dir, resume, progress, None)
 }

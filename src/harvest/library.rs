@@ -249,6 +249,23 @@ pub struct AtSteps {
 }
 
 /// Counts of binary muscle patterns across runs.
+///
+/// ```
+/// use musclepat::harvest::{PatternLibrary, Source};
+///
+/// let muscles: Vec<String> = (0..4).map(|i| format!("m{i}")).collect();
+/// let mut lib = PatternLibrary::new(muscles, 0.5)?;
+/// lib.add_source(Source::new("run:a", "run", "runs/a"))?;
+/// // Each output vector is binarized at the threshold and counted.
+/// lib.record("run:a", 0, &[0.9, 0.1, 0.8, 0.2])?;
+/// lib.record("run:a", 0, &[1.0, 0.0, 0.6, 0.4])?;
+/// let p = lib.record("run:a", 0, &[0.0, 1.0, 0.0, 1.0])?;
+/// assert_eq!((lib.len(), lib.total_steps(), lib.count(&p)), (2, 3, 1));
+/// // Libraries merge exactly, and round-trip through their JSON format.
+/// let back = PatternLibrary::from_json(&lib.to_json()?)?;
+/// assert_eq!(back, lib);
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatternLibrary {
     muscles: Vec<String>,

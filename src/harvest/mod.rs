@@ -78,6 +78,17 @@ struct Job {
 }
 
 /// Run every agent under `runs` (run folders or agent folders) and count its patterns.
+///
+/// ```
+/// use musclepat::harvest::{self, HarvestConfig};
+///
+/// // A shipped agent, one episode from the 2017 start (difficulty 0).
+/// let agent = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_4");
+/// let h = harvest::harvest_runs(&[agent], &HarvestConfig { episodes: 1, threads: Some(1), ..Default::default() })?;
+/// assert_eq!(h.library.total_steps(), h.steps);
+/// assert!(h.library.len() > 10, "a gait uses many patterns");
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
     if cfg.episodes == 0 {
         bail!("harvest needs at least one episode per agent");

@@ -111,6 +111,27 @@ struct Joints {
 }
 
 /// The Learning-to-Run environment.
+///
+/// Difficulty 2 draws three obstacles and a psoas weakness per episode from its seed; a fall
+/// (pelvis below 0.65 m) ends the episode, 1,000 steps truncate it.
+///
+/// ```
+/// use musclepat::env::{Env, RunEnv, RunnerConfig};
+///
+/// let mut env = RunEnv::new(RunnerConfig { difficulty: 2, ..Default::default() });
+/// env.reset(Some(7));
+/// let mut steps = 0;
+/// loop {
+///     let s = env.step(&[0.5; 18])?; // every muscle half excited
+///     steps += 1;
+///     if s.terminated || s.truncated {
+///         assert_eq!(s.terminated, s.info.fell);
+///         break;
+///     }
+/// }
+/// assert!(steps <= env.max_episode_steps());
+/// # Ok::<(), anyhow::Error>(())
+/// ```
 pub struct RunEnv {
     cfg: RunnerConfig,
     model: &'static Model,
