@@ -431,11 +431,14 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         crate::figures::raster::plot(&t, Some(&lib), &Default::default(), &plots.join("raster.png"))?;
         crate::figures::gait::strip(&t, 8, &plots.join("gait.png"))?;
         crate::figures::gait::gif(&t, 2, &plots.join("gait.gif"))?;
-        crate::figures::curves::plot(
-            &[ddpg_dir.clone(), explore_dir.clone(), continue_dir.clone()],
-            &plots.join("curves.png"),
-        )?;
-        crate::figures::curves::plot(std::slice::from_ref(&dqn_dir), &plots.join("curves_dqn.png"))?;
+        // Legends name the stages' folders relative to the pipeline's, wherever it lives.
+        let named = |dirs: &[&PathBuf]| -> Vec<(PathBuf, String)> {
+            dirs.iter()
+                .map(|d| (d.to_path_buf(), d.strip_prefix(out).unwrap_or(d).display().to_string()))
+                .collect()
+        };
+        crate::figures::curves::plot_named(&named(&[&ddpg_dir, &explore_dir, &continue_dir]), &plots.join("curves.png"))?;
+        crate::figures::curves::plot_named(&named(&[&dqn_dir]), &plots.join("curves_dqn.png"))?;
         finish(out, "figures", serde_json::json!({"traced": best}), t0)?;
     }
     let report = out.join("report.md");

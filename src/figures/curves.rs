@@ -123,12 +123,22 @@ pub fn load(run: &Path, window: usize) -> Result<RunCurves> {
     })
 }
 
-/// Draw the curves of several runs side by side (return; distance when every run has it).
+/// Draw the curves of several runs side by side (return; distance when every run has it),
+/// each named in the legend by its path as given.
 pub fn plot(runs: &[PathBuf], out: &Path) -> Result<()> {
+    let named: Vec<(PathBuf, String)> = runs.iter().map(|r| (r.clone(), r.display().to_string())).collect();
+    plot_named(&named, out)
+}
+
+/// [`plot`] with each run's legend name given (the pipeline names its stages' folders).
+pub fn plot_named(runs: &[(PathBuf, String)], out: &Path) -> Result<()> {
     if runs.is_empty() {
         bail!("curves: no runs given");
     }
-    let curves: Vec<RunCurves> = runs.iter().map(|r| load(r, 10)).collect::<Result<_>>()?;
+    let curves: Vec<RunCurves> = runs
+        .iter()
+        .map(|(r, name)| load(r, 10).map(|c| RunCurves { label: name.clone(), ..c }))
+        .collect::<Result<_>>()?;
     let with_dist = curves.iter().all(|c| c.distance.is_some());
     let size = if with_dist { (1400, 520) } else { (800, 520) };
     crate::render_to!(out, size, draw, &curves, with_dist)
