@@ -80,6 +80,11 @@ pub fn is_true(b: &bool) -> bool {
     *b
 }
 
+/// For `skip_serializing_if`: a scale left at its default 1.0 stays out of saved configs.
+pub fn is_unit(x: &f64) -> bool {
+    *x == 1.0
+}
+
 /// Read a whole file, naming it on error.
 pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))

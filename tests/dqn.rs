@@ -454,11 +454,18 @@ fn dense_dqn_update_matches_candles_autograd() {
     // Branching advantage (centred too), margin loss, Huber, clipping that bites: the dense
     // update and the autograd one move the same weights the same way, up to float rounding.
     let (pats, b, labels) = pattern_batch(50, 11);
-    for (branch, huber, centered) in [(true, true, false), (false, false, false), (true, false, true)] {
+    let cases = [
+        (true, true, false, 1.0),
+        (false, false, false, 1.0),
+        (true, false, true, 1.0),
+        (true, true, false, 0.3),
+    ];
+    for (branch, huber, centered, huber_delta) in cases {
         let cfg = DqnConfig {
             branch_advantage: branch,
             branch_centered: centered,
             huber,
+            huber_delta,
             lr: 1e-3,
             max_grad_norm: 0.5,
             margin: 0.8,

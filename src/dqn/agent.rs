@@ -519,10 +519,11 @@ impl DqnAgent {
         for i in 0..n {
             let e = q[i] - y[i];
             let (l, g) = if self.cfg.huber {
-                if e.abs() < 1.0 {
+                let d = self.cfg.huber_delta as f32;
+                if e.abs() < d {
                     (0.5 * e * e, e)
                 } else {
-                    (e.abs() - 0.5, e.signum())
+                    (d * (e.abs() - 0.5 * d), d * e.signum())
                 }
             } else {
                 (0.5 * e * e, e)
@@ -590,10 +591,11 @@ impl DqnAgent {
         let q = self.q_train(&obs, &act, &idx)?;
         let err = (q - y)?;
         let loss = if self.cfg.huber {
-            // Huber (delta 1): quadratic inside |e| < 1, linear outside.
+            // Huber: quadratic inside |e| < delta, linear outside.
+            let d = self.cfg.huber_delta;
             let a = err.abs()?;
-            let quad = a.minimum(1.0)?;
-            ((quad.sqr()? * 0.5)? + (a - quad)?)?.mean_all()?
+            let quad = a.minimum(d)?;
+            ((quad.sqr()? * 0.5)? + ((a - &quad)? * d)?)?.mean_all()?
         } else {
             (err.sqr()? * 0.5)?.mean_all()?
         };

@@ -70,8 +70,12 @@ pub struct DqnConfig {
     pub exploration_final_eps: f64,
     /// Double DQN: the online critic picks the next action, the target values it.
     pub double_dqn: bool,
-    /// Huber loss (delta 1) instead of squared error.
+    /// Huber loss (quadratic within `huber_delta`, linear beyond) instead of squared error.
     pub huber: bool,
+    /// Where Huber's loss turns linear, in scaled reward units (default 1, SB3's). Beyond it
+    /// a TD error's gradient is its sign alone. Range: > 0.
+    #[serde(skip_serializing_if = "crate::util::is_unit")]
+    pub huber_delta: f64,
     /// n-step returns (1 = one-step TD). Range: 1-1000.
     pub n_step: usize,
     /// Clip the global gradient norm to this (0: off). Range: >= 0.
@@ -151,6 +155,7 @@ impl Default for DqnConfig {
             branch_scale: 1.0,
             branch_centered: false,
             shortlist: 0,
+            huber_delta: 1.0,
         }
     }
 }
@@ -664,6 +669,7 @@ impl DqnConfig {
         }
         ensure_in("dqn.gamma", self.gamma, 0.0, 1.0)?;
         ensure_min("dqn.batch_size", self.batch_size as u64, 1)?;
+        ensure_positive("dqn.huber_delta", self.huber_delta)?;
         ensure_setting(
             "dqn.buffer_size",
             self.buffer_size,
