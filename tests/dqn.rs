@@ -1,7 +1,7 @@
 //! The DQN stage: Q over a library (split vs naive), DQN on CartPole, n-step/double targets,
 //! resume, init from a DDPG critic, critic-guided exploration and ACE.
 use candle_core::{Device, Tensor};
-use musclepat::dqn::{DqnAgent, DqnConfig, LibraryQ};
+use musclepat::dqn::{self, DqnAgent, DqnConfig, DqnTrainConfig, LibraryQ};
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
 use musclepat::util::rng;
 use rand::Rng;
@@ -514,4 +514,58 @@ fn a_shortlist_as_long_as_the_library_is_full_scoring() {
     assert!(agree * 10 >= b.n * 8, "{agree} of {} agree", b.n);
     assert_eq!(full.greedy_update(&b.obs, b.n).unwrap(), full.greedy_exact(&b.obs, b.n).unwrap());
     assert_eq!(long.greedy_update(&b.obs, b.n).unwrap(), long.greedy_exact(&b.obs, b.n).unwrap());
+}
+
+fn decqn_pendulum(steps: u64) -> DqnTrainConfig {
+    let mut c = DqnTrainConfig {
+        env: "pendulum".into(),
+        total_steps: steps,
+        checkpoint_every: 3000,
+        ..Default::default()
+    };
+    let d = &mut c.dqn;
+    (d.decoupled, d.lr, d.gamma, d.buffer_size, d.learning_starts, d.tau) = (true, 1e-3, 0.98, 100_000, 1000, 0.01);
+    (d.exploration_fraction, d.exploration_initial_eps, d.exploration_final_eps) = (0.3, 1.0, 0.05);
+    (d.n_step, d.reward_scale, d.action_repeat, d.huber) = (3, 0.1, 1, true);
+    (d.batch_size, d.train_freq, d.target_update_interval, d.hidden) = (64, 1, 1, vec![64, 64]);
+    c
+}
+
+/// DecQN (`dqn.decoupled`): bang-bang torque (-2 or +2) learns Pendulum's swing-up, a run
+/// resumes bit for bit, and the tools refuse what it has not (a library, a DDPG source).
+#[test]
+fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = decqn_pendulum(12_000);
+    let s = dqn::train(&cfg, dir.path(), false, false).unwrap();
+    assert_eq!((s.steps, s.actions), (12_000, 2));
+    let e = dqn::evaluate(dir.path(), 5).unwrap();
+    // Random torques score about -1200; a swing-up better than -400.
+    assert!(e.mean_return > -400.0, "DecQN eval mean return {} after 12k steps", e.mean_return);
+    // Resume: stopped at 3000 steps, then on to 6000, against 6000 straight.
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let full = decqn_pendulum(6000);
+    dqn::train(&full, a.path(), false, false).unwrap();
+    dqn::train_until(&full, b.path(), false, false, Some(3000)).unwrap();
+    dqn::train(&full, b.path(), true, false).unwrap();
+    let m = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    let rows = |d: &std::path::Path| musclepat::run::offpolicy::without_sps_column(&String::from_utf8(m(d, "train.csv")).unwrap());
+    assert_eq!(rows(a.path()), rows(b.path()), "resumed DecQN log differs");
+    assert!(
+        m(a.path(), "checkpoint/replay.safetensors") == m(b.path(), "checkpoint/replay.safetensors"),
+        "resumed DecQN replay differs"
+    );
+    assert!(
+        m(a.path(), "checkpoint/model.safetensors") == m(b.path(), "checkpoint/model.safetensors"),
+        "resumed DecQN weights differ"
+    );
+    let mut bad = decqn_pendulum(100);
+    bad.library = Some("patterns/paper-top8.json".into());
+    let err = dqn::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("drop the library"), "{err}");
+    let err = dqn::load_agent(dir.path()).err().unwrap().to_string();
+    assert!(err.contains("DecQN"), "{err}");
 }

@@ -5,12 +5,14 @@
 //! * [`agent`]: online/target critics, Double-DQN target, Huber loss, n-step returns.
 //! * [`train`] (this file): how DQN acts, stores n-step returns and learns inside the shared
 //!   off-policy loop ([`crate::run::offpolicy`]), the one DDPG runs in too.
+//! * [`decqn`]: DecQN, decoupled per-muscle Q-values over every pattern (`dqn.decoupled`).
 //! * [`ace`]: inference-time selection among actors' proposals and library patterns.
 //!
 //! Critic-guided exploration of a DDPG agent (scenario A) is [`crate::explore`].
 
 pub mod ace;
 pub mod agent;
+pub mod decqn;
 pub mod demo;
 pub mod q_library;
 
@@ -76,6 +78,10 @@ pub struct DqnConfig {
     /// a TD error's gradient is its sign alone. Range: > 0.
     #[serde(skip_serializing_if = "crate::util::is_unit")]
     pub huber_delta: f64,
+    /// DecQN ([`decqn`]): one Q-value per muscle and per bang-bang choice, `Q(s, a) =
+    /// mean_i Q_i(s, a_i)`, over every pattern (no library). Default false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub decoupled: bool,
     /// n-step returns (1 = one-step TD). Range: 1-1000.
     pub n_step: usize,
     /// Clip the global gradient norm to this (0: off). Range: >= 0.
@@ -156,6 +162,7 @@ impl Default for DqnConfig {
             branch_centered: false,
             shortlist: 0,
             huber_delta: 1.0,
+            decoupled: false,
         }
     }
 }
@@ -250,6 +257,11 @@ impl DqnTrainConfig {
         cfg.validate()?;
         Ok(cfg)
     }
+}
+
+/// Whether a DQN run folder is a DecQN one (`dqn.decoupled`).
+pub fn is_decoupled(dir: &Path) -> Result<bool> {
+    Ok(DqnTrainConfig::load_saved(&dir.join("config.toml"))?.dqn.decoupled)
 }
 
 /// Whether a run folder's `config.toml` is a DQN run (it has a `[dqn]` table).
@@ -356,6 +368,12 @@ pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, Action
 /// Load a trained DQN agent from its folder.
 pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
     let cfg = DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
+    if cfg.dqn.decoupled {
+        bail!(
+            "{}: a DecQN agent (dqn.decoupled) has no action set; use dqn::decqn::load_agent",
+            dir.display()
+        );
+    }
     let (mut agent, _, set) = agent_for(&DqnTrainConfig {
         init_critic: None,
         ..cfg.clone()
@@ -389,6 +407,9 @@ pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> 
 pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
     let d = &cfg.dqn;
     cfg.validate()?;
+    if d.decoupled {
+        return decqn::train_until(cfg, dir, resume, progress, stop_after);
+    }
     let (agent, mut env, set) = agent_for(cfg)?;
     let obs_dim = env.observation_size();
     let demo = match (&cfg.demo, &cfg.library) {
@@ -602,6 +623,9 @@ pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
 
 /// [`evaluate`] on the agent's env changed by `changes` (e.g. perturbed starts).
 pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<EvalStats> {
+    if is_decoupled(dir)? {
+        return decqn::evaluate(dir, episodes, changes, false);
+    }
     let (agent, mut cfg, set) = load_agent(dir)?;
     cfg.runner = changes.apply(&cfg.runner)?;
     let mut env = build_env(&cfg)?;
@@ -647,6 +671,9 @@ pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
 
 /// [`evaluate_best`] on the agent's env changed by `changes`.
 pub fn evaluate_best_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<EvalStats> {
+    if is_decoupled(dir)? {
+        return decqn::evaluate(dir, episodes, changes, true);
+    }
     let Some(best) = best_weights(dir) else {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
     };
