@@ -16,7 +16,7 @@ pub const SHIPPED: [(&str, &str); 11] = [
     ("dqn-quick", include_str!("../presets/dqn-quick.toml")),
     ("dqn-paper", include_str!("../presets/dqn-paper.toml")),
     ("dqn-scratch", include_str!("../presets/dqn-scratch.toml")),
-    ("decqn", include_str!("../presets/decqn.toml")),
+    ("dqn-decqn", include_str!("../presets/dqn-decqn.toml")),
     ("pipeline-quick", include_str!("../presets/pipeline-quick.toml")),
     ("pipeline-paper", include_str!("../presets/pipeline-paper.toml")),
 ];
