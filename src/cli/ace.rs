@@ -1,0 +1,58 @@
+//! `musclepat ace`: actor/critic ensembles over actor proposals and library patterns.
+
+use super::*;
+
+#[derive(Args)]
+pub(super) struct AceArgs {
+    /// Run folders holding trained DDPG agents (taken in order).
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Number of actors (the first K agents).
+    #[arg(long, default_value_t = 1)]
+    actors: usize,
+    /// Number of critics (the first M agents).
+    #[arg(long, default_value_t = 1)]
+    critics: usize,
+    /// Library whose patterns join the candidates.
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Only the K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// Test episodes.
+    #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
+    episodes: usize,
+    /// One JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
+    let cfg = dqn::ace::AceConfig {
+        actors: a.actors,
+        critics: a.critics,
+        library: a.library.clone(),
+        top: a.top,
+        expansion: harvest::Expansion::None,
+        episodes: a.episodes,
+    };
+    let (s, counts) = dqn::ace::evaluate_ace(&a.runs, &cfg)?;
+    let name = format!("A{}C{}{}", a.actors, a.critics, if a.library.is_some() { "+library" } else { "" });
+    if a.json {
+        let mut v = serde_json::to_value(&s)?;
+        v["name"] = name.into();
+        v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
+        v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
+        v["choices"] = serde_json::to_value(&counts)?;
+        println!("{v}");
+    } else {
+        println!(
+            "{name}: {}; chosen: actor {} pattern {} mean {}",
+            eval_line(&s),
+            counts.actor,
+            counts.pattern,
+            counts.mean
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,75 @@
+//! `musclepat dqn`: DQN agents over a library (or a discrete env's actions), and DecQN.
+
+use super::*;
+
+#[derive(Args)]
+pub(super) struct DqnArgs {
+    /// Environment: runner (needs --library) or cartpole.
+    #[arg(long)]
+    env: Option<String>,
+    /// Pattern library: its patterns are the actions.
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Only the K most frequent patterns.
+    #[arg(long)]
+    top: Option<usize>,
+    /// Widen the library: none, mirrors, leg-product.
+    #[arg(long, value_enum)]
+    expansion: Option<harvest::Expansion>,
+    /// Initialise the critic from a DDPG agent folder.
+    #[arg(long)]
+    init_critic: Option<PathBuf>,
+    /// A DDPG agent folder whose pattern policy demonstrates (DQfD: it acts for
+    /// `dqn.demo_steps` and labels batches for the large-margin loss).
+    #[arg(long)]
+    demo: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
+    let preset = a
+        .run
+        .preset
+        .clone()
+        .or_else(|| (a.env.as_deref() == Some("cartpole") && a.run.config.is_none()).then(|| "dqn-cartpole".to_string()));
+    let mut cfg = match (&a.run.config, &preset) {
+        (Some(p), _) => DqnTrainConfig::load(p)?,
+        (None, Some(name)) => musclepat::presets::dqn(name)?,
+        (None, None) => DqnTrainConfig::default(),
+    };
+    if let Some(e) = a.env {
+        env::make(&e, &RunnerConfig::default())?;
+        cfg.env = e;
+    }
+    if let Some(l) = a.library {
+        cfg.library = Some(l);
+    }
+    if a.top.is_some() {
+        cfg.top = a.top;
+    }
+    if let Some(x) = a.expansion {
+        cfg.expansion = x;
+    }
+    if let Some(c) = a.init_critic {
+        cfg.init_critic = Some(c);
+    }
+    if let Some(d) = a.demo {
+        cfg.demo = Some(d);
+    }
+    if let Some(s) = a.run.steps {
+        cfg.total_steps = s;
+    }
+    if let Some(d) = a.run.difficulty {
+        cfg.runner.difficulty = d;
+    }
+    cfg.tensorboard &= !a.run.no_tensorboard;
+    let cfg = cfg.with_overrides(&a.run.sets)?;
+    for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
+        println!(
+            "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
+            r.steps, r.episodes, r.actions, r.recent_return, r.sps
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,120 @@
+//! `musclepat env`: the environment's tools (info, rollouts).
+
+use super::*;
+
+#[derive(Subcommand)]
+pub(super) enum EnvCmd {
+    /// Replay actions (CSV, one row per step) and write each step's observation.
+    Rollout {
+        /// Environment name.
+        #[arg(long)]
+        env: String,
+        /// Runner difficulty.
+        #[arg(long, default_value_t = 0)]
+        difficulty: u32,
+        /// Reset seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Actions CSV; without it a seeded random policy acts.
+        #[arg(long)]
+        actions: Option<PathBuf>,
+        /// Steps when acting randomly.
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the actions taken (one row per step, as `harvest --from-actions` reads).
+        #[arg(long)]
+        actions_out: Option<PathBuf>,
+        #[command(flatten)]
+        obs: ObsArgs,
+    },
+    /// Name the observation and action entries.
+    Info {
+        /// Environment name.
+        #[arg(long)]
+        env: String,
+        #[command(flatten)]
+        obs: ObsArgs,
+    },
+}
+
+/// The runner's settings for the env commands: its observation (`[runner.observation]` in a
+/// training config) and any other `[runner]` setting by `--set`.
+#[derive(clap::Args, Debug, Clone)]
+pub(super) struct ObsArgs {
+    /// Runner: the normalised feature observation instead of the 2017 41 values.
+    #[arg(long)]
+    features: bool,
+    /// Runner features: past frames stacked (4 control steps apart).
+    #[arg(long, default_value_t = 0)]
+    history: usize,
+    /// Runner settings as a training config names them, e.g. earlier versions' physics:
+    /// `--set runner.substeps=2 --set runner.muscle_coupling=held --set
+    /// runner.fibre_solver=regula_falsi` (repeatable; an unknown key is an error).
+    #[arg(long = "set")]
+    sets: Vec<String>,
+}
+
+impl ObsArgs {
+    fn runner(&self, difficulty: u32) -> Result<RunnerConfig> {
+        let cfg = RunnerConfig {
+            difficulty,
+            observation: musclepat::env::runner::ObservationConfig {
+                features: self.features,
+                history: self.history,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        // The keys are a training config's (`runner.…`), so they are applied to a config
+        // with just that table: an error names the key as the user wrote it.
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct RunnerOnly {
+            runner: RunnerConfig,
+        }
+        Ok(musclepat::util::apply_overrides(&RunnerOnly { runner: cfg }, &self.sets)?.runner)
+    }
+}
+
+pub(super) fn cmd_env(c: EnvCmd) -> Result<()> {
+    match c {
+        EnvCmd::Info { env: name, obs } => {
+            let e = env::make(&name, &obs.runner(0)?)?;
+            println!("env {} observation {} entries:", e.name(), e.observation_size());
+            for (i, n) in e.observation_names().iter().enumerate() {
+                println!("  obs[{i}] {n}");
+            }
+            println!("actions ({:?}):", e.action_space());
+            for (i, n) in e.action_names().iter().enumerate() {
+                println!("  act[{i}] {n}");
+            }
+        }
+        EnvCmd::Rollout {
+            env: name,
+            difficulty,
+            seed,
+            actions,
+            steps,
+            out,
+            actions_out,
+            obs: obs_args,
+        } => {
+            let mut e = env::make(&name, &obs_args.runner(difficulty)?)?;
+            let (rows, source) = match &actions {
+                Some(p) => (read_number_rows(p)?, p.display().to_string()),
+                None => (env::rollout::random_actions(&e.action_space(), seed, steps), "random policy".into()),
+            };
+            let r = env::rollout::rollout(e.as_mut(), seed, &rows, &source)?;
+            let (text, taken) = (r.observations_csv(), r.actions_csv());
+            write_atomic(&out, text.as_bytes())?;
+            println!("wrote {}", out.display());
+            if let Some(p) = actions_out {
+                write_atomic(&p, taken.as_bytes())?;
+                println!("wrote {}", p.display());
+            }
+        }
+    }
+    Ok(())
+}

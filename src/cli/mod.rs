@@ -1,0 +1,153 @@
+//! The command line: each command's arguments beside its handler, one file per command; this
+//! file holds the command list, what several commands share, and the dispatch.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use musclepat::ddpg::{self, TrainConfig};
+use musclepat::dqn::{self, DqnTrainConfig};
+use musclepat::env::{self, RunnerConfig};
+use musclepat::harvest::{self, PatternLibrary, View};
+use musclepat::run::agent_dirs;
+use musclepat::util::{read_number_rows, write_atomic};
+use std::path::{Path, PathBuf};
+
+mod ace;
+mod dqn_train;
+mod env_tools;
+mod eval;
+mod explore;
+mod harvest_runs;
+mod ladder;
+mod patterns;
+mod plot;
+mod train;
+
+use self::{ace::*, dqn_train::*, env_tools::*, eval::*, explore::*, harvest_runs::*, ladder::*, patterns::*, plot::*, train::*};
+
+#[derive(Parser)]
+#[command(
+    name = "musclepat",
+    version,
+    about = "Discrete-action deep RL on emergent muscle-activation patterns"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train DDPG agents (one per seed, one per core).
+    Train(TrainArgs),
+    /// Evaluate trained agents: deterministic policy, fresh seeds.
+    Eval(EvalArgs),
+    /// Environment tools.
+    #[command(subcommand)]
+    Env(EnvCmd),
+    /// Count the binary patterns of trained actors (or recorded excitations) into a library.
+    Harvest(HarvestArgs),
+    /// Show, merge and summarise pattern libraries.
+    #[command(subcommand)]
+    Patterns(PatternsCmd),
+    /// Train DQN agents whose actions are library patterns (or a discrete env's actions).
+    Dqn(DqnArgs),
+    /// Evaluate actor/critic ensembles choosing among actor proposals and library patterns.
+    Ace(AceArgs),
+    /// Continue trained DDPG agents, exploring with the library pattern of highest Q.
+    Explore(ExploreArgs),
+    /// Evaluate an agent rung by rung from continuous to discrete: continuous actor,
+    /// binarized, nearest library pattern, critic's greedy pattern, DQN agents.
+    Ladder(LadderArgs),
+    /// Draw a figure (PNG or SVG by the output's extension).
+    #[command(subcommand)]
+    Plot(PlotCmd),
+    /// The whole study: DDPG -> harvest -> exploration -> DQN -> evaluation -> figures -> report.
+    Pipeline {
+        /// quick (under 15 minutes on 2 cores) or paper (hours).
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        /// Run folder (default: runs/<preset>-pipeline).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No TensorBoard event files beside the stages' `train.csv`.
+        #[arg(long)]
+        no_tensorboard: bool,
+    },
+}
+
+/// What `train` and `dqn` share: seeds, length, folder, config and overrides.
+#[derive(Args)]
+pub(super) struct RunArgs {
+    /// Comma-separated seeds, one agent each.
+    #[arg(long, default_value = "0", value_delimiter = ',')]
+    seeds: Vec<u64>,
+    /// Agent steps per agent (overrides the config).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Run folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML config file (`train`: a `TrainConfig`; `dqn`: a `DqnTrainConfig`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Named preset, compiled in from `presets/` (pendulum, quick, quick-binary, paper,
+    /// dqn-cartpole, dqn-quick, dqn-paper, dqn-scratch, dqn-decqn; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
+    /// `dqn --env cartpole` defaults to dqn-cartpole.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` or `--set dqn.lr=1e-3` (repeatable).
+    #[arg(long = "set")]
+    sets: Vec<String>,
+    /// Continue from the last checkpoint of each agent.
+    #[arg(long)]
+    resume: bool,
+    /// Runner difficulty (0, 1, 2).
+    #[arg(long)]
+    difficulty: Option<u32>,
+    /// No TensorBoard event file beside `train.csv` (as `--set tensorboard=false`).
+    #[arg(long)]
+    no_tensorboard: bool,
+}
+
+pub(super) fn first_agent(run: &std::path::Path) -> Result<PathBuf> {
+    Ok(agent_dirs(run)?.remove(0))
+}
+
+pub(super) fn view_of(fold: bool, legs: bool) -> View {
+    if fold {
+        View::Folded
+    } else if legs {
+        View::Legs
+    } else {
+        View::Raw
+    }
+}
+
+/// Parse the command line and run the command.
+pub fn run() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Train(a) => cmd_train(a),
+        Cmd::Eval(a) => cmd_eval(a),
+        Cmd::Env(c) => cmd_env(c),
+        Cmd::Harvest(a) => cmd_harvest(a),
+        Cmd::Patterns(c) => cmd_patterns(c),
+        Cmd::Dqn(a) => cmd_dqn(a),
+        Cmd::Ace(a) => cmd_ace(a),
+        Cmd::Explore(a) => cmd_explore(a),
+        Cmd::Ladder(a) => cmd_ladder(a),
+        Cmd::Plot(c) => cmd_plot(c),
+        Cmd::Pipeline {
+            preset,
+            out,
+            no_tensorboard,
+        } => {
+            let mut cfg = musclepat::pipeline::PipelineConfig::shipped(&preset)?;
+            cfg.train.tensorboard &= !no_tensorboard;
+            cfg.dqn.tensorboard &= !no_tensorboard;
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{preset}-pipeline")));
+            let report = musclepat::pipeline::run(&cfg, &out, true)?;
+            println!("wrote {}", report.display());
+            Ok(())
+        }
+    }
+}

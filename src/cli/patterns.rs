@@ -1,0 +1,134 @@
+//! `musclepat patterns`: show, merge and summarise pattern libraries.
+
+use super::*;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub(super) enum TableFormat {
+    Md,
+    Csv,
+    Json,
+}
+
+#[derive(Subcommand)]
+pub(super) enum PatternsCmd {
+    /// The paper-style table: ID, pattern, occurrence %, cumulative %.
+    Show {
+        /// Library file.
+        library: PathBuf,
+        /// Fold each pattern with its mirror (legs swapped).
+        #[arg(long, conflicts_with = "legs")]
+        fold: bool,
+        /// Per-leg (9-muscle) patterns, both legs pooled.
+        #[arg(long)]
+        legs: bool,
+        /// Only the K most frequent rows.
+        #[arg(long)]
+        top: Option<usize>,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "md")]
+        format: TableFormat,
+    },
+    /// Merge libraries (counts add; commutative and associative).
+    Merge {
+        /// Libraries to merge.
+        #[arg(required = true, num_args = 2..)]
+        libraries: Vec<PathBuf>,
+        /// Output library.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Statistics: unique patterns, folded and per-leg uniques, singletons, top-8 share,
+    /// rank-frequency exponent, saturation.
+    Stats {
+        /// Library file.
+        library: PathBuf,
+        /// Also the statistics of a sample of this many steps drawn from the library
+        /// (rarefaction; the paper's sample is one 1000-step episode).
+        #[arg(long)]
+        at_steps: Option<u64>,
+        /// Unit of `--at-steps`.
+        #[arg(long, value_enum, default_value = "control-step")]
+        per: harvest::StepUnit,
+        /// One JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the paper's printed top-8 table as a (partial) library.
+    Paper {
+        /// Output library.
+        #[arg(long, default_value = "patterns/paper-top8.json")]
+        out: PathBuf,
+    },
+}
+
+pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
+    match c {
+        PatternsCmd::Show {
+            library,
+            fold,
+            legs,
+            top,
+            format,
+        } => {
+            let lib = PatternLibrary::load(&library)?;
+            if lib.is_empty() {
+                bail!("{}: the library is empty", library.display());
+            }
+            let view = if fold {
+                View::Folded
+            } else if legs {
+                View::Legs
+            } else {
+                View::Raw
+            };
+            let rows: Vec<_> = lib.ranked(view).into_iter().take(top.unwrap_or(usize::MAX)).collect();
+            print!("{}", harvest::table::render(&rows, format.into(), lib.is_partial())?);
+        }
+        PatternsCmd::Merge { libraries, out } => {
+            let lib = harvest::merge_files(&libraries)?;
+            lib.save(&out)?;
+            println!(
+                "wrote {}: {} libraries, {} steps, {} unique patterns",
+                out.display(),
+                libraries.len(),
+                lib.total_steps(),
+                lib.len()
+            );
+        }
+        PatternsCmd::Stats {
+            library,
+            at_steps,
+            per,
+            json,
+        } => {
+            let lib = PatternLibrary::load(&library)?;
+            let st = lib.stats();
+            let at = at_steps
+                .map(|n| lib.at_steps(n, per))
+                .transpose()
+                .with_context(|| format!("{}: --at-steps", library.display()))?;
+            let per = lib.per_episode_stats();
+            if json {
+                println!("{}", harvest::table::stats_json(&st, per.as_ref(), at.as_ref())?);
+            } else {
+                print!("{}", harvest::table::stats_report(&st, per.as_ref(), at.as_ref()));
+            }
+        }
+        PatternsCmd::Paper { out } => {
+            let lib = harvest::paper_top8()?;
+            lib.save(&out)?;
+            println!("wrote {} (partial: the paper's top 8 of 214 patterns)", out.display());
+        }
+    }
+    Ok(())
+}
+
+impl From<TableFormat> for harvest::table::Format {
+    fn from(f: TableFormat) -> Self {
+        match f {
+            TableFormat::Md => Self::Markdown,
+            TableFormat::Csv => Self::Csv,
+            TableFormat::Json => Self::Json,
+        }
+    }
+}

@@ -1,0 +1,48 @@
+//! `musclepat train`: DDPG agents, one per seed.
+
+use super::*;
+
+#[derive(Args)]
+pub(super) struct TrainArgs {
+    /// Environment: pendulum, cartpole or runner.
+    #[arg(long)]
+    env: Option<String>,
+    /// Start from this agent folder's weights (`init_from`; `{seed}` stands for each seed),
+    /// e.g. `runs/quick/seed_{seed}/best` with `--preset quick-binary`.
+    #[arg(long)]
+    init_from: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
+    let mut cfg = match (&a.run.config, &a.run.preset) {
+        (Some(p), _) => TrainConfig::load(p)?,
+        (None, Some(name)) => musclepat::presets::train(name)?,
+        (None, None) => TrainConfig::default(),
+    };
+    if let Some(e) = a.env {
+        env::make(&e, &RunnerConfig::default())?; // validate the name early
+        cfg.env = e;
+    }
+    if let Some(s) = a.run.steps {
+        cfg.total_steps = s;
+    }
+    if let Some(d) = a.run.difficulty {
+        cfg.runner.difficulty = d;
+    }
+    if let Some(p) = a.init_from {
+        cfg.init_from = Some(p);
+    }
+    cfg.tensorboard &= !a.run.no_tensorboard;
+    let cfg = cfg.with_overrides(&a.run.sets)?;
+    // A config with `explore.library` explores over it (scenario A) from the start.
+    let res = musclepat::explore::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
+    for (seed, r) in res {
+        println!(
+            "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",
+            r.steps, r.episodes, r.recent_return, r.sps
+        );
+    }
+    Ok(())
+}
