@@ -163,7 +163,8 @@ fn finish(out: &Path, stage: &str, summary: serde_json::Value, t0: Instant) -> R
     Ok(())
 }
 
-/// Run (or resume) the pipeline into `out`.
+/// Run (or resume) the pipeline into `out`: each stage that has not finished, in order, then
+/// the report.
 pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> {
     std::fs::create_dir_all(out.join("stages")).with_context(|| format!("creating {}", out.display()))?;
     let saved = out.join("pipeline.toml");
@@ -180,25 +181,98 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
     } else {
         write_atomic(&saved, toml::to_string_pretty(cfg)?.as_bytes())?;
     }
-    let ddpg_dir = out.join("ddpg");
-    let binary_dir = out.join("binary");
-    let lib_path = out.join("patterns.json");
-    let binary_lib_path = out.join("patterns-binary.json");
-    let explore_dir = out.join("explore");
-    let continue_dir = out.join("continue");
-    let dqn_dir = out.join("dqn");
-
-    if !done(out, "ddpg").exists() {
+    let study = Study::new(cfg, out, progress);
+    for (name, stage) in Study::STAGES {
+        if (name == "binary" && cfg.binary_steps == 0) || done(out, name).exists() {
+            continue;
+        }
         let t0 = Instant::now();
-        let r = crate::ddpg::train_many(&cfg.train, &cfg.seeds, &ddpg_dir, true, progress)?;
-        finish(out, "ddpg", serde_json::to_value(&r)?, t0)?;
+        let summary = stage(&study)?;
+        finish(out, name, summary, t0)?;
     }
-    // With validation on (`eval_every > 0`), the library and the DQN critic come from the
-    // weights validation kept: long DDPG runs on the runner can collapse after their peak.
-    // Exploration continues the final checkpoints (only they carry replay and optimizer state).
-    let ddpg_agents = kept(&ddpg_dir, cfg.train.eval_every > 0)?;
-    if !done(out, "harvest").exists() {
-        let t0 = Instant::now();
+    let report = out.join("report.md");
+    write_atomic(&report, render_report(cfg, out)?.as_bytes())?;
+    write_atomic(
+        &out.join("report.json"),
+        serde_json::to_string_pretty(&report_json(out)?)?.as_bytes(),
+    )?;
+    Ok(report)
+}
+
+/// One stage: what it did, for its record under `stages/`.
+type Stage<'a> = fn(&Study<'a>) -> Result<serde_json::Value>;
+
+/// The pipeline's stages over one run folder: its config, and the stages' folders and libraries.
+struct Study<'a> {
+    cfg: &'a PipelineConfig,
+    out: &'a Path,
+    progress: bool,
+    ddpg_dir: PathBuf,
+    binary_dir: PathBuf,
+    lib_path: PathBuf,
+    binary_lib_path: PathBuf,
+    explore_dir: PathBuf,
+    continue_dir: PathBuf,
+    dqn_dir: PathBuf,
+}
+
+impl<'a> Study<'a> {
+    /// The stages in order, each with the name of its record under `stages/`.
+    const STAGES: [(&'static str, Stage<'a>); 8] = [
+        ("ddpg", Self::ddpg),
+        ("harvest", Self::harvest),
+        ("binary", Self::binary),
+        ("explore", Self::explore),
+        ("dqn", Self::dqn),
+        ("eval", Self::eval),
+        ("ladder", Self::ladder),
+        ("figures", Self::figures),
+    ];
+
+    fn new(cfg: &'a PipelineConfig, out: &'a Path, progress: bool) -> Self {
+        Study {
+            cfg,
+            out,
+            progress,
+            ddpg_dir: out.join("ddpg"),
+            binary_dir: out.join("binary"),
+            lib_path: out.join("patterns.json"),
+            binary_lib_path: out.join("patterns-binary.json"),
+            explore_dir: out.join("explore"),
+            continue_dir: out.join("continue"),
+            dqn_dir: out.join("dqn"),
+        }
+    }
+
+    /// The DDPG agents later stages start from. With validation on (`eval_every > 0`), the
+    /// weights validation kept: long DDPG runs on the runner can collapse after their peak.
+    /// Exploration continues the final checkpoints (only they carry replay and optimizer state).
+    fn ddpg_agents(&self) -> Result<Vec<PathBuf>> {
+        kept(&self.ddpg_dir, self.cfg.train.eval_every > 0)
+    }
+
+    /// The DQN's sources: the pattern policies, else the DDPG agents, with their library.
+    fn sources(&self) -> Result<(Vec<PathBuf>, PathBuf)> {
+        Ok(if self.cfg.binary_steps > 0 {
+            (kept(&self.binary_dir, true)?, self.binary_lib_path.clone())
+        } else {
+            (self.ddpg_agents()?, self.lib_path.clone())
+        })
+    }
+
+    /// Stage `ddpg`: DDPG agents, one per seed, two at a time.
+    fn ddpg(&self) -> Result<serde_json::Value> {
+        let Study { cfg, progress, .. } = *self;
+        let ddpg_dir = &self.ddpg_dir;
+        let r = crate::ddpg::train_many(&cfg.train, &cfg.seeds, ddpg_dir, true, progress)?;
+        Ok(serde_json::to_value(&r)?)
+    }
+
+    /// Stage `harvest`: The DDPG agents' library (their validation-kept weights where validation ran).
+    fn harvest(&self) -> Result<serde_json::Value> {
+        let Study { cfg, .. } = *self;
+        let lib_path = &self.lib_path;
+        let ddpg_agents = self.ddpg_agents()?;
         let h = crate::harvest::harvest_runs(
             &ddpg_agents,
             &HarvestConfig {
@@ -206,15 +280,20 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 ..Default::default()
             },
         )?;
-        h.library.save(&lib_path)?;
+        h.library.save(lib_path)?;
         let mut v = serde_json::to_value(h.library.stats())?;
         v["actor_s"] = h.actor_s.into();
         v["env_s"] = h.env_s.into();
         v["count_s"] = h.count_s.into();
-        finish(out, "harvest", v, t0)?;
+        Ok(v)
     }
-    if cfg.binary_steps > 0 && !done(out, "binary").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `binary`: Binary fine-tuning of each DDPG agent into a pattern policy, and its library.
+    fn binary(&self) -> Result<serde_json::Value> {
+        let Study { cfg, progress, .. } = *self;
+        let binary_dir = &self.binary_dir;
+        let binary_lib_path = &self.binary_lib_path;
+        let ddpg_agents = self.ddpg_agents()?;
         let jobs: Vec<(u64, PathBuf)> = cfg.seeds.iter().copied().zip(ddpg_agents.iter().cloned()).collect();
         let r = crate::util::per_core(&jobs, |(seed, from)| {
             let c = TrainConfig {
@@ -224,23 +303,23 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             crate::ddpg::train(&c, &binary_dir.join(format!("seed_{seed}")), true, progress)
         })?;
         let h = crate::harvest::harvest_runs(
-            &kept(&binary_dir, true)?,
+            &kept(binary_dir, true)?,
             &HarvestConfig {
                 episodes: cfg.harvest_episodes,
                 ..Default::default()
             },
         )?;
-        h.library.save(&binary_lib_path)?;
-        finish(out, "binary", serde_json::json!({"train": r, "library": h.library.stats()}), t0)?;
+        h.library.save(binary_lib_path)?;
+        Ok(serde_json::json!({"train": r, "library": h.library.stats()}))
     }
-    // The DQN's sources: the pattern policies, else the DDPG agents, with their library.
-    let (sources, dqn_lib) = if cfg.binary_steps > 0 {
-        (kept(&binary_dir, true)?, binary_lib_path.clone())
-    } else {
-        (ddpg_agents.clone(), lib_path.clone())
-    };
-    if !done(out, "explore").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `explore`: Critic-guided exploration over the library, and plain DDPG continued beside it.
+    fn explore(&self) -> Result<serde_json::Value> {
+        let Study { cfg, progress, .. } = *self;
+        let ddpg_dir = &self.ddpg_dir;
+        let explore_dir = &self.explore_dir;
+        let continue_dir = &self.continue_dir;
+        let lib_path = &self.lib_path;
         let ex = ExploreConfig {
             library: Some(lib_path.clone()),
             prob: cfg.explore_prob,
@@ -254,20 +333,24 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             crate::explore::ExploreStart::Checkpoint
         };
         let sets: Vec<String> = cfg.explore_eval_every.map(|e| format!("eval_every={e}")).into_iter().collect();
-        let a = crate::explore::explore(&ddpg_dir, &explore_dir, cfg.explore_steps, &ex, start, &sets, progress)?;
+        let a = crate::explore::explore(ddpg_dir, explore_dir, cfg.explore_steps, &ex, start, &sets, progress)?;
         let b = crate::explore::explore(
-            &ddpg_dir,
-            &continue_dir,
+            ddpg_dir,
+            continue_dir,
             cfg.explore_steps,
             &ExploreConfig::default(),
             start,
             &sets,
             progress,
         )?;
-        finish(out, "explore", serde_json::json!({"explore": a, "continue": b}), t0)?;
+        Ok(serde_json::json!({"explore": a, "continue": b}))
     }
-    if !done(out, "dqn").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `dqn`: DQN agents, each started from and demonstrated to by one source.
+    fn dqn(&self) -> Result<serde_json::Value> {
+        let Study { cfg, progress, .. } = *self;
+        let dqn_dir = &self.dqn_dir;
+        let (sources, dqn_lib) = self.sources()?;
         // DQN seed i starts from source i (cycling) and learns from its demonstrations.
         let jobs: Vec<(u64, PathBuf)> = cfg
             .dqn_seeds
@@ -285,10 +368,18 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             };
             crate::dqn::train(&d, &dqn_dir.join(format!("seed_{seed}")), true, progress).map(|r| (*seed, r))
         })?;
-        finish(out, "dqn", serde_json::to_value(&r)?, t0)?;
+        Ok(serde_json::to_value(&r)?)
     }
-    if !done(out, "eval").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `eval`: Every agent of every stage evaluated, and the ACE ensembles (`eval.json`).
+    fn eval(&self) -> Result<serde_json::Value> {
+        let Study { cfg, out, .. } = *self;
+        let ddpg_dir = &self.ddpg_dir;
+        let binary_dir = &self.binary_dir;
+        let explore_dir = &self.explore_dir;
+        let continue_dir = &self.continue_dir;
+        let dqn_dir = &self.dqn_dir;
+        let lib_path = &self.lib_path;
         let mut rows = Vec::new();
         let mut stages = vec![("ddpg", &ddpg_dir), ("explore", &explore_dir), ("continue", &continue_dir)];
         if cfg.binary_steps > 0 {
@@ -330,7 +421,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 }
             }
         }
-        for a in agent_dirs(&dqn_dir)? {
+        for a in agent_dirs(dqn_dir)? {
             let name = format!("dqn/{}", a.file_name().unwrap_or_default().to_string_lossy());
             row(name.clone(), "dqn".into(), &a, false, true)?;
             if crate::run::best_weights(&a).is_some() {
@@ -347,7 +438,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 expansion: crate::harvest::Expansion::None,
                 episodes: cfg.eval_episodes,
             };
-            let (stats, _) = crate::dqn::ace::evaluate_ace(std::slice::from_ref(&ddpg_dir), &ace)?;
+            let (stats, _) = crate::dqn::ace::evaluate_ace(std::slice::from_ref(ddpg_dir), &ace)?;
             rows.push(AgentRow {
                 name: format!("A{actors}C{critics}{}", if lib { "+library" } else { "" }),
                 kind: "ace".into(),
@@ -356,10 +447,16 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             });
         }
         write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
-        finish(out, "eval", serde_json::json!({"agents": rows.len()}), t0)?;
+        Ok(serde_json::json!({"agents": rows.len()}))
     }
-    if !done(out, "ladder").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `ladder`: The ladders: each source rung by rung from continuous to discrete (`ladder.json`).
+    fn ladder(&self) -> Result<serde_json::Value> {
+        let Study { cfg, out, .. } = *self;
+        let dqn_dir = &self.dqn_dir;
+        let lib_path = &self.lib_path;
+        let ddpg_agents = self.ddpg_agents()?;
+        let (sources, dqn_lib) = self.sources()?;
         let mut ladders = Vec::new();
         // At difficulty 0 each ladder runs twice: from the 2017 start and from perturbed ones.
         let noises: Vec<Option<f64>> = if cfg.train.runner.difficulty == 0 {
@@ -370,7 +467,7 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
         // The DQN's sources, each with the DQN agents it started (each DQN agent's saved
         // config names the source it started from).
         let mut dqn_agents = Vec::new();
-        for d in agent_dirs(&dqn_dir)? {
+        for d in agent_dirs(dqn_dir)? {
             let started = DqnTrainConfig::load_saved(&d.join("config.toml"))?.init_critic;
             dqn_agents.push((d, started));
         }
@@ -387,9 +484,9 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 for a in &ddpg_agents {
                     ladders.push(LadderRows {
                         source: relative(out, a),
-                        library: relative(out, &lib_path),
+                        library: relative(out, lib_path),
                         reset_noise_scale: noise,
-                        rungs: crate::ladder::ladder(a, &lib_path, &[], &lc)?,
+                        rungs: crate::ladder::ladder(a, lib_path, &[], &lc)?,
                     });
                 }
             }
@@ -413,12 +510,19 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
             }
         }
         write_atomic(&out.join("ladder.json"), serde_json::to_string_pretty(&ladders)?.as_bytes())?;
-        finish(out, "ladder", serde_json::json!({"ladders": ladders.len()}), t0)?;
+        Ok(serde_json::json!({"ladders": ladders.len()}))
     }
-    if !done(out, "figures").exists() {
-        let t0 = Instant::now();
+
+    /// Stage `figures`: The figures, in `plots/`.
+    fn figures(&self) -> Result<serde_json::Value> {
+        let Study { out, .. } = *self;
+        let ddpg_dir = &self.ddpg_dir;
+        let explore_dir = &self.explore_dir;
+        let continue_dir = &self.continue_dir;
+        let dqn_dir = &self.dqn_dir;
+        let lib_path = &self.lib_path;
         let plots = out.join("plots");
-        let lib = PatternLibrary::load(&lib_path)?;
+        let lib = PatternLibrary::load(lib_path)?;
         for (view, name) in [(View::Raw, "pareto"), (View::Folded, "pareto_folded"), (View::Legs, "pareto_legs")] {
             crate::figures::pareto::plot(&lib, view, &plots.join(format!("{name}.png")))?;
         }
@@ -437,17 +541,10 @@ pub fn run(cfg: &PipelineConfig, out: &Path, progress: bool) -> Result<PathBuf> 
                 .map(|d| (d.to_path_buf(), d.strip_prefix(out).unwrap_or(d).display().to_string()))
                 .collect()
         };
-        crate::figures::curves::plot_named(&named(&[&ddpg_dir, &explore_dir, &continue_dir]), &plots.join("curves.png"))?;
-        crate::figures::curves::plot_named(&named(&[&dqn_dir]), &plots.join("curves_dqn.png"))?;
-        finish(out, "figures", serde_json::json!({"traced": best}), t0)?;
+        crate::figures::curves::plot_named(&named(&[ddpg_dir, explore_dir, continue_dir]), &plots.join("curves.png"))?;
+        crate::figures::curves::plot_named(&named(&[dqn_dir]), &plots.join("curves_dqn.png"))?;
+        Ok(serde_json::json!({"traced": best}))
     }
-    let report = out.join("report.md");
-    write_atomic(&report, render_report(cfg, out)?.as_bytes())?;
-    write_atomic(
-        &out.join("report.json"),
-        serde_json::to_string_pretty(&report_json(out)?)?.as_bytes(),
-    )?;
-    Ok(report)
 }
 
 /// One ladder of the report: a source agent over a library, rung by rung.
