@@ -1,0 +1,260 @@
+//! DQN training: what DQN does inside the shared off-policy loop ([`offpolicy::train`]), how
+//! it acts (epsilon-greedy over the action set, the demonstrator first), stores n-step returns
+//! and learns. A config with `dqn.decoupled` trains DecQN ([`super::decqn`]) instead.
+
+use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, agent_for, build_env, decqn};
+use crate::ddpg::replay::ReplayBuffer;
+use crate::env::{Env, Step};
+use crate::harvest::PatternLibrary;
+use crate::run::{ActionSet, EvalEnv, ckpt_dir, offpolicy};
+use crate::util::{Rng, write_atomic};
+use anyhow::{Context, Result, bail};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::Path;
+
+/// Train one DQN agent into `dir`; with `resume`, continue bit-for-bit from its checkpoint.
+///
+/// Over a pattern library (`library`, its patterns the only actions) on the runner, or over
+/// CartPole's two actions:
+///
+/// ```
+/// use musclepat::dqn::{self, DqnTrainConfig};
+///
+/// let dir = tempfile::tempdir()?;
+/// let cfg = DqnTrainConfig { env: "cartpole".into(), total_steps: 600, checkpoint_every: 300, ..Default::default() };
+/// let summary = dqn::train(&cfg, dir.path(), false, false)?;
+/// assert_eq!((summary.steps, summary.actions), (600, 2));
+/// assert!(dqn::evaluate(dir.path(), 3)?.mean_return > 0.0);
+/// # Ok::<(), anyhow::Error>(())
+/// ```
+pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<DqnSummary> {
+    train_until(cfg, dir, resume, progress, None)
+}
+
+/// [`train`], but stop at the first checkpoint at or after agent step `stop_after` (a time
+/// slice of a longer run, e.g. a batch job's wall-clock limit); `resume` continues it.
+pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
+    let d = &cfg.dqn;
+    cfg.validate()?;
+    if d.decoupled {
+        return decqn::train_until(cfg, dir, resume, progress, stop_after);
+    }
+    let (agent, mut env, set) = agent_for(cfg)?;
+    let obs_dim = env.observation_size();
+    let demo = match (&cfg.demo, &cfg.library) {
+        (Some(dir), Some(l)) => {
+            let lib = PatternLibrary::load(l)?;
+            Some(Demonstrator::new(dir, &lib, &lib.action_set(cfg.top, cfg.expansion)?, cfg)?)
+        }
+        (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
+        (None, _) => None,
+    };
+    let names = serde_json::to_string_pretty(&set.names)?.into_bytes();
+    let mut learner = Dqn {
+        cfg,
+        agent,
+        // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
+        replay: ReplayBuffer::new(obs_dim, 2, d.buffer_size),
+        set,
+        demo,
+        window: VecDeque::new(),
+        action: 0,
+        eps: d.exploration_initial_eps,
+        loss: f32::NAN,
+        obs_dim,
+    };
+    let validation = DqnTrainConfig {
+        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
+            .apply(&cfg.runner)
+            .context("eval_reset_noise_scale")?,
+        ..cfg.clone()
+    };
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
+    let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, vec![("actions.json", names)]);
+    if cfg.eval_unperturbed_episodes > 0 {
+        lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
+    }
+    let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
+    Ok(DqnSummary {
+        steps: s.steps,
+        episodes: s.episodes,
+        recent_return: s.recent_return,
+        sps: s.sps,
+        actions: learner.set.env_actions.len(),
+    })
+}
+
+/// DQN's part of the off-policy loop: Q over the action set, n-step returns, a target network.
+struct Dqn<'a> {
+    cfg: &'a DqnTrainConfig,
+    agent: DqnAgent,
+    replay: ReplayBuffer,
+    set: ActionSet,
+    demo: Option<Demonstrator>,
+    /// The last `n_step` (observation, action, reward) of the episode, for n-step returns.
+    window: VecDeque<(Vec<f32>, usize, f32)>,
+    /// The index of the action just taken.
+    action: usize,
+    /// Epsilon at the last step.
+    eps: f64,
+    loss: f32,
+    obs_dim: usize,
+}
+
+/// DQN's part of `state.json`.
+#[derive(Serialize, Deserialize)]
+struct DqnState {
+    last_loss: Option<f32>,
+}
+
+impl offpolicy::Learner for Dqn<'_> {
+    type State = DqnState;
+    const COLUMNS: &'static str = ",qf_loss,epsilon";
+
+    fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
+        self.window.clear();
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &[f32], step: u64, rng: &mut Rng) -> Result<Vec<f32>> {
+        // Uniform before learning starts, then epsilon-greedy on Q over the set.
+        let d = &self.cfg.dqn;
+        let decay_steps = (d.exploration_fraction * self.cfg.total_steps as f64).max(1.0);
+        let f = (step as f64 / decay_steps).min(1.0);
+        self.eps = d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps);
+        let n_act = self.set.env_actions.len();
+        self.action = match &self.demo {
+            // The demonstrator acts first, epsilon-greedy around its own choice.
+            Some(dm) if step < d.demo_steps => {
+                if rng.random::<f64>() < self.eps {
+                    rng.random_range(0..n_act)
+                } else {
+                    dm.choose(obs)?
+                }
+            }
+            _ if step < d.learning_starts || rng.random::<f64>() < self.eps => rng.random_range(0..n_act),
+            _ => self.agent.act(obs)?,
+        };
+        Ok(self.set.env_actions[self.action].clone())
+    }
+
+    fn observe(&mut self, obs: &[f32], _action: &[f32], s: &Step, _step: u64, done: bool) -> Result<()> {
+        // n-step transitions: each window start gets the discounted sum of up to n rewards.
+        let (d, gamma) = (&self.cfg.dqn, self.cfg.dqn.gamma as f32);
+        self.window
+            .push_back((obs.to_vec(), self.action, ((s.reward + s.info.shaping) * d.reward_scale) as f32));
+        while self.window.len() >= d.n_step || (done && !self.window.is_empty()) {
+            let k = self.window.len().min(d.n_step);
+            let ret = self.window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
+            let (o0, a0, _) = self.window.pop_front().expect("non-empty");
+            self.replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated);
+            if !done {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
+        let d = &self.cfg.dqn;
+        if step > d.learning_starts && step.is_multiple_of(d.train_freq) && self.replay.len() >= d.batch_size {
+            if let Some(lr_final) = d.lr_final {
+                let f = (step as f64 / self.cfg.total_steps.max(1) as f64).min(1.0);
+                self.agent.set_lr(d.lr + f * (lr_final - d.lr));
+            }
+            for _ in 0..d.gradient_steps {
+                let batch = self.replay.sample(d.batch_size, rng);
+                let (labels, next_labels) = match &self.demo {
+                    Some(dm) => (
+                        (d.margin_weight > 0.0).then(|| dm.choose_batch(&batch.obs, batch.n)).transpose()?,
+                        d.demo_targets.then(|| dm.choose_batch(&batch.next_obs, batch.n)).transpose()?,
+                    ),
+                    None => (None, None),
+                };
+                self.loss = self.agent.update(&batch, labels.as_deref(), next_labels.as_deref())?;
+                if !self.loss.is_finite() {
+                    bail!(
+                        "step {step}: the DQN loss is {} (training diverged; lower dqn.lr = {} or dqn.reward_scale = {})",
+                        self.loss,
+                        d.lr,
+                        d.reward_scale
+                    );
+                }
+            }
+        }
+        if step.is_multiple_of(d.target_update_interval) {
+            self.agent.sync_target()?;
+        }
+        Ok(())
+    }
+
+    fn policy(&mut self, obs: &[f32]) -> Result<Vec<f32>> {
+        Ok(self.set.env_actions[self.agent.act(obs)?].clone())
+    }
+
+    fn log_values(&self) -> String {
+        format!(",{},{:.4}", self.loss, self.eps)
+    }
+
+    fn progress_message(&self) -> String {
+        format!("qf_loss {:.3} eps {:.2}", self.loss, self.eps)
+    }
+
+    fn log_line(&self) -> String {
+        format!(" charts/epsilon {:.3}", self.eps)
+    }
+
+    fn save_checkpoint(&self, tmp: &Path) -> Result<()> {
+        self.agent.save(&tmp.join("model.safetensors"))?;
+        self.replay.save(&tmp.join("replay.safetensors"))
+    }
+
+    fn load_checkpoint(&mut self, ck: &Path) -> Result<()> {
+        self.agent.load(&ck.join("model.safetensors"), true)?;
+        self.replay = ReplayBuffer::load(&ck.join("replay.safetensors"), self.obs_dim, 2)?;
+        Ok(())
+    }
+
+    fn save_best(&self, best: &Path) -> Result<()> {
+        // `best/` is an agent folder, as DDPG's: every tool takes `--run .../best`.
+        self.agent.save(&ckpt_dir(best).join("model.safetensors"))?;
+        write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())?;
+        write_atomic(
+            &best.join("actions.json"),
+            serde_json::to_string_pretty(&self.set.names)?.as_bytes(),
+        )
+    }
+
+    fn state(&self) -> DqnState {
+        DqnState {
+            last_loss: self.loss.is_finite().then_some(self.loss),
+        }
+    }
+
+    fn restore(&mut self, state: DqnState) {
+        self.loss = state.last_loss.unwrap_or(f32::NAN);
+    }
+}
+
+/// Train several seeds, one per core, into `out/seed_{s}`.
+pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, DqnSummary)>> {
+    crate::util::per_core(seeds, |&seed| {
+        let c = DqnTrainConfig { seed, ..cfg.clone() };
+        train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
+    })
+}
+
+#[cfg(test)]
+mod loop_tests {
+    #[test]
+    fn the_csv_header_is_the_loops_columns_then_dqns() {
+        use crate::run::offpolicy::{CSV_COLUMNS, Learner};
+        assert_eq!(
+            format!("{CSV_COLUMNS}{}", <super::Dqn as Learner>::COLUMNS),
+            super::super::CSV_HEADER
+        );
+    }
+}
