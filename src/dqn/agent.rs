@@ -7,10 +7,9 @@ use super::q_library::{LibraryQ, argmax};
 use crate::ddpg::replay::{Batch, load_tensors, save_tensors};
 use crate::nn::dense::{self, Shape, with_params};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
-use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
+use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig, clip_grad_norm};
 use crate::util::Rng;
 use anyhow::{Result, bail};
-use candle_core::backprop::GradStore;
 use candle_core::{Device, Tensor, Var};
 use std::collections::HashMap;
 use std::path::Path;
@@ -698,26 +697,4 @@ fn top_k(v: &[f32], k: usize) -> Vec<u32> {
         }
     }
     best.into_iter().map(|(_, i)| i).collect()
-}
-
-/// Scale the gradients of `vars` so their global L2 norm is at most `max` (as
-/// `torch.nn.utils.clip_grad_norm_`); returns the norm before clipping.
-pub fn clip_grad_norm(vars: &[&Var], grads: &mut GradStore, max: f64) -> Result<f64> {
-    let mut sq = 0.0f64;
-    for v in vars {
-        if let Some(g) = grads.get(v.as_tensor()) {
-            sq += f64::from(g.sqr()?.sum_all()?.to_scalar::<f32>()?);
-        }
-    }
-    let norm = sq.sqrt();
-    if norm > max {
-        let s = max / (norm + 1e-6);
-        for v in vars {
-            if let Some(g) = grads.get(v.as_tensor()) {
-                let scaled = (g * s)?;
-                grads.insert(v.as_tensor(), scaled);
-            }
-        }
-    }
-    Ok(norm)
 }

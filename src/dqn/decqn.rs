@@ -107,7 +107,7 @@ impl DecqnAgent {
         let mut grads = loss.backward()?;
         let vars = self.q.vars();
         if self.cfg.max_grad_norm > 0.0 {
-            super::agent::clip_grad_norm(&vars, &mut grads, self.cfg.max_grad_norm)?;
+            crate::nn::clip_grad_norm(&vars, &mut grads, self.cfg.max_grad_norm)?;
         }
         self.opt.step(&vars, &grads)?;
         self.updates += 1;

@@ -11,11 +11,13 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 mod adam;
+mod clip;
 pub(crate) mod dense;
 mod fused;
 pub mod trio;
 
 pub use adam::{Adam, AdamConfig};
+pub use clip::clip_grad_norm;
 pub use fused::{LN_EPS, set_reference_layer_norm};
 
 /// Hidden-layer nonlinearity.
