@@ -353,6 +353,9 @@ fn the_event_file_holds_train_csv_and_validation() {
     cfg.tensorboard = false;
     ddpg::train(&cfg, off.path(), false, false).unwrap();
     assert!(!off.path().join(EVENT_FILE).exists());
+    // A new run without the file, in the folder of one with it, leaves no stale file.
+    ddpg::train(&cfg, dir.path(), false, false).unwrap();
+    assert!(!dir.path().join(EVENT_FILE).exists());
     assert!(!std::fs::read_to_string(off.path().join("config.toml")).unwrap().is_empty());
 }
 

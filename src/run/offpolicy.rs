@@ -241,6 +241,11 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let mut events = if c.tensorboard {
         EventLog::create(dir, &read_to_string(&csv_path)?, step)?
     } else {
+        // A run without one leaves no earlier run's file beside its own train.csv.
+        let stale = dir.join(super::tensorboard::EVENT_FILE);
+        if stale.exists() {
+            std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
+        }
         EventLog::off()
     };
     let mut csv = std::fs::OpenOptions::new()
