@@ -589,15 +589,7 @@ impl DqnAgent {
         let act = self.lib.actions().index_select(&idx, 0)?;
         let q = self.q_train(&obs, &act, &idx)?;
         let err = (q - y)?;
-        let loss = if self.cfg.huber {
-            // Huber: quadratic inside |e| < delta, linear outside.
-            let d = self.cfg.huber_delta;
-            let a = err.abs()?;
-            let quad = a.minimum(d)?;
-            ((quad.sqr()? * 0.5)? + ((a - &quad)? * d)?)?.mean_all()?
-        } else {
-            (err.sqr()? * 0.5)?.mean_all()?
-        };
+        let loss = td_loss(&err, &self.cfg)?;
         let loss = match labels {
             Some(l) if self.cfg.margin_weight > 0.0 => (loss + (self.margin_loss(&b.obs, &obs, l)? * self.cfg.margin_weight)?)?,
             _ => loss,
@@ -668,6 +660,19 @@ impl DqnAgent {
 
 /// Indices of the `k` largest values (at least `k`, all of them when `k >= len`; NaN never
 /// counts), in no particular order: one pass keeping a small sorted buffer.
+/// The mean TD loss of errors `err` under a config: Huber (quadratic inside `|e| <
+/// huber_delta`, linear outside) or half the squared error.
+pub(super) fn td_loss(err: &Tensor, cfg: &DqnConfig) -> Result<Tensor> {
+    Ok(if cfg.huber {
+        let d = cfg.huber_delta;
+        let a = err.abs()?;
+        let quad = a.minimum(d)?;
+        ((quad.sqr()? * 0.5)? + ((a - &quad)? * d)?)?.mean_all()?
+    } else {
+        (err.sqr()? * 0.5)?.mean_all()?
+    })
+}
+
 fn top_k(v: &[f32], k: usize) -> Vec<u32> {
     const W: usize = 16;
     // Each block's maximum (a vectorised pass); the k-th largest of those is at most the k-th

@@ -6,19 +6,20 @@
 //! A `dqn` config with `dqn.decoupled = true` and no library trains one; it runs in the shared
 //! off-policy loop with DQN's settings (epsilon, n-step, Double DQN, Huber, Polyak target).
 
+use super::train::{NStepWindow, epsilon_at, update_at};
 use super::{DqnSummary, DqnTrainConfig, build_env};
 use crate::ddpg::replay::{Batch, ReplayBuffer, load_tensors, save_tensors};
 use crate::env::{ActionSpace, Env, Step};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Mlp};
-use crate::run::offpolicy::{self, Learner};
+use crate::run::offpolicy::Learner;
 use crate::run::{EvalEnv, EvalStats, best_weights, ckpt_dir, evaluate_policy, recover_agent_folder};
 use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use candle_core::{D, DType, Device, Tensor};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// Online and target decoupled Q-networks (`[n, 2 M]` outputs: muscle `i` off at `2 i`, on at
@@ -96,14 +97,7 @@ impl DecqnAgent {
         let obs = Tensor::from_slice(&b.obs, (n, self.obs_dim), dev)?;
         let q = self.q_of(&self.q, &obs, &Tensor::from_vec(bits, (n, m), dev)?)?;
         let err = (q - Tensor::from_vec(y, n, dev)?)?;
-        let loss = if self.cfg.huber {
-            let d = self.cfg.huber_delta;
-            let a = err.abs()?;
-            let quad = a.minimum(d)?;
-            ((quad.sqr()? * 0.5)? + ((a - &quad)? * d)?)?.mean_all()?
-        } else {
-            (err.sqr()? * 0.5)?.mean_all()?
-        };
+        let loss = super::agent::td_loss(&err, &self.cfg)?;
         let mut grads = loss.backward()?;
         let vars = self.q.vars();
         if self.cfg.max_grad_norm > 0.0 {
@@ -194,7 +188,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         cfg,
         agent,
         replay: ReplayBuffer::new(obs_dim, m + 1, cfg.dqn.buffer_size),
-        window: VecDeque::new(),
+        window: NStepWindow::new(),
         action: vec![0.0; m],
         eps: cfg.dqn.exploration_initial_eps,
         loss: f32::NAN,
@@ -202,19 +196,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         muscles: m,
         ends,
     };
-    let validation = DqnTrainConfig {
-        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
-            .apply(&cfg.runner)
-            .context("eval_reset_noise_scale")?,
-        ..cfg.clone()
-    };
-    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
-    let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
-    let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, Vec::new());
-    if cfg.eval_unperturbed_episodes > 0 {
-        lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
-    }
-    let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
+    let s = super::train::run_loop(&mut learner, &mut env, cfg, dir, (resume, progress, stop_after), Vec::new())?;
     Ok(DqnSummary {
         steps: s.steps,
         episodes: s.episodes,
@@ -230,8 +212,8 @@ struct Decqn<'a> {
     cfg: &'a DqnTrainConfig,
     agent: DecqnAgent,
     replay: ReplayBuffer,
-    /// The last `n_step` (observation, pattern, reward) of the episode, for n-step returns.
-    window: VecDeque<(Vec<f32>, Vec<f32>, f32)>,
+    /// The episode's last steps, for n-step returns.
+    window: NStepWindow<Vec<f32>>,
     action: Vec<f32>,
     eps: f64,
     loss: f32,
@@ -259,9 +241,7 @@ impl Learner for Decqn<'_> {
         // Uniform patterns before learning starts, then epsilon-greedy: with probability
         // epsilon a uniform pattern (each muscle a fair coin), else each muscle's argmax.
         let d = &self.cfg.dqn;
-        let decay_steps = (d.exploration_fraction * self.cfg.total_steps as f64).max(1.0);
-        let f = (step as f64 / decay_steps).min(1.0);
-        self.eps = d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps);
+        self.eps = epsilon_at(self.cfg, step);
         self.action = if step < d.learning_starts || rng.random::<f64>() < self.eps {
             (0..self.muscles).map(|_| if rng.random::<bool>() { 1.0 } else { 0.0 }).collect()
         } else {
@@ -271,31 +251,28 @@ impl Learner for Decqn<'_> {
     }
 
     fn observe(&mut self, obs: &[f32], _action: &[f32], s: &Step, _step: u64, done: bool) -> Result<()> {
-        let (d, gamma) = (&self.cfg.dqn, self.cfg.dqn.gamma as f32);
-        self.window.push_back((
-            obs.to_vec(),
-            self.action.clone(),
-            ((s.reward + s.info.shaping) * d.reward_scale) as f32,
-        ));
-        while self.window.len() >= d.n_step || (done && !self.window.is_empty()) {
-            let k = self.window.len().min(d.n_step);
-            let ret = self.window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
-            let (o0, mut a0, _) = self.window.pop_front().expect("non-empty");
-            a0.push(k as f32);
-            self.replay.push(&o0, &a0, ret, &s.observation, s.terminated);
-            if !done {
-                break;
-            }
-        }
+        let d = &self.cfg.dqn;
+        let reward = ((s.reward + s.info.shaping) * d.reward_scale) as f32;
+        let replay = &mut self.replay;
+        // Replay action rows are [bits (M), k].
+        self.window.push(
+            (obs.to_vec(), self.action.clone(), reward),
+            d.n_step,
+            d.gamma as f32,
+            done,
+            |o0, mut a0, k, ret| {
+                a0.push(k as f32);
+                replay.push(&o0, &a0, ret, &s.observation, s.terminated)
+            },
+        );
         Ok(())
     }
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.dqn;
-        if step > d.learning_starts && step.is_multiple_of(d.train_freq) && self.replay.len() >= d.batch_size {
-            if let Some(lr_final) = d.lr_final {
-                let f = (step as f64 / self.cfg.total_steps.max(1) as f64).min(1.0);
-                self.agent.set_lr(d.lr + f * (lr_final - d.lr));
+        if let Some(lr) = update_at(self.cfg, step, self.replay.len()) {
+            if let Some(lr) = lr {
+                self.agent.set_lr(lr);
             }
             for _ in 0..d.gradient_steps {
                 let batch = self.replay.sample(d.batch_size, rng);

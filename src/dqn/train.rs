@@ -6,6 +6,7 @@ use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, agent_for, build
 use crate::ddpg::replay::ReplayBuffer;
 use crate::env::{Env, Step};
 use crate::harvest::PatternLibrary;
+use crate::run::offpolicy::{Learner, LoopSummary};
 use crate::run::{ActionSet, EvalEnv, ckpt_dir, offpolicy};
 use crate::util::{Rng, write_atomic};
 use anyhow::{Context, Result, bail};
@@ -59,25 +60,20 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         replay: ReplayBuffer::new(obs_dim, 2, d.buffer_size),
         set,
         demo,
-        window: VecDeque::new(),
+        window: NStepWindow::new(),
         action: 0,
         eps: d.exploration_initial_eps,
         loss: f32::NAN,
         obs_dim,
     };
-    let validation = DqnTrainConfig {
-        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
-            .apply(&cfg.runner)
-            .context("eval_reset_noise_scale")?,
-        ..cfg.clone()
-    };
-    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
-    let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
-    let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, vec![("actions.json", names)]);
-    if cfg.eval_unperturbed_episodes > 0 {
-        lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
-    }
-    let s = offpolicy::train(&mut learner, &mut env, &lc, dir, resume, progress)?;
+    let s = run_loop(
+        &mut learner,
+        &mut env,
+        cfg,
+        dir,
+        (resume, progress, stop_after),
+        vec![("actions.json", names)],
+    )?;
     Ok(DqnSummary {
         steps: s.steps,
         episodes: s.episodes,
@@ -87,6 +83,89 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     })
 }
 
+/// Run `learner` (DQN's or DecQN's) in the shared loop with a DQN config's validation: from
+/// `eval_reset_noise_scale`'s starts, and from the training env's own with
+/// `eval_unperturbed_episodes`. `run` is (resume, progress, stop_after).
+pub(super) fn run_loop<L: Learner>(
+    learner: &mut L,
+    env: &mut dyn Env,
+    cfg: &DqnTrainConfig,
+    dir: &Path,
+    (resume, progress, stop_after): (bool, bool, Option<u64>),
+    files: Vec<(&'static str, Vec<u8>)>,
+) -> Result<LoopSummary> {
+    let validation = DqnTrainConfig {
+        runner: EvalEnv::reset_noise(cfg.eval_reset_noise_scale)
+            .apply(&cfg.runner)
+            .context("eval_reset_noise_scale")?,
+        ..cfg.clone()
+    };
+    let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
+    let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
+    let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, files);
+    if cfg.eval_unperturbed_episodes > 0 {
+        lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
+    }
+    offpolicy::train(learner, env, &lc, dir, resume, progress)
+}
+
+/// Epsilon at agent step `step`: from `exploration_initial_eps` to `exploration_final_eps`
+/// linearly over `exploration_fraction` of the run, then flat.
+pub(super) fn epsilon_at(cfg: &DqnTrainConfig, step: u64) -> f64 {
+    let d = &cfg.dqn;
+    let decay_steps = (d.exploration_fraction * cfg.total_steps as f64).max(1.0);
+    let f = (step as f64 / decay_steps).min(1.0);
+    d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps)
+}
+
+/// Whether agent step `step` updates (past `learning_starts`, every `train_freq`, a batch
+/// stored) and, with `lr_final`, at which learning rate (linear over the run).
+pub(super) fn update_at(cfg: &DqnTrainConfig, step: u64, stored: usize) -> Option<Option<f64>> {
+    let d = &cfg.dqn;
+    (step > d.learning_starts && step.is_multiple_of(d.train_freq) && stored >= d.batch_size).then(|| {
+        d.lr_final.map(|lr_final| {
+            let f = (step as f64 / cfg.total_steps.max(1) as f64).min(1.0);
+            d.lr + f * (lr_final - d.lr)
+        })
+    })
+}
+
+/// The episode's last `n_step` (observation, action, scaled reward), for n-step returns.
+pub(super) struct NStepWindow<A>(VecDeque<(Vec<f32>, A, f32)>);
+
+impl<A> NStepWindow<A> {
+    pub(super) fn new() -> Self {
+        NStepWindow(VecDeque::new())
+    }
+
+    /// An episode starts.
+    pub(super) fn clear(&mut self) {
+        self.0.clear();
+    }
+
+    /// Add one step; `emit(obs, action, k, return)` each window start whose `n` rewards are in
+    /// (every one left when the episode is `done`), `return` the discounted sum of its `k`.
+    pub(super) fn push(
+        &mut self,
+        step: (Vec<f32>, A, f32),
+        n: usize,
+        gamma: f32,
+        done: bool,
+        mut emit: impl FnMut(Vec<f32>, A, usize, f32),
+    ) {
+        self.0.push_back(step);
+        while self.0.len() >= n || (done && !self.0.is_empty()) {
+            let k = self.0.len().min(n);
+            let ret = self.0.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
+            let (o0, a0, _) = self.0.pop_front().expect("non-empty");
+            emit(o0, a0, k, ret);
+            if !done {
+                break;
+            }
+        }
+    }
+}
+
 /// DQN's part of the off-policy loop: Q over the action set, n-step returns, a target network.
 struct Dqn<'a> {
     cfg: &'a DqnTrainConfig,
@@ -94,8 +173,8 @@ struct Dqn<'a> {
     replay: ReplayBuffer,
     set: ActionSet,
     demo: Option<Demonstrator>,
-    /// The last `n_step` (observation, action, reward) of the episode, for n-step returns.
-    window: VecDeque<(Vec<f32>, usize, f32)>,
+    /// The episode's last steps, for n-step returns.
+    window: NStepWindow<usize>,
     /// The index of the action just taken.
     action: usize,
     /// Epsilon at the last step.
@@ -110,7 +189,7 @@ struct DqnState {
     last_loss: Option<f32>,
 }
 
-impl offpolicy::Learner for Dqn<'_> {
+impl Learner for Dqn<'_> {
     type State = DqnState;
     const COLUMNS: &'static str = ",qf_loss,epsilon";
 
@@ -122,9 +201,7 @@ impl offpolicy::Learner for Dqn<'_> {
     fn act(&mut self, obs: &[f32], step: u64, rng: &mut Rng) -> Result<Vec<f32>> {
         // Uniform before learning starts, then epsilon-greedy on Q over the set.
         let d = &self.cfg.dqn;
-        let decay_steps = (d.exploration_fraction * self.cfg.total_steps as f64).max(1.0);
-        let f = (step as f64 / decay_steps).min(1.0);
-        self.eps = d.exploration_initial_eps + f * (d.exploration_final_eps - d.exploration_initial_eps);
+        self.eps = epsilon_at(self.cfg, step);
         let n_act = self.set.env_actions.len();
         self.action = match &self.demo {
             // The demonstrator acts first, epsilon-greedy around its own choice.
@@ -142,28 +219,24 @@ impl offpolicy::Learner for Dqn<'_> {
     }
 
     fn observe(&mut self, obs: &[f32], _action: &[f32], s: &Step, _step: u64, done: bool) -> Result<()> {
-        // n-step transitions: each window start gets the discounted sum of up to n rewards.
-        let (d, gamma) = (&self.cfg.dqn, self.cfg.dqn.gamma as f32);
-        self.window
-            .push_back((obs.to_vec(), self.action, ((s.reward + s.info.shaping) * d.reward_scale) as f32));
-        while self.window.len() >= d.n_step || (done && !self.window.is_empty()) {
-            let k = self.window.len().min(d.n_step);
-            let ret = self.window.iter().take(k).rev().fold(0.0f32, |acc, (_, _, r)| r + gamma * acc);
-            let (o0, a0, _) = self.window.pop_front().expect("non-empty");
-            self.replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated);
-            if !done {
-                break;
-            }
-        }
+        let d = &self.cfg.dqn;
+        let reward = ((s.reward + s.info.shaping) * d.reward_scale) as f32;
+        let replay = &mut self.replay;
+        self.window.push(
+            (obs.to_vec(), self.action, reward),
+            d.n_step,
+            d.gamma as f32,
+            done,
+            |o0, a0, k, ret| replay.push(&o0, &[a0 as f32, k as f32], ret, &s.observation, s.terminated),
+        );
         Ok(())
     }
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.dqn;
-        if step > d.learning_starts && step.is_multiple_of(d.train_freq) && self.replay.len() >= d.batch_size {
-            if let Some(lr_final) = d.lr_final {
-                let f = (step as f64 / self.cfg.total_steps.max(1) as f64).min(1.0);
-                self.agent.set_lr(d.lr + f * (lr_final - d.lr));
+        if let Some(lr) = update_at(self.cfg, step, self.replay.len()) {
+            if let Some(lr) = lr {
+                self.agent.set_lr(lr);
             }
             for _ in 0..d.gradient_steps {
                 let batch = self.replay.sample(d.batch_size, rng);
