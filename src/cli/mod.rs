@@ -113,13 +113,26 @@ pub(super) fn first_agent(run: &std::path::Path) -> Result<PathBuf> {
     Ok(agent_dirs(run)?.remove(0))
 }
 
-pub(super) fn view_of(fold: bool, legs: bool) -> View {
-    if fold {
-        View::Folded
-    } else if legs {
-        View::Legs
-    } else {
-        View::Raw
+/// Which view of a library a command shows: its patterns, mirror-folded, or per leg.
+#[derive(Args)]
+pub(super) struct ViewArgs {
+    /// Fold each pattern with its mirror (legs swapped).
+    #[arg(long, conflicts_with = "legs")]
+    fold: bool,
+    /// Per-leg (9-muscle) patterns, both legs pooled.
+    #[arg(long)]
+    legs: bool,
+}
+
+impl ViewArgs {
+    pub(super) fn view(&self) -> View {
+        if self.fold {
+            View::Folded
+        } else if self.legs {
+            View::Legs
+        } else {
+            View::Raw
+        }
     }
 }
 

@@ -15,12 +15,8 @@ pub(super) enum PatternsCmd {
     Show {
         /// Library file.
         library: PathBuf,
-        /// Fold each pattern with its mirror (legs swapped).
-        #[arg(long, conflicts_with = "legs")]
-        fold: bool,
-        /// Per-leg (9-muscle) patterns, both legs pooled.
-        #[arg(long)]
-        legs: bool,
+        #[command(flatten)]
+        view: ViewArgs,
         /// Only the K most frequent rows.
         #[arg(long)]
         top: Option<usize>,
@@ -65,8 +61,7 @@ pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
     match c {
         PatternsCmd::Show {
             library,
-            fold,
-            legs,
+            view,
             top,
             format,
         } => {
@@ -74,14 +69,7 @@ pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
             if lib.is_empty() {
                 bail!("{}: the library is empty", library.display());
             }
-            let view = if fold {
-                View::Folded
-            } else if legs {
-                View::Legs
-            } else {
-                View::Raw
-            };
-            let rows: Vec<_> = lib.ranked(view).into_iter().take(top.unwrap_or(usize::MAX)).collect();
+            let rows: Vec<_> = lib.ranked(view.view()).into_iter().take(top.unwrap_or(usize::MAX)).collect();
             print!("{}", harvest::table::render(&rows, format.into(), lib.is_partial())?);
         }
         PatternsCmd::Merge { libraries, out } => {

@@ -19,12 +19,8 @@ pub(super) enum PlotCmd {
         /// Library file.
         #[arg(long)]
         library: PathBuf,
-        /// Fold mirrors.
-        #[arg(long, conflicts_with = "legs")]
-        fold: bool,
-        /// Per-leg patterns.
-        #[arg(long)]
-        legs: bool,
+        #[command(flatten)]
+        view: ViewArgs,
         /// Output file.
         #[arg(long, default_value = "plots/pareto.png")]
         out: PathBuf,
@@ -81,12 +77,8 @@ pub(super) enum PlotCmd {
         /// Library file.
         #[arg(long)]
         library: PathBuf,
-        /// Fold mirrors.
-        #[arg(long, conflicts_with = "legs")]
-        fold: bool,
-        /// Per-leg patterns.
-        #[arg(long)]
-        legs: bool,
+        #[command(flatten)]
+        view: ViewArgs,
         /// Only the K most frequent rows.
         #[arg(long)]
         top: Option<usize>,
@@ -113,8 +105,8 @@ pub(super) enum PlotCmd {
 pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
     use musclepat::figures;
     let out = match c {
-        PlotCmd::Pareto { library, fold, legs, out } => {
-            figures::pareto::plot(&PatternLibrary::load(&library)?, view_of(fold, legs), &out)?;
+        PlotCmd::Pareto { library, view, out } => {
+            figures::pareto::plot(&PatternLibrary::load(&library)?, view.view(), &out)?;
             out
         }
         PlotCmd::Qrange { episode, library, out } => {
@@ -148,14 +140,8 @@ pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
             figures::curves::plot(&runs, &out)?;
             out
         }
-        PlotCmd::Table {
-            library,
-            fold,
-            legs,
-            top,
-            out,
-        } => {
-            let (md, csv) = figures::table::write(&PatternLibrary::load(&library)?, view_of(fold, legs), top, &out)?;
+        PlotCmd::Table { library, view, top, out } => {
+            let (md, csv) = figures::table::write(&PatternLibrary::load(&library)?, view.view(), top, &out)?;
             println!("wrote {}", csv.display());
             md
         }
