@@ -208,7 +208,9 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let ck = ckpt_dir(dir);
     let (mut step, mut episode, mut rng, mut csv_rows, mut last_eval, mut best_score) = (0, 0, rng(c.seed, 3), 0, 0, None);
     let mut attempt = Attempt::default();
-    if resumable(dir, resume)? {
+    let header = format!("{CSV_COLUMNS}{}", L::COLUMNS);
+    // `train.csv` as this invocation starts it: the rows up to the checkpoint, or the header.
+    let log = if resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
             bail!(
@@ -226,20 +228,22 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         truncate_restarts(dir, attempt.index)?;
         // Drop log rows written after the checkpoint: they will be written again.
         let log = read_to_string(&csv_path)?;
-        let kept: Vec<&str> = log.lines().take(1 + csv_rows as usize).collect();
-        write_atomic(&csv_path, (kept.join("\n") + "\n").as_bytes())?;
+        let kept = log.lines().take(1 + csv_rows as usize).collect::<Vec<_>>().join("\n") + "\n";
+        write_atomic(&csv_path, kept.as_bytes())?;
+        kept
     } else {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         write_atomic(&dir.join("config.toml"), toml::to_string_pretty(c.config)?.as_bytes())?;
         for (name, bytes) in &c.files {
             write_atomic(&dir.join(name), bytes)?;
         }
-        write_atomic(&csv_path, format!("{CSV_COLUMNS}{}\n", L::COLUMNS).as_bytes())?;
+        let fresh = format!("{header}\n");
+        write_atomic(&csv_path, fresh.as_bytes())?;
         truncate_restarts(dir, 0)?;
-    }
-    let header = format!("{CSV_COLUMNS}{}", L::COLUMNS);
+        fresh
+    };
     let mut events = if c.tensorboard {
-        EventLog::create(dir, &read_to_string(&csv_path)?, step)?
+        EventLog::create(dir, &log, step)?
     } else {
         // A run without one leaves no earlier run's file beside its own train.csv.
         let stale = dir.join(super::tensorboard::EVENT_FILE);
