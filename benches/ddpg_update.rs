@@ -11,8 +11,9 @@
 //! one agent alone and two at once, one per core: what "training uses both cores" delivers.
 //!
 //! `cargo bench --bench ddpg_update [-- --json]`
-use musclepat::ddpg::{Agent, DdpgConfig, ReplayBuffer};
+use musclepat::ddpg::{Agent, DdpgConfig};
 use musclepat::env::{ActionSpace, Env, MirrorMap, RunEnv, RunnerConfig};
+use musclepat::run::ReplayBuffer;
 use musclepat::util::rng;
 use rand::Rng;
 use std::time::Instant;

@@ -14,7 +14,7 @@
 //!
 //! `cargo bench --bench q_library [-- --json] [--dqn-update]`
 use candle_core::{Device, Tensor};
-use musclepat::dqn::LibraryQ;
+use musclepat::actions::LibraryQ;
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
 use musclepat::util::rng;
 use rand::Rng;
@@ -104,8 +104,8 @@ fn main() {
 /// DQN updates per second against library size: the plain critic (the baseline) beside the
 /// pattern agent's update (branching advantage, margin loss with labels).
 fn dqn_update_cost(json: bool, od: usize, ad: usize) {
-    use musclepat::ddpg::replay::Batch;
     use musclepat::dqn::{DqnAgent, DqnConfig};
+    use musclepat::run::Batch;
     let mut r = rng(1, 0);
     let n = 64;
     for p in [100usize, 214, 1000, 4000] {
@@ -160,11 +160,12 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
 /// patterns where they hold fewer); `argmax_agreement` is the share of batch states whose
 /// update-time greedy pattern equals full scoring's, after the timed updates moved the weights.
 fn dqn_update_vs_ddpg(json: bool, shortlist: usize) {
-    use musclepat::ddpg::replay::Batch;
-    use musclepat::ddpg::{Agent, ReplayBuffer, train::load_agent};
+    use musclepat::ddpg::{Agent, train::load_agent};
     use musclepat::dqn::{DqnAgent, DqnConfig};
     use musclepat::env::Env;
     use musclepat::harvest::{binarize, nearest};
+    use musclepat::run::Batch;
+    use musclepat::run::ReplayBuffer;
     use std::collections::HashMap;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/paper");
     // States and patterns of the four paper agents' own episodes.

@@ -3,9 +3,9 @@
 //! `argmax_p Q(s, p)`, instead of the actor's noisy action. A stage after the library and the
 //! DQN's Q over it: it hands the DDPG loop an [`Explorer`].
 
+use crate::actions::{LibraryQ, library_actions};
 use crate::ddpg::train::{Explorer, TrainSummary, agent_for, train_seeds, train_with};
 use crate::ddpg::{Agent, ExploreConfig, TrainConfig};
-use crate::dqn::{LibraryQ, library_actions};
 use crate::env::Env;
 use crate::harvest::PatternLibrary;
 use crate::run::offpolicy::checkpoint_step;
@@ -91,10 +91,9 @@ pub fn explore(
         let name = src.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "agent".into());
         let dst = out.join(name);
         if start == ExploreStart::Best {
-            let best = src.join("best");
-            if !ckpt_dir(&best).join("model.safetensors").exists() {
+            let Some(best) = crate::run::kept_agent(&src) else {
                 bail!("{}: no best weights to continue from (train with eval_every > 0)", src.display());
-            }
+            };
             if !dst.join("config.toml").exists() {
                 let mut cfg = TrainConfig::load_saved(&best.join("config.toml"))?;
                 cfg.init_from = Some(best.clone());

@@ -12,8 +12,9 @@
 //! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
 //! its executed pattern equals the actor's binarized one.
 
+use crate::actions::{LibraryQ, library_actions};
 use crate::ddpg::train::{build_env, load_agent};
-use crate::dqn::{self, LibraryQ, library_actions};
+use crate::dqn;
 use crate::env::Env;
 use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
 use crate::run::{EvalEnv, EvalStats, evaluate_policy};

@@ -18,9 +18,12 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod ace;
+pub mod actions;
 pub mod ddpg;
 pub mod dqn;
 pub mod env;
+pub mod evaluate;
 pub mod explore;
 pub mod figures;
 pub mod harvest;

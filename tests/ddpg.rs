@@ -252,7 +252,7 @@ fn n_step_returns_learn_pendulum_and_resume_bit_for_bit() {
     let s = ddpg::evaluate(dir.path(), 5).unwrap();
     assert!(s.mean_return > -400.0, "3-step eval mean return {} after 8k steps", s.mean_return);
     // 40 episodes of 200 decisions, each ending at the time limit.
-    let replay = ddpg::ReplayBuffer::load(&dir.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
+    let replay = musclepat::run::ReplayBuffer::load(&dir.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
     assert_eq!(replay.len(), 40 * (200 - 2));
     let mut resumed = small(3, 2400);
     resumed.ddpg.n_step = 3;
@@ -502,7 +502,7 @@ fn binary_actions_execute_bounds_and_the_actor_learns_through_the_threshold() {
     let dst = tempfile::tempdir().unwrap();
     ddpg::train(&binary_from(src.path(), 0, 1200), dst.path(), false, false).unwrap();
     // The replay holds only executed actions, each a bound of the [-2, 2] box.
-    let replay = ddpg::ReplayBuffer::load(&dst.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
+    let replay = musclepat::run::ReplayBuffer::load(&dst.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
     let b = replay.sample(256, &mut musclepat::util::rng(0, 9));
     assert!(b.act.iter().all(|&a| a == -2.0 || a == 2.0), "{:?}", &b.act[..8]);
     // The actor started from the source's weights and moved (straight-through gradients).
@@ -612,13 +612,13 @@ fn explore_from_best_starts_from_the_kept_weights_and_resumes_without_its_source
 fn a_corrupt_replay_is_an_error_naming_the_file() {
     use candle_core::{Device, Tensor};
     let dir = tempfile::tempdir().unwrap();
-    let mut r = ddpg::ReplayBuffer::new(3, 1, 4);
+    let mut r = musclepat::run::ReplayBuffer::new(3, 1, 4);
     for i in 0..3 {
         r.push(&[i as f32; 3], &[0.5], 1.0, &[0.0; 3], false);
     }
     let path = dir.path().join("replay.safetensors");
     r.save(&path).unwrap();
-    let good = ddpg::replay::load_tensors(&path).unwrap();
+    let good = musclepat::nn::io::load_tensors(&path).unwrap();
     let bad_metas: [Tensor; 4] = [
         // The fuzzer's case: rank 2, shape [0, 6].
         Tensor::zeros((0, 6), candle_core::DType::F64, &Device::Cpu).unwrap(),
@@ -630,10 +630,10 @@ fn a_corrupt_replay_is_an_error_naming_the_file() {
         let mut m = good.clone();
         m.insert("meta".into(), meta);
         let p = dir.path().join(format!("bad{i}.safetensors"));
-        ddpg::replay::save_tensors(&m, &p).unwrap();
+        musclepat::nn::io::save_tensors(&m, &p).unwrap();
         let err = format!(
             "{:#}",
-            ddpg::ReplayBuffer::load(&p, 3, 1)
+            musclepat::run::ReplayBuffer::load(&p, 3, 1)
                 .err()
                 .unwrap_or_else(|| panic!("case {i} loaded"))
         );
@@ -642,7 +642,7 @@ fn a_corrupt_replay_is_an_error_naming_the_file() {
             "case {i}: {err}"
         );
     }
-    assert_eq!(ddpg::ReplayBuffer::load(&path, 3, 1).unwrap().len(), 3);
+    assert_eq!(musclepat::run::ReplayBuffer::load(&path, 3, 1).unwrap().len(), 3);
 }
 
 /// `train_freq` learns every n-th agent step: n = 3 makes a third of the critic's updates.
@@ -843,7 +843,7 @@ fn a_warm_started_run_restarts_from_its_source() {
         ["800"],
         "{log}"
     );
-    let tensors = |d: &std::path::Path| musclepat::ddpg::replay::load_tensors(&d.join("checkpoint/model.safetensors")).unwrap();
+    let tensors = |d: &std::path::Path| musclepat::nn::io::load_tensors(&d.join("checkpoint/model.safetensors")).unwrap();
     let (a, b) = (tensors(src.path()), tensors(dir.path()));
     for name in ["actor.l0.w", "actor.l2.b", "critic.l1.w"] {
         let (x, y): (Vec<f32>, Vec<f32>) = (

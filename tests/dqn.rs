@@ -1,7 +1,8 @@
 //! The DQN stage: Q over a library (split vs naive), DQN on CartPole, n-step/double targets,
 //! resume, init from a DDPG critic, critic-guided exploration and ACE.
 use candle_core::{Device, Tensor};
-use musclepat::dqn::{self, DqnAgent, DqnConfig, DqnTrainConfig, LibraryQ};
+use musclepat::actions::LibraryQ;
+use musclepat::dqn::{self, DqnAgent, DqnConfig, DqnTrainConfig};
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
 use musclepat::util::rng;
 use rand::Rng;
@@ -96,7 +97,7 @@ fn double_dqn_target_learns_a_two_armed_bandit() {
         ..Default::default()
     };
     let mut agent = DqnAgent::new(1, &[vec![1.0, 0.0], vec![0.0, 1.0]], &cfg, &mut rng(0, 0)).unwrap();
-    let b = musclepat::ddpg::replay::Batch {
+    let b = musclepat::run::Batch {
         obs: vec![1.0; 32],
         act: (0..32).flat_map(|i| [(i % 2) as f32, 1.0]).collect(),
         rew: (0..32).map(|i| if i % 2 == 0 { 1.0 } else { 0.0 }).collect(),
@@ -124,7 +125,7 @@ fn large_margin_loss_puts_the_demonstrators_choice_on_top() {
     };
     let acts = [vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0], vec![0.0, 0.0, 1.0]];
     let mut agent = DqnAgent::new(2, &acts, &cfg, &mut rng(3, 0)).unwrap();
-    let b = musclepat::ddpg::replay::Batch {
+    let b = musclepat::run::Batch {
         obs: (0..32).flat_map(|i| [(i % 4) as f32 * 0.5, 1.0]).collect(),
         act: (0..32).flat_map(|i| [(i % 3) as f32, 1.0]).collect(),
         rew: vec![0.0; 32],
@@ -169,6 +170,30 @@ fn dqn_learns_cartpole_at_small_scale() {
         musclepat::dqn::evaluate_best(dir.path(), 3).unwrap(),
     );
     assert_eq!((a.mean_return, a.episodes, a.falls), (b.mean_return, b.episodes, b.falls));
+}
+
+/// An ensemble of one member acts as that member; of two, by their summed Q; a member with no
+/// action set (DecQN) is refused, the error naming it.
+#[test]
+fn an_ensemble_of_dqn_agents_acts_on_their_mean_q() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("seed_0"), dir.path().join("seed_1"));
+    musclepat::dqn::train(&cartpole(0, 3_000), &a, false, false).unwrap();
+    musclepat::dqn::train(&cartpole(1, 3_000), &b, false, false).unwrap();
+    let env = musclepat::run::EvalEnv::default();
+    let one = musclepat::dqn::evaluate_ensemble(std::slice::from_ref(&a), 5, &env, false).unwrap();
+    let alone = musclepat::dqn::evaluate(&a, 5).unwrap();
+    assert_eq!(one.episode_scores, alone.episode_scores);
+    let two = musclepat::dqn::evaluate_ensemble(&[a.clone(), b.clone()], 5, &env, false).unwrap();
+    assert_eq!(two.episodes, 5);
+    let kept = musclepat::dqn::evaluate_ensemble(&[a.clone(), b.clone()], 2, &env, true).unwrap();
+    assert_eq!(kept.episodes, 2);
+    // A DecQN agent has no action set to share.
+    let other = dir.path().join("decqn");
+    musclepat::dqn::train(&decqn_pendulum(300), &other, false, false).unwrap();
+    let err = musclepat::dqn::evaluate_ensemble(&[a, other.clone()], 1, &env, false).unwrap_err();
+    assert!(format!("{err:#}").contains(&other.display().to_string()), "{err:#}");
 }
 
 /// The check (about 2 minutes): the preset's final weights, not only the kept ones,
@@ -349,7 +374,7 @@ fn runner_library_stages_at_toy_scale() {
 
     // ACE: A1C0 is the plain actor; A2C2 with the library picks among 2 + |library|.
     let plain = musclepat::ddpg::evaluate(&run.join("seed_0"), 2).unwrap();
-    let cfg = |actors, critics, library: Option<std::path::PathBuf>| musclepat::dqn::ace::AceConfig {
+    let cfg = |actors, critics, library: Option<std::path::PathBuf>| musclepat::ace::AceConfig {
         actors,
         critics,
         library,
@@ -357,15 +382,12 @@ fn runner_library_stages_at_toy_scale() {
         expansion: musclepat::harvest::Expansion::None,
         episodes: 2,
     };
-    let (a1c0, counts) = musclepat::dqn::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(1, 0, None)).unwrap();
+    let (a1c0, counts) = musclepat::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(1, 0, None)).unwrap();
     assert_eq!(a1c0.mean_return, plain.mean_return);
     assert_eq!(counts.pattern, 0);
-    let (_, counts) = musclepat::dqn::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(2, 2, Some(lib_path))).unwrap();
+    let (_, counts) = musclepat::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(2, 2, Some(lib_path))).unwrap();
     assert!(counts.actor + counts.pattern > 0 && counts.mean == 0);
-    assert!(
-        musclepat::dqn::ace::evaluate_ace(&[run], &cfg(3, 1, None)).is_err(),
-        "only 2 agents"
-    );
+    assert!(musclepat::ace::evaluate_ace(&[run], &cfg(3, 1, None)).is_err(), "only 2 agents");
 }
 
 /// Every file under `dir` with its bytes, sorted by path.
@@ -431,13 +453,13 @@ fn q_pairs_have_the_bits_of_q_rows_and_slopes_are_the_critics_gradient() {
 }
 
 /// A pattern agent's batch over `p` random patterns, with demonstrator labels.
-fn pattern_batch(p: usize, seed: u64) -> (Vec<Vec<f32>>, musclepat::ddpg::replay::Batch, Vec<usize>) {
+fn pattern_batch(p: usize, seed: u64) -> (Vec<Vec<f32>>, musclepat::run::Batch, Vec<usize>) {
     let mut r = rng(seed, 0);
     let pats: Vec<Vec<f32>> = (0..p)
         .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
         .collect();
     let n = 32;
-    let b = musclepat::ddpg::replay::Batch {
+    let b = musclepat::run::Batch {
         obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
         act: (0..n).flat_map(|_| [r.random_range(0..p) as f32, 1.0]).collect(),
         rew: (0..n).map(|_| r.random_range(-3.0..3.0)).collect(),

@@ -154,7 +154,12 @@ fn shipped_pipeline_presets_build() {
     let paper = PipelineConfig::preset("paper", &presets).unwrap();
     assert_eq!((paper.train.total_steps, paper.seeds.len()), (6_500_000, 4));
     assert_eq!((paper.train.runner.difficulty, paper.train.eval_episodes), (2, 50));
-    assert_eq!((paper.dqn.total_steps, paper.dqn.top), (100_000, Some(214)));
+    assert_eq!((paper.dqn.total_steps, paper.dqn.top), (50_000, None));
+    assert_eq!(
+        (paper.binary_steps, paper.dqn_seeds.len()),
+        (0, 4),
+        "a DQN per DDPG agent, no binary stage"
+    );
     // Both run on the default physics, in both stages.
     use musclepat::env::RunnerConfig;
     let physics = |r: &RunnerConfig| (r.substeps, r.fibre_solver, r.muscle_coupling);
@@ -179,7 +184,12 @@ fn shipped_pipeline_presets_build() {
     let p = train("paper");
     assert_eq!(paper.train, p, "pipeline-paper's [train] is presets/paper.toml");
     let shipped_dqn = DqnTrainConfig::load(&presets.join("dqn-quick.toml")).unwrap().dqn;
-    for (pipe, ddpg, demo_steps) in [(&quick, &q, 5_000), (&paper, &p, shipped_dqn.demo_steps)] {
+    // The paper pipeline's DQN is agents/dqn-paper's recipe: dqn-paper with demonstrator targets.
+    let paper_dqn = musclepat::dqn::DqnConfig {
+        demo_targets: true,
+        ..DqnTrainConfig::load(&presets.join("dqn-paper.toml")).unwrap().dqn
+    };
+    for (pipe, ddpg, base) in [(&quick, &q, &shipped_dqn), (&paper, &p, &paper_dqn)] {
         let d = &pipe.dqn;
         assert_eq!((&d.env, &d.runner), (&ddpg.env, &ddpg.runner));
         let expected = musclepat::dqn::DqnConfig {
@@ -188,12 +198,11 @@ fn shipped_pipeline_presets_build() {
             layer_norm: ddpg.ddpg.layer_norm,
             action_repeat: ddpg.ddpg.action_repeat,
             reward_scale: ddpg.ddpg.reward_scale,
-            demo_steps,
-            ..shipped_dqn.clone()
+            ..base.clone()
         };
         assert_eq!(
             d.dqn, expected,
-            "the pipeline's DQN is dqn-quick's on the DDPG stage's critic shape"
+            "the pipeline's DQN is its DQN preset's on the DDPG stage's critic shape"
         );
     }
     let err = PipelineConfig::preset("huge", &presets).unwrap_err();

@@ -51,7 +51,7 @@ fuzz_target!(|data: &[u8]| {
     let result = if file == "model.safetensors" {
         musclepat::ddpg::train::load_agent(&run).map(|_| ())
     } else {
-        musclepat::ddpg::ReplayBuffer::load(&path, 3, 1).map(|_| ())
+        musclepat::run::ReplayBuffer::load(&path, 3, 1).map(|_| ())
     };
     if let Err(e) = result {
         assert!(format!("{e:#}").contains(file), "{e:#}");

@@ -28,7 +28,7 @@ pub(super) struct AceArgs {
 }
 
 pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
-    let cfg = dqn::ace::AceConfig {
+    let cfg = musclepat::ace::AceConfig {
         actors: a.actors,
         critics: a.critics,
         library: a.library.clone(),
@@ -36,7 +36,7 @@ pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
         expansion: harvest::Expansion::None,
         episodes: a.episodes,
     };
-    let (s, counts) = dqn::ace::evaluate_ace(&a.runs, &cfg)?;
+    let (s, counts) = musclepat::ace::evaluate_ace(&a.runs, &cfg)?;
     let name = format!("A{}C{}{}", a.actors, a.critics, if a.library.is_some() { "+library" } else { "" });
     if a.json {
         let mut v = serde_json::to_value(&s)?;

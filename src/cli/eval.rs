@@ -1,6 +1,7 @@
 //! `musclepat eval`: any agent kind, deterministic policy, fresh seeds.
 
 use super::*;
+use musclepat::evaluate::{EvalOptions, evaluate};
 
 #[derive(Args)]
 pub(super) struct EvalArgs {
@@ -41,47 +42,37 @@ pub(super) struct EvalArgs {
     /// library (e.g. a merged harvest), in several, or in none.
     #[arg(long)]
     sources: Option<PathBuf>,
+    /// DQN agents over one library (the seeds of a run folder): act as one agent, each
+    /// decision the pattern of highest mean Q over them.
+    #[arg(long)]
+    ensemble: bool,
 }
 
 pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
     let dirs = agent_dirs(&a.run)?;
     let mut all = Vec::new();
-    let actor = if a.target_actor {
-        ddpg::EvalActor::Target
-    } else {
-        ddpg::EvalActor::Online
-    };
     let changes = musclepat::run::EvalEnv {
         reset_noise_scale: a.reset_noise,
         difficulty: a.difficulty,
         sets: a.sets.clone(),
     };
-    let evaluate = |d: &Path| -> Result<(&'static str, musclepat::run::EvalStats)> {
-        Ok(if dqn::is_dqn_run(d)? {
-            if a.target_actor {
-                bail!("{}: --target-actor is for DDPG agents; a DQN has no actor", d.display());
-            }
-            if a.best {
-                ("dqn-best", dqn::evaluate_best_in(d, a.episodes, &changes)?)
-            } else {
-                ("dqn", dqn::evaluate_in(d, a.episodes, &changes)?)
-            }
-        } else if a.best {
-            let kind = if a.target_actor { "ddpg-best-target" } else { "ddpg-best" };
-            (kind, ddpg::evaluate_best_in(d, a.episodes, actor, &changes)?)
-        } else {
-            let kind = if a.target_actor { "ddpg-target" } else { "ddpg" };
-            (kind, ddpg::evaluate_in(d, a.episodes, actor, &changes)?)
-        })
+    let opts = EvalOptions {
+        episodes: a.episodes,
+        best: a.best,
+        target_actor: a.target_actor,
+        env: changes.clone(),
     };
     // The agent compared against: its final weights (its `best/` folder is an agent too).
     let baseline = match &a.against {
         Some(dir) => {
-            let s = if dqn::is_dqn_run(dir)? {
-                dqn::evaluate_in(dir, a.episodes, &changes)?
-            } else {
-                ddpg::evaluate_in(dir, a.episodes, ddpg::EvalActor::Online, &changes)?
-            };
+            let (_, s) = evaluate(
+                dir,
+                &EvalOptions {
+                    episodes: a.episodes,
+                    env: changes.clone(),
+                    ..Default::default()
+                },
+            )?;
             if !a.json {
                 println!("{} (against): {}", dir.display(), eval_line(&s));
             }
@@ -90,8 +81,16 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
         None => None,
     };
     let source_lib = a.sources.as_deref().map(musclepat::harvest::PatternLibrary::load).transpose()?;
-    for d in &dirs {
+    if a.ensemble && (a.sources.is_some() || a.target_actor) {
+        bail!("--ensemble takes neither --sources nor --target-actor");
+    }
+    let rows: Vec<PathBuf> = if a.ensemble { vec![a.run.clone()] } else { dirs.clone() };
+    for d in &rows {
         let (kind, s, shares) = match &source_lib {
+            _ if a.ensemble => {
+                let s = dqn::evaluate_ensemble(&dirs, a.episodes, &changes, a.best)?;
+                (if a.best { "dqn-ensemble-best" } else { "dqn-ensemble" }, s, None)
+            }
             Some(lib) => {
                 if !dqn::is_dqn_run(d)? {
                     bail!(
@@ -107,7 +106,7 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
                 (if a.best { "dqn-best" } else { "dqn" }, s, Some(lib.source_shares(&used)))
             }
             None => {
-                let (kind, s) = evaluate(d)?;
+                let (kind, s) = evaluate(d, &opts)?;
                 (kind, s, None)
             }
         };

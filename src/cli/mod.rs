@@ -9,7 +9,7 @@ use musclepat::env::{self, RunnerConfig};
 use musclepat::harvest::{self, PatternLibrary, View};
 use musclepat::run::agent_dirs;
 use musclepat::util::{read_number_rows, write_atomic};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 mod ace;
 mod dqn_train;

@@ -1,11 +1,12 @@
 //! The DDPG agent: actor, critic, their targets and optimizers.
 
-use super::replay::{Batch, load_tensors, save_tensors};
 use super::{ActorHead, DdpgConfig};
 use crate::env::{ActionSpace, MirrorMap};
 use crate::nn::dense::{self, Shape, cat_columns, soft_update, with_params};
+use crate::nn::io::{load_tensors, save_tensors};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
+use crate::run::Batch;
 use crate::util::Rng;
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
@@ -436,7 +437,7 @@ impl Agent {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ddpg::ReplayBuffer;
+    use crate::run::ReplayBuffer;
     use crate::util::rng;
     use rand::Rng as _;
 

@@ -7,12 +7,11 @@
 
 pub mod agent;
 pub mod noise;
-pub mod replay;
+pub mod nstep;
 pub mod train;
 
 pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
-pub use replay::ReplayBuffer;
 pub use train::TrainSummary;
 pub use train::{
     EvalActor, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, evaluate_best_in, evaluate_in, train, train_many,

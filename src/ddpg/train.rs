@@ -4,9 +4,10 @@
 use super::TrainConfig;
 use super::agent::{Agent, Losses};
 use super::noise::{ActionNoise, ParamNoise, ParamNoiseProbe};
-use super::replay::{NStep, ReplayBuffer};
+use super::nstep::NStep;
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, Step, make};
+use crate::run::ReplayBuffer;
 use crate::run::{EvalEnv, EvalStats, ckpt_dir, evaluate_policy, offpolicy, recover_agent_folder, seed_path};
 use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
@@ -480,10 +481,9 @@ pub fn evaluate_best_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Res
 
 /// [`evaluate_best_actor`] on the agent's env changed by `changes`.
 pub fn evaluate_best_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &EvalEnv) -> Result<EvalStats> {
-    let best = dir.join("best");
-    if !ckpt_dir(&best).join("model.safetensors").exists() {
+    let Some(best) = crate::run::kept_agent(dir) else {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
-    }
+    };
     evaluate_in(&best, episodes, actor, changes)
 }
 

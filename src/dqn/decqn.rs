@@ -6,13 +6,14 @@
 //! A `dqn` config with `dqn.decoupled = true` and no library trains one; it runs in the shared
 //! off-policy loop with DQN's settings (epsilon, n-step, Double DQN, Huber, Polyak target).
 
-use super::train::{NStepWindow, epsilon_at, update_at};
+use super::shared::{NStepWindow, epsilon_at, run_loop, update_at};
 use super::{DqnSummary, DqnTrainConfig, build_env};
-use crate::ddpg::replay::{Batch, ReplayBuffer, load_tensors, save_tensors};
 use crate::env::{ActionSpace, Env, Step};
+use crate::nn::io::{load_tensors, save_tensors};
 use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Mlp};
 use crate::run::offpolicy::Learner;
+use crate::run::{Batch, ReplayBuffer};
 use crate::run::{EvalEnv, EvalStats, best_weights, ckpt_dir, evaluate_policy, recover_agent_folder};
 use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
@@ -196,7 +197,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         muscles: m,
         ends,
     };
-    let s = super::train::run_loop(&mut learner, &mut env, cfg, dir, (resume, progress, stop_after), Vec::new())?;
+    let s = run_loop(&mut learner, &mut env, cfg, dir, (resume, progress, stop_after), Vec::new())?;
     Ok(DqnSummary {
         steps: s.steps,
         episodes: s.episodes,

@@ -1,33 +1,32 @@
 //! The DQN stage: agents that act only with library patterns, chosen by a critic
 //! `argmax_p Q(s, p)`.
 //!
-//! * [`q_library`]: `Q(s, p)` for a whole action set at once (split first layer).
 //! * [`agent`]: online/target critics, Double-DQN target, Huber loss, n-step returns.
 //! * this file: the configs, building an agent over its action set, loading and evaluating one.
 //! * [`train`]: how DQN acts, stores n-step returns and learns inside the shared
 //!   off-policy loop ([`crate::run::offpolicy`]), the one DDPG runs in too.
 //! * [`decqn`]: DecQN, decoupled per-muscle Q-values over every pattern (`dqn.decoupled`).
-//! * [`ace`]: inference-time selection among actors' proposals and library patterns.
+//! * ACE, inference-time selection among actors' proposals and library patterns, is
+//!   [`crate::ace`]; `Q(s, p)` over a whole action set is [`crate::actions`].
 //!
 //! Critic-guided exploration of a DDPG agent (scenario A) is [`crate::explore`].
 
-pub mod ace;
 pub mod agent;
 pub mod decqn;
 pub mod demo;
-pub mod q_library;
+mod shared;
 pub mod train;
 
 pub use agent::DqnAgent;
 pub use demo::Demonstrator;
-pub use q_library::LibraryQ;
 pub use train::{train, train_many, train_until};
 
+use crate::actions::{ActionSet, argmax, library_actions};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, RunnerConfig, make};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Activation;
-use crate::run::{ActionSet, EvalEnv, EvalStats, best_weights, ckpt_dir, evaluate_policy, recover_agent_folder};
+use crate::run::{EvalEnv, EvalStats, best_weights, ckpt_dir, evaluate_policy, recover_agent_folder};
 use crate::util::{read_to_string, rng};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -275,11 +274,7 @@ pub fn is_dqn_run(dir: &Path) -> Result<bool> {
 /// width must equal the env's action size), the env's own actions (one-hot) for a discrete one.
 pub fn action_set(cfg: &DqnTrainConfig, env: &dyn Env) -> Result<ActionSet> {
     match (env.action_space(), &cfg.library) {
-        (ActionSpace::Discrete(n), None) => Ok(ActionSet {
-            critic_inputs: (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect()).collect(),
-            env_actions: (0..n).map(|i| vec![i as f32]).collect(),
-            names: (0..n).map(|i| format!("action_{i}")).collect(),
-        }),
+        (ActionSpace::Discrete(n), None) => Ok(ActionSet::one_hot(n)),
         (ActionSpace::Discrete(_), Some(l)) => bail!("{}: env {} has discrete actions of its own; drop the library", l.display(), cfg.env),
         (ActionSpace::Box { low, .. }, Some(l)) => {
             let lib = PatternLibrary::load(l)?;
@@ -287,20 +282,6 @@ pub fn action_set(cfg: &DqnTrainConfig, env: &dyn Env) -> Result<ActionSet> {
         }
         (ActionSpace::Box { .. }, None) => bail!("env {} has continuous actions: DQN needs a pattern library (--library)", cfg.env),
     }
-}
-
-/// A library's action set for an env with `act_dim` actions.
-pub fn library_actions(lib: &PatternLibrary, act_dim: usize, top: Option<usize>, expansion: Expansion) -> Result<ActionSet> {
-    if lib.width() != act_dim {
-        bail!("patterns have {} muscles, the env takes {act_dim} actions", lib.width());
-    }
-    let pats = lib.action_set(top, expansion)?;
-    let ex: Vec<Vec<f32>> = pats.iter().map(|p| p.excitations()).collect();
-    Ok(ActionSet {
-        critic_inputs: ex.clone(),
-        env_actions: ex,
-        names: pats.iter().map(|p| p.to_string()).collect(),
-    })
 }
 
 /// Summary of a DQN run.
@@ -449,6 +430,56 @@ pub fn evaluate_best_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Resul
     cfg.runner = changes.apply(&cfg.runner)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
+}
+
+/// Several DQN agents over one action set acting as one: each decision takes the action with
+/// the highest mean `Q` over the members (final weights, or with `best` the kept ones). The
+/// first member's config gives the env (changed by `changes`); the others must share its
+/// action set and runner, or the error names the member.
+pub fn evaluate_ensemble(dirs: &[PathBuf], episodes: usize, changes: &EvalEnv, best: bool) -> Result<EvalStats> {
+    let Some(first) = dirs.first() else {
+        bail!("an ensemble needs at least one DQN agent");
+    };
+    let mut members = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        if is_decoupled(d)? {
+            bail!("{}: a DecQN agent cannot join a pattern ensemble", d.display());
+        }
+        let (mut agent, cfg, set) = load_agent(d)?;
+        if best {
+            let Some(b) = best_weights(d) else {
+                bail!("{}: no best weights (train with eval_every > 0)", d.display());
+            };
+            agent.load(&b, false)?;
+        }
+        members.push((agent, cfg, set));
+    }
+    let (_, cfg0, set0) = &members[0];
+    for (d, (_, cfg, set)) in dirs.iter().zip(&members).skip(1) {
+        if set.env_actions != set0.env_actions {
+            bail!(
+                "{}: its action set ({} actions) differs from {}'s ({}); an ensemble shares one library",
+                d.display(),
+                set.env_actions.len(),
+                first.display(),
+                set0.env_actions.len()
+            );
+        }
+        cfg.runner.check_same_physics(&cfg0.runner, &d.join("config.toml"))?;
+    }
+    let mut cfg = cfg0.clone();
+    cfg.runner = changes.apply(&cfg.runner)?;
+    let mut env = build_env(&cfg)?;
+    let env_actions = set0.env_actions.clone();
+    let mut sum = vec![0f32; env_actions.len()];
+    evaluate_policy(&mut env, episodes, |o| {
+        sum.iter_mut().for_each(|s| *s = 0.0);
+        for (agent, _, _) in &members {
+            let q = agent.q_all(o, 1, false)?;
+            sum.iter_mut().zip(&q).for_each(|(s, q)| *s += q);
+        }
+        Ok(env_actions[argmax(&sum)].clone())
+    })
 }
 
 impl DqnConfig {

@@ -1,7 +1,7 @@
 //! One recorded episode of a trained DDPG agent: what the figures of an episode draw.
 
+use crate::actions::LibraryQ;
 use crate::ddpg::train::{build_env, load_agent};
-use crate::dqn::LibraryQ;
 use crate::env::runner::Skeleton;
 use crate::env::{Env, RunEnv};
 use crate::harvest::PatternLibrary;
@@ -37,7 +37,7 @@ pub fn trace(dir: &Path, seed: u64, library: Option<&PatternLibrary>, frames: bo
     let (agent, cfg) = load_agent(dir).with_context(|| format!("tracing an episode of {}", dir.display()))?;
     let lq = match library {
         Some(lib) => {
-            let set = crate::dqn::library_actions(lib, agent.actor.out_dim(), None, crate::harvest::Expansion::None)?;
+            let set = crate::actions::library_actions(lib, agent.actor.out_dim(), None, crate::harvest::Expansion::None)?;
             Some(LibraryQ::new(
                 &agent.critic,
                 agent.critic.in_dim() - agent.actor.out_dim(),

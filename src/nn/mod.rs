@@ -14,6 +14,7 @@ mod adam;
 mod clip;
 pub(crate) mod dense;
 mod fused;
+pub mod io;
 pub mod trio;
 
 pub use adam::{Adam, AdamConfig};

@@ -21,6 +21,13 @@ pub fn recover_agent_folder(dir: &Path, best: bool) -> Result<()> {
     Ok(())
 }
 
+/// The validation-kept weights of agent folder `dir` as an agent folder of their own
+/// (`best/`, with its `config.toml` and checkpoint), for any command that takes an agent.
+pub fn kept_agent(dir: &Path) -> Option<PathBuf> {
+    let best = dir.join("best");
+    (best.join("config.toml").exists() && ckpt_dir(&best).join("model.safetensors").exists()).then_some(best)
+}
+
 /// The validation-kept weights of agent folder `dir`: `best/` is an agent folder of its own
 /// (`best/checkpoint/model.safetensors`); DQN runs saved before that kept `best/model.safetensors`.
 pub fn best_weights(dir: &Path) -> Option<PathBuf> {

@@ -2,23 +2,25 @@
 //! validation (`best/`), progress, action sets, and the off-policy loop every learner runs in. DDPG and DQN (and the stages after them) build on this;
 //! it imports no learner.
 
-pub mod action_set;
 pub mod eval;
+pub mod expansion;
 pub mod folder;
 pub mod offpolicy;
 pub mod progress;
+pub mod replay;
 pub mod restart;
 pub mod stall;
 pub mod stats;
 pub mod tensorboard;
 
-pub use action_set::{ActionSet, Expansion};
 pub use eval::{
     EVAL_EPISODES, EVAL_SEED_BASE, EvalEnv, EvalStats, VALIDATION_SEED_BASE, check_schedule, evaluate_policy, evaluate_policy_from,
     record_validation, validation_row, validation_score,
 };
-pub use folder::{agent_dirs, best_weights, ckpt_dir, load_saved_config, recover_agent_folder, seed_path};
+pub use expansion::Expansion;
+pub use folder::{agent_dirs, best_weights, ckpt_dir, kept_agent, load_saved_config, recover_agent_folder, seed_path};
 pub use progress::{progress_bar, progress_visible};
+pub use replay::{Batch, ReplayBuffer};
 pub use restart::{Attempt, RestartConfig, Verdict};
 pub use stall::StallConfig;
 

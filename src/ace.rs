@@ -5,7 +5,7 @@
 //! `A{k}C{m}` in the paper's table: `k` actors, `m` critics. With no critic the actors'
 //! proposals are averaged (A1C0 is the plain actor).
 
-use super::q_library::{LibraryQ, argmax};
+use crate::actions::{LibraryQ, argmax, library_actions};
 use crate::ddpg::train::{build_env, load_agent};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Mlp;
@@ -69,7 +69,7 @@ impl AceSelector {
             act.push(a.actor);
         }
         let patterns = match library {
-            Some((lib, top, exp)) => super::library_actions(lib, act_dim, top, exp)?.critic_inputs,
+            Some((lib, top, exp)) => library_actions(lib, act_dim, top, exp)?.critic_inputs,
             None => Vec::new(),
         };
         let mut crit = Vec::new();
