@@ -37,9 +37,13 @@ fn agent_and_buffer(seed: u64, cfg: &DdpgConfig, obs: usize) -> (Agent, ReplayBu
     (agent, buf)
 }
 
-/// Updates per second of one agent over `secs` seconds.
-fn run(batch: usize, secs: f64, seed: u64) -> f64 {
-    run_with(&DdpgConfig::default(), 41, None, batch, secs, seed)
+/// Updates per second of one agent over `secs` seconds (`candle_autograd`: candle's path).
+fn run(batch: usize, secs: f64, seed: u64, candle_autograd: bool) -> f64 {
+    let cfg = DdpgConfig {
+        candle_autograd,
+        ..Default::default()
+    };
+    run_with(&cfg, 41, None, batch, secs, seed)
 }
 
 fn run_with(cfg: &DdpgConfig, obs: usize, mirror: Option<&MirrorMap>, batch: usize, secs: f64, seed: u64) -> f64 {
@@ -64,12 +68,10 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let secs = 3.0;
     for (batch, torch) in [(64usize, 604.0), (256, 394.0)] {
-        musclepat::ddpg::agent::set_reference_update(true);
-        let autograd = run(batch, secs, 0);
-        musclepat::ddpg::agent::set_reference_update(false);
-        let one = run(batch, secs, 0);
+        let autograd = run(batch, secs, 0, true);
+        let one = run(batch, secs, 0, false);
         let two: f64 = std::thread::scope(|s| {
-            let h: Vec<_> = (0..2).map(|i| s.spawn(move || run(batch, secs, i + 1))).collect();
+            let h: Vec<_> = (0..2).map(|i| s.spawn(move || run(batch, secs, i + 1, false))).collect();
             h.into_iter().map(|h| h.join().unwrap()).sum()
         });
         if json {
@@ -110,9 +112,11 @@ fn main() {
         ..preset.ddpg.clone()
     };
     let fused = run_with(&cfg, obs, Some(&mirror), cfg.batch_size, secs, 0);
-    musclepat::nn::set_reference_layer_norm(true);
-    let reference = run_with(&cfg, obs, Some(&mirror), cfg.batch_size, secs, 0);
-    musclepat::nn::set_reference_layer_norm(false);
+    let primitives = DdpgConfig {
+        layer_norm_primitives: true,
+        ..cfg.clone()
+    };
+    let reference = run_with(&primitives, obs, Some(&mirror), cfg.batch_size, secs, 0);
     if json {
         println!(
             "{}",

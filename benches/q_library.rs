@@ -49,6 +49,7 @@ fn main() {
         hidden: vec![64, 64],
         activation: Activation::Relu,
         layer_norm: false,
+        layer_norm_primitives: false,
         head: Head::Linear,
         final_init: 3e-3,
     };

@@ -23,7 +23,6 @@ const DECISIONS: u64 = 30_000;
 /// Mean decisions/s of two agents (seeds 0 and 1) trained at once, and what each wrote
 /// (`train.csv` without its `sps` column, then the final weights' bytes).
 fn decisions_per_s(cfg: &TrainConfig, candle_autograd: bool) -> (f64, Vec<(String, Vec<u8>)>) {
-    musclepat::ddpg::agent::set_reference_update(candle_autograd);
     let train = |seed: u64| {
         let dir = tempfile::tempdir().unwrap();
         let mut c = TrainConfig {
@@ -33,6 +32,7 @@ fn decisions_per_s(cfg: &TrainConfig, candle_autograd: bool) -> (f64, Vec<(Strin
             ..cfg.clone()
         };
         c.ddpg.learning_starts = 1000;
+        c.ddpg.candle_autograd = candle_autograd;
         let sps = musclepat::ddpg::train(&c, dir.path(), false, false).unwrap().sps;
         let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
         let weights = std::fs::read(dir.path().join("checkpoint/model.safetensors")).unwrap();
@@ -42,7 +42,6 @@ fn decisions_per_s(cfg: &TrainConfig, candle_autograd: bool) -> (f64, Vec<(Strin
         let h: Vec<_> = (0..2).map(|i| s.spawn(move || train(i))).collect();
         h.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    musclepat::ddpg::agent::set_reference_update(false);
     let sps = runs.iter().map(|r| r.0).sum::<f64>() / 2.0;
     (sps, runs.into_iter().map(|r| r.1).collect())
 }

@@ -12,6 +12,7 @@ fn critic(obs: usize, act: usize, ln: bool) -> Mlp {
         hidden: vec![64, 64],
         activation: Activation::Relu,
         layer_norm: ln,
+        layer_norm_primitives: false,
         head: Head::Linear,
         final_init: 0.3,
     };
@@ -60,6 +61,7 @@ fn library_q_without_hidden_layers_and_without_states() {
         hidden: vec![],
         activation: Activation::Relu,
         layer_norm: false,
+        layer_norm_primitives: false,
         head: Head::Linear,
         final_init: 0.3,
     };

@@ -8,6 +8,7 @@ fn cfg(act: Activation, ln: bool, head: Head) -> MlpConfig {
         hidden: vec![16, 16],
         activation: act,
         layer_norm: ln,
+        layer_norm_primitives: false,
         head,
         final_init: 3e-3,
     }

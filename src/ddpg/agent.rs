@@ -13,19 +13,6 @@ use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, Normal};
 use std::collections::HashMap;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-
-static REFERENCE_UPDATE: AtomicBool = AtomicBool::new(false);
-
-/// Run every update through candle's autograd, process-wide, even where the dense path
-/// gives the same bits faster; for benchmarks that print both side by side.
-pub fn set_reference_update(on: bool) {
-    REFERENCE_UPDATE.store(on, Ordering::Relaxed);
-}
-
-fn reference_update() -> bool {
-    REFERENCE_UPDATE.load(Ordering::Relaxed)
-}
 
 /// Losses of one update.
 #[derive(Debug, Clone, Copy, Default)]
@@ -72,6 +59,7 @@ fn actor_mlp(cfg: &DdpgConfig, low: &[f32], high: &[f32]) -> MlpConfig {
         hidden: cfg.actor_hidden.clone(),
         activation: cfg.activation,
         layer_norm: cfg.layer_norm,
+        layer_norm_primitives: cfg.layer_norm_primitives,
         head,
         final_init: 3e-3,
     }
@@ -82,6 +70,7 @@ fn critic_mlp(cfg: &DdpgConfig) -> MlpConfig {
         hidden: cfg.critic_hidden.clone(),
         activation: cfg.activation,
         layer_norm: cfg.layer_norm,
+        layer_norm_primitives: cfg.layer_norm_primitives,
         head: Head::Linear,
         final_init: 3e-3,
     }
@@ -232,14 +221,19 @@ impl Agent {
             b.done.extend_from_slice(&batch.done);
             b.n *= 2;
         }
-        if self.dense_update_applies() && !reference_update() {
+        if self.dense_path() {
             return self.update_dense(&b);
         }
         self.update_candle(&b, rng)
     }
 
-    /// Whether [`Self::update`] takes the dense path: plain DDPG on ReLU networks without layer
-    /// norm (every runner preset), where it gives candle's results bit for bit.
+    /// Whether updates take the dense path: it applies and `candle_autograd` is off.
+    fn dense_path(&self) -> bool {
+        self.dense_update_applies() && !self.cfg.candle_autograd
+    }
+
+    /// Whether the dense path can compute [`Self::update`]: plain DDPG on ReLU networks without
+    /// layer norm (every runner preset), where it gives candle's results bit for bit.
     fn dense_update_applies(&self) -> bool {
         dense::supports(&self.actor)
             && dense::supports(&self.critic)
@@ -526,13 +520,18 @@ mod tests {
         for cfg in variants {
             let buf = random_buffer();
             let mut dense = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
-            let mut reference = Agent::new(49, &space, &cfg, &mut rng(1, 0)).unwrap();
-            assert!(dense.dense_update_applies());
+            // `ddpg.candle_autograd` sends the same config's updates through candle.
+            let candle = DdpgConfig {
+                candle_autograd: true,
+                ..cfg.clone()
+            };
+            let mut reference = Agent::new(49, &space, &candle, &mut rng(1, 0)).unwrap();
+            assert!(dense.dense_path() && !reference.dense_path());
             let mut sample_rng = rng(2, 0);
             for step in 0..300 {
                 let batch = buf.sample(64, &mut sample_rng);
                 let a = dense.update(&batch, None, &mut rng(3, 0)).unwrap();
-                let b = reference.update_candle(&batch, &mut rng(3, 0)).unwrap();
+                let b = reference.update(&batch, None, &mut rng(3, 0)).unwrap();
                 assert_eq!(a.qf_loss.to_bits(), b.qf_loss.to_bits(), "critic loss at update {step}");
                 assert_eq!(a.actor_loss.to_bits(), b.actor_loss.to_bits(), "actor loss at update {step}");
             }

@@ -112,6 +112,15 @@ pub struct DdpgConfig {
     /// (straight-through estimator). Evaluation, harvest and figures then run the pattern
     /// policy. Off: DDPG's continuous actions.
     pub binary_actions: bool,
+    /// Every update through candle's autograd, even where the dense path computes the same
+    /// bits faster (ReLU networks without layer norm); benchmarks time the two side by side.
+    /// Saved only when on.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub candle_autograd: bool,
+    /// With `layer_norm`: layer norm and the nonlinearity from candle's tensor primitives,
+    /// the slow reference of the fused op (benchmarks time the two). Saved only when on.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub layer_norm_primitives: bool,
 }
 
 impl Default for DdpgConfig {
@@ -144,6 +153,8 @@ impl Default for DdpgConfig {
             reflection: false,
             mirror_replay: false,
             binary_actions: false,
+            candle_autograd: false,
+            layer_norm_primitives: false,
         }
     }
 }

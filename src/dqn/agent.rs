@@ -26,6 +26,7 @@ pub fn q_mlp(cfg: &DqnConfig) -> MlpConfig {
         hidden: cfg.hidden.clone(),
         activation: cfg.activation,
         layer_norm: cfg.layer_norm,
+        layer_norm_primitives: false,
         head: Head::Linear,
         // A critic's output layer is initialised small, as DDPG's (so a DDPG critic and a
         // fresh one start alike).
@@ -65,6 +66,7 @@ impl DqnAgent {
                 hidden: cfg.hidden.clone(),
                 activation: cfg.activation,
                 layer_norm: cfg.layer_norm,
+                layer_norm_primitives: false,
                 head: Head::Linear,
                 final_init: 3e-3,
             };

@@ -332,6 +332,7 @@ mod tests {
             hidden,
             activation: Activation::Relu,
             layer_norm: false,
+            layer_norm_primitives: false,
             head,
             final_init: 0.3,
         };
@@ -411,6 +412,7 @@ mod tests {
             hidden: vec![4],
             activation: Activation::Elu,
             layer_norm: false,
+            layer_norm_primitives: false,
             head: Head::Linear,
             final_init: 0.3,
         };

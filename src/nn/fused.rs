@@ -8,19 +8,6 @@
 
 use super::Activation;
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
-use std::sync::atomic::{AtomicBool, Ordering};
-
-static REFERENCE: AtomicBool = AtomicBool::new(false);
-
-/// Compute layer norm and the nonlinearity from tensor primitives (the slow reference the
-/// fused op replaces), process-wide; for benchmarks that print both side by side.
-pub fn set_reference_layer_norm(on: bool) {
-    REFERENCE.store(on, Ordering::Relaxed);
-}
-
-pub(super) fn reference_layer_norm() -> bool {
-    REFERENCE.load(Ordering::Relaxed)
-}
 
 /// Layer norm over the last dimension from tensor primitives.
 pub(super) fn layer_norm_primitives(x: &Tensor, gamma: &Tensor, beta: &Tensor) -> candle_core::Result<Tensor> {

@@ -19,7 +19,7 @@ pub mod trio;
 
 pub use adam::{Adam, AdamConfig};
 pub use clip::clip_grad_norm;
-pub use fused::{LN_EPS, set_reference_layer_norm};
+pub use fused::LN_EPS;
 
 /// Hidden-layer nonlinearity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,6 +61,10 @@ pub struct MlpConfig {
     pub activation: Activation,
     /// Layer norm before each hidden nonlinearity (the reason8 / Plappert stabiliser).
     pub layer_norm: bool,
+    /// Layer norm and nonlinearity from tensor primitives instead of the fused op (the slow
+    /// reference, for benchmarks).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub layer_norm_primitives: bool,
     /// Output head.
     pub head: Head,
     /// Final-layer weights drawn from U(-final_init, final_init) (DDPG: 3e-3).
@@ -206,7 +210,7 @@ impl Mlp {
                 h = if self.cfg.layer_norm {
                     // One fused op instead of ~14 primitives each way (see `fused`).
                     let ln = &self.norms[i];
-                    if fused::reference_layer_norm() {
+                    if self.cfg.layer_norm_primitives {
                         activate(&fused::layer_norm_primitives(&h, &t(&ln.gamma), &t(&ln.beta))?, self.cfg.activation)?
                     } else {
                         h.apply_op3(&t(&ln.gamma), &t(&ln.beta), fused::LayerNormAct(self.cfg.activation))?
