@@ -31,7 +31,7 @@ fn learns_pendulum_at_small_scale() {
     assert!((0.0..=1.0).contains(&sat), "saturation {sat}");
     // The Polyak-averaged target actor is another network (it lags ~1/tau updates) that has
     // learned the swing-up too.
-    let t = ddpg::evaluate_actor(dir.path(), 5, ddpg::EvalActor::Target).unwrap();
+    let t = ddpg::evaluate_in(dir.path(), 5, ddpg::EvalActor::Target, &musclepat::run::EvalEnv::default()).unwrap();
     assert_ne!(t.mean_return, s.mean_return);
     assert!(t.mean_return > -400.0, "target actor's eval mean return {}", t.mean_return);
 }

@@ -13,9 +13,7 @@ pub mod train;
 pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
 pub use train::TrainSummary;
-pub use train::{
-    EvalActor, evaluate, evaluate_actor, evaluate_best, evaluate_best_actor, evaluate_best_in, evaluate_in, train, train_many,
-};
+pub use train::{EvalActor, evaluate, evaluate_best, evaluate_best_in, evaluate_in, train, train_many};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;

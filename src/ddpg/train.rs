@@ -439,8 +439,9 @@ pub fn train_seeds(
 }
 
 /// Evaluate the trained agent in `dir` (its own env settings, action repeat included).
+/// Any agent kind, any option: [`crate::evaluate::evaluate`].
 pub fn evaluate(dir: &Path, episodes: usize) -> Result<EvalStats> {
-    evaluate_actor(dir, episodes, EvalActor::Online)
+    evaluate_in(dir, episodes, EvalActor::Online, &EvalEnv::default())
 }
 
 /// Which of an agent's two actors acts in an evaluation.
@@ -453,12 +454,8 @@ pub enum EvalActor {
     Target,
 }
 
-/// [`evaluate`] with the chosen actor.
-pub fn evaluate_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
-    evaluate_in(dir, episodes, actor, &EvalEnv::default())
-}
-
-/// [`evaluate_actor`] on the agent's env changed by `changes` (e.g. perturbed starts).
+/// [`evaluate`] with the chosen actor, on the agent's env changed by `changes` (e.g. perturbed
+/// starts; `EvalEnv::default()` for none).
 pub fn evaluate_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &EvalEnv) -> Result<EvalStats> {
     let (mut agent, mut cfg) = load_agent(dir)?;
     if actor == EvalActor::Target {
@@ -471,15 +468,10 @@ pub fn evaluate_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &Eval
 /// Evaluate the best weights validation kept (`dir/best`), on the evaluation seeds (which
 /// validation never saw).
 pub fn evaluate_best(dir: &Path, episodes: usize) -> Result<EvalStats> {
-    evaluate_best_actor(dir, episodes, EvalActor::Online)
+    evaluate_best_in(dir, episodes, EvalActor::Online, &EvalEnv::default())
 }
 
-/// [`evaluate_best`] with the chosen actor.
-pub fn evaluate_best_actor(dir: &Path, episodes: usize, actor: EvalActor) -> Result<EvalStats> {
-    evaluate_best_in(dir, episodes, actor, &EvalEnv::default())
-}
-
-/// [`evaluate_best_actor`] on the agent's env changed by `changes`.
+/// [`evaluate_best`] with the chosen actor, on the agent's env changed by `changes`.
 pub fn evaluate_best_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &EvalEnv) -> Result<EvalStats> {
     let Some(best) = crate::run::kept_agent(dir) else {
         bail!("{}: no best weights (train with eval_every > 0)", dir.display());
