@@ -36,8 +36,12 @@ pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
     }
     cfg.tensorboard &= !a.run.no_tensorboard;
     let cfg = cfg.with_overrides(&a.run.sets)?;
-    // A config with `explore.library` explores over it (scenario A) from the start.
-    let res = musclepat::explore::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?;
+    // Plain DDPG; a config with `explore.library` explores over it (scenario A) from the start.
+    let res = if cfg.explore.library.is_some() {
+        musclepat::explore::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?
+    } else {
+        ddpg::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)?
+    };
     for (seed, r) in res {
         println!(
             "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",

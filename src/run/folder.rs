@@ -25,7 +25,8 @@ pub fn recover_agent_folder(dir: &Path, best: bool) -> Result<()> {
 /// (`best/`, with its `config.toml` and checkpoint), for any command that takes an agent.
 pub fn kept_agent(dir: &Path) -> Option<PathBuf> {
     let best = dir.join("best");
-    (best.join("config.toml").exists() && ckpt_dir(&best).join("model.safetensors").exists()).then_some(best)
+    let weights = best_weights(dir)?;
+    (weights.starts_with(ckpt_dir(&best)) && best.join("config.toml").exists()).then_some(best)
 }
 
 /// The validation-kept weights of agent folder `dir`: `best/` is an agent folder of its own
