@@ -175,7 +175,7 @@ fn dqn_learns_cartpole_at_small_scale() {
 }
 
 /// An ensemble of one member acts as that member; of two, by their summed Q; a member with no
-/// action set (DecQN) is refused, the error naming it.
+/// action set (DecQN) or no Q (DDPG) is refused, the error naming it.
 #[test]
 fn an_ensemble_of_dqn_agents_acts_on_their_mean_q() {
     musclepat::init_threads();
@@ -194,8 +194,12 @@ fn an_ensemble_of_dqn_agents_acts_on_their_mean_q() {
     // A DecQN agent has no action set to share.
     let other = dir.path().join("decqn");
     musclepat::dqn::train(&decqn_pendulum(300), &other, false, false).unwrap();
-    let err = musclepat::dqn::evaluate_ensemble(&[a, other.clone()], 1, &env, false).unwrap_err();
+    let err = musclepat::dqn::evaluate_ensemble(&[a.clone(), other.clone()], 1, &env, false).unwrap_err();
     assert!(format!("{err:#}").contains(&other.display().to_string()), "{err:#}");
+    // Nor does a DDPG agent.
+    let ddpg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_4");
+    let err = musclepat::dqn::evaluate_ensemble(&[a, ddpg.clone()], 1, &env, false).unwrap_err();
+    assert!(format!("{err:#}").contains("not a DQN agent"), "{err:#}");
 }
 
 /// The check (about 2 minutes): the preset's final weights, not only the kept ones,

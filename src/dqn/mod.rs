@@ -442,6 +442,12 @@ pub fn evaluate_ensemble(dirs: &[PathBuf], episodes: usize, changes: &EvalEnv, b
     };
     let mut members = Vec::with_capacity(dirs.len());
     for d in dirs {
+        if !is_dqn_run(d)? {
+            bail!(
+                "{}: not a DQN agent; an ensemble's members are DQN agents over one library",
+                d.display()
+            );
+        }
         if is_decoupled(d)? {
             bail!("{}: a DecQN agent cannot join a pattern ensemble", d.display());
         }
