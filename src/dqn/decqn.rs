@@ -6,7 +6,7 @@
 //! A `dqn` config with `dqn.decoupled = true` and no library trains one; it runs in the shared
 //! off-policy loop with DQN's settings (epsilon, n-step, Double DQN, Huber, Polyak target).
 
-use super::shared::{NStepWindow, epsilon_at, run_loop, update_at};
+use super::shared::{LossState, NStepWindow, epsilon_at, run_loop, update_at};
 use super::{DqnSummary, DqnTrainConfig, build_env};
 use crate::env::{ActionSpace, Env, Step};
 use crate::nn::io::{load_tensors, save_tensors};
@@ -19,7 +19,6 @@ use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use candle_core::{D, DType, Device, Tensor};
 use rand::Rng as _;
-use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -223,14 +222,8 @@ struct Decqn<'a> {
     ends: Bounds,
 }
 
-/// DecQN's part of `state.json`.
-#[derive(Serialize, Deserialize)]
-struct DecqnState {
-    last_loss: Option<f32>,
-}
-
 impl Learner for Decqn<'_> {
-    type State = DecqnState;
+    type State = LossState;
     const COLUMNS: &'static str = ",qf_loss,epsilon";
 
     fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
@@ -325,14 +318,12 @@ impl Learner for Decqn<'_> {
         write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())
     }
 
-    fn state(&self) -> DecqnState {
-        DecqnState {
-            last_loss: self.loss.is_finite().then_some(self.loss),
-        }
+    fn state(&self) -> LossState {
+        LossState::of(self.loss)
     }
 
-    fn restore(&mut self, state: DecqnState) {
-        self.loss = state.last_loss.unwrap_or(f32::NAN);
+    fn restore(&mut self, state: LossState) {
+        self.loss = state.loss();
     }
 }
 

@@ -6,6 +6,7 @@ use crate::env::Env;
 use crate::run::offpolicy::{Learner, LoopSummary};
 use crate::run::{EvalEnv, offpolicy};
 use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::Path;
 
@@ -89,5 +90,26 @@ impl<A> NStepWindow<A> {
                 break;
             }
         }
+    }
+}
+
+/// What DQN and DecQN keep in `state.json` besides the loop's own: the last update's loss, so
+/// a resumed run logs it as the uninterrupted one would (`None` before the first update).
+#[derive(Serialize, Deserialize)]
+pub(super) struct LossState {
+    last_loss: Option<f32>,
+}
+
+impl LossState {
+    /// The state of a learner whose last loss is `loss` (NaN before the first update).
+    pub(super) fn of(loss: f32) -> Self {
+        LossState {
+            last_loss: loss.is_finite().then_some(loss),
+        }
+    }
+
+    /// The last loss again (NaN when there was none).
+    pub(super) fn loss(&self) -> f32 {
+        self.last_loss.unwrap_or(f32::NAN)
     }
 }

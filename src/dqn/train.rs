@@ -2,7 +2,7 @@
 //! it acts (epsilon-greedy over the action set, the demonstrator first), stores n-step returns
 //! and learns. A config with `dqn.decoupled` trains DecQN ([`super::decqn`]) instead.
 
-use super::shared::{NStepWindow, epsilon_at, run_loop, update_at};
+use super::shared::{LossState, NStepWindow, epsilon_at, run_loop, update_at};
 use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, agent_for, decqn};
 use crate::actions::ActionSet;
 use crate::env::{Env, Step};
@@ -13,7 +13,6 @@ use crate::run::offpolicy::Learner;
 use crate::util::{Rng, write_atomic};
 use anyhow::{Result, bail};
 use rand::Rng as _;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Train one DQN agent into `dir`; with `resume`, continue bit-for-bit from its checkpoint.
@@ -101,14 +100,8 @@ struct Dqn<'a> {
     obs_dim: usize,
 }
 
-/// DQN's part of `state.json`.
-#[derive(Serialize, Deserialize)]
-struct DqnState {
-    last_loss: Option<f32>,
-}
-
 impl Learner for Dqn<'_> {
-    type State = DqnState;
+    type State = LossState;
     const COLUMNS: &'static str = ",qf_loss,epsilon";
 
     fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
@@ -219,14 +212,12 @@ impl Learner for Dqn<'_> {
         )
     }
 
-    fn state(&self) -> DqnState {
-        DqnState {
-            last_loss: self.loss.is_finite().then_some(self.loss),
-        }
+    fn state(&self) -> LossState {
+        LossState::of(self.loss)
     }
 
-    fn restore(&mut self, state: DqnState) {
-        self.loss = state.last_loss.unwrap_or(f32::NAN);
+    fn restore(&mut self, state: LossState) {
+        self.loss = state.loss();
     }
 }
 
