@@ -6,7 +6,8 @@
 //!    harvester counts).
 //! 3. `nearest`: the library pattern nearest (Hamming) to the binarized output.
 //! 4. `critic`: the agent's critic's greedy choice over the library, `argmax_p Q(s, p)`.
-//! 5. `dqn` / `dqn-best`: DQN agents over a library (final and validation-kept weights).
+//! 5. `dqn` / `dqn-best`: DQN agents over a library (final and validation-kept weights);
+//!    `decqn` / `decqn-best`: DecQN agents (every pattern theirs to choose).
 //!
 //! Every rung runs the same protocol ([`crate::run::evaluate_policy`]: deterministic,
 //! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
@@ -22,10 +23,14 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// A rung's policy: the action the env gets per observation.
+type Policy = Box<dyn Fn(&[f32]) -> Result<Vec<f32>>>;
+
 /// One rung of the ladder.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Rung {
-    /// `continuous`, `binarized`, `nearest`, `critic`, `dqn` or `dqn-best`.
+    /// `continuous`, `binarized`, `nearest`, `critic`, `dqn`, `dqn-best`, `decqn` or
+    /// `decqn-best`.
     pub rung: String,
     /// The agent folder that acted.
     pub agent: String,
@@ -62,7 +67,8 @@ impl Default for LadderConfig {
 }
 
 /// The four DDPG rungs of `agent` (an agent folder) over `library`, then one or two rungs for
-/// each DQN agent folder in `dqns` (its final weights, and its `best/` where it has one).
+/// each DQN or DecQN agent folder in `dqns` (its final weights, and its `best/` where it has
+/// one).
 /// Rungs run in parallel, one per core.
 pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig) -> Result<Vec<Rung>> {
     let lib = PatternLibrary::load(library)?;
@@ -74,9 +80,14 @@ pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig
         if !dqn::is_dqn_run(d)? {
             bail!("{}: not a DQN agent folder (its config has no [dqn] table)", d.display());
         }
-        jobs.push(("dqn", d.clone()));
+        let (last, kept) = if dqn::is_decoupled(d)? {
+            ("decqn", "decqn-best")
+        } else {
+            ("dqn", "dqn-best")
+        };
+        jobs.push((last, d.clone()));
         if crate::run::best_weights(d).is_some() {
-            jobs.push(("dqn-best", d.clone()));
+            jobs.push((kept, d.clone()));
         }
     }
     crate::util::per_core(&jobs, |(rung, dir)| {
@@ -120,11 +131,8 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
                 Ok(a)
             })?
         }
-        "dqn" | "dqn-best" => {
-            let (mut q, qcfg, qset) = dqn::load_agent(dir)?;
-            if rung == "dqn-best" {
-                q.load(&crate::run::best_weights(dir).context("no best weights")?, false)?;
-            }
+        "dqn" | "dqn-best" | "decqn" | "decqn-best" => {
+            let qcfg = dqn::DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
             if qcfg.runner.observation != tcfg.runner.observation || qcfg.dqn.action_repeat != tcfg.ddpg.action_repeat {
                 bail!(
                     "{}: its observation or action repeat differs from {}'s",
@@ -132,12 +140,24 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
                     agent_dir.join("config.toml").display()
                 );
             }
+            let best = rung.ends_with("-best");
             let mut qenv_cfg = qcfg.clone();
             qenv_cfg.runner = conditions.apply(&qcfg.runner)?;
             let mut env = dqn::build_env(&qenv_cfg)?;
+            let policy: Policy = if rung.starts_with("decqn") {
+                let (q, _) = dqn::decqn::load_agent(dir, best)?;
+                let ends = dqn::decqn::bounds(&env, &qcfg)?;
+                Box::new(move |o| Ok(ends.action(&q.act(o)?)))
+            } else {
+                let (mut q, _, qset) = dqn::load_agent(dir)?;
+                if best {
+                    q.load(&crate::run::best_weights(dir).context("no best weights")?, false)?;
+                }
+                Box::new(move |o| Ok(qset.env_actions[q.act(o)?].clone()))
+            };
             evaluate_policy(&mut env, cfg.episodes, |o| {
                 let bin = binarize(&agent.act_continuous(o)?, threshold)?;
-                let a = qset.env_actions[q.act(o)?].clone();
+                let a = policy(o)?;
                 count(&a, bin)?;
                 Ok(a)
             })?

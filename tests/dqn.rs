@@ -597,3 +597,193 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
     let err = dqn::load_agent(dir.path()).err().unwrap().to_string();
     assert!(err.contains("DecQN"), "{err}");
 }
+
+/// A DecQN agent on the runner goes through every tool as any agent does: `harvest` counts
+/// exactly its greedy patterns, a ladder rung scores it as `eval` does, and an episode trace
+/// (the figures' input) records its bang-bang outputs with Q over a library below its own greedy
+/// value.
+#[test]
+fn decqn_runner_agent_goes_through_harvest_ladder_and_figures() {
+    use musclepat::env::Env;
+    use musclepat::harvest::{HARVEST_SEED_BASE, HarvestConfig, binarize, harvest_runs, harvest_runs_with};
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let ddpg_run = root.path().join("ddpg");
+    let mut t = musclepat::ddpg::TrainConfig {
+        env: "runner".into(),
+        total_steps: 300,
+        checkpoint_every: 300,
+        ..Default::default()
+    };
+    (t.ddpg.learning_starts, t.ddpg.action_repeat) = (100, 2);
+    musclepat::ddpg::train_many(&t, &[0], &ddpg_run, false, false).unwrap();
+    let hcfg = HarvestConfig {
+        episodes: 2,
+        threads: Some(1),
+        ..Default::default()
+    };
+    let lib = harvest_runs(std::slice::from_ref(&ddpg_run), &hcfg).unwrap().library;
+
+    let dir = root.path().join("decqn");
+    let mut c = DqnTrainConfig {
+        env: "runner".into(),
+        total_steps: 400,
+        checkpoint_every: 400,
+        eval_every: 200,
+        eval_episodes: 1,
+        ..Default::default()
+    };
+    let d = &mut c.dqn;
+    (d.decoupled, d.action_repeat, d.learning_starts, d.batch_size) = (true, 2, 100, 16);
+    dqn::train(&c, &dir, false, false).unwrap();
+
+    // Harvest: the counts are the greedy patterns of the same episodes, replayed here.
+    let h = harvest_runs_with(std::slice::from_ref(&dir), &hcfg, &dqn::harvest::harvest_subject).unwrap();
+    let (agent, cfg) = dqn::decqn::load_agent(&dir, false).unwrap();
+    let mut env = dqn::build_env(&cfg).unwrap();
+    let mut counts = std::collections::HashMap::new();
+    for e in 0..2u64 {
+        let mut obs = env.reset(Some(HARVEST_SEED_BASE + e));
+        loop {
+            let bits = agent.act(&obs).unwrap();
+            *counts.entry(binarize(&bits, 0.5).unwrap()).or_insert(0u64) += 1;
+            let s = env.step(&bits).unwrap();
+            obs = s.observation;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+    }
+    assert_eq!(h.library.total_steps(), counts.values().sum::<u64>());
+    assert_eq!(h.library.len(), counts.len());
+    for (p, n) in &counts {
+        assert_eq!(h.library.count(p), *n, "pattern {p}");
+    }
+    assert_eq!(
+        h.library.saturation().map(|s| s.fraction()),
+        Some(1.0),
+        "bang-bang outputs are saturated"
+    );
+
+    // The ladder: a DecQN rung for the final and the kept weights, each as `eval` scores it.
+    let lib_path = root.path().join("lib.json");
+    lib.save(&lib_path).unwrap();
+    let cfg_l = musclepat::ladder::LadderConfig {
+        episodes: 2,
+        ..Default::default()
+    };
+    let rungs = musclepat::ladder::ladder(&ddpg_run.join("seed_0"), &lib_path, std::slice::from_ref(&dir), &cfg_l).unwrap();
+    let names: Vec<&str> = rungs.iter().map(|r| r.rung.as_str()).collect();
+    assert_eq!(names, ["continuous", "binarized", "nearest", "critic", "decqn", "decqn-best"]);
+    let env_changes = musclepat::run::EvalEnv::default();
+    assert_eq!(
+        rungs[4].stats.episode_scores,
+        dqn::evaluate_in(&dir, 2, &env_changes).unwrap().episode_scores
+    );
+    assert_eq!(
+        rungs[5].stats.episode_scores,
+        dqn::evaluate_best_in(&dir, 2, &env_changes).unwrap().episode_scores
+    );
+
+    // The figures' episode: bang-bang outputs, and the library's best Q no higher than the
+    // greedy pattern's (the greedy choice ranges over every pattern).
+    let tr = musclepat::figures::episode::trace(&dir, 0, Some(&lib), false).unwrap();
+    assert!(!tr.outputs.is_empty());
+    assert!(tr.outputs.iter().flatten().all(|&x| x == 0.0 || x == 1.0));
+    assert_eq!((tr.q_max.len(), tr.q_min.len()), (tr.outputs.len(), tr.outputs.len()));
+    for i in 0..tr.outputs.len() {
+        assert!(tr.q_min[i] <= tr.q_max[i] && tr.q_max[i] <= tr.q_actor[i] + 1e-4, "decision {i}");
+    }
+    assert_eq!(tr.distance, Some(rungs[4].stats.episode_scores[0]));
+}
+
+fn decqn_over_library(steps: u64, grow_after: u64) -> DqnTrainConfig {
+    let mut c = DqnTrainConfig {
+        env: "runner".into(),
+        total_steps: steps,
+        checkpoint_every: 300,
+        eval_every: 300,
+        eval_episodes: 1,
+        library: Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json")),
+        ..Default::default()
+    };
+    let d = &mut c.dqn;
+    (d.decoupled, d.action_repeat, d.learning_starts, d.batch_size, d.grow_after) = (true, 2, 100, 16, grow_after);
+    (d.exploration_fraction, d.train_freq) = (0.2, 1);
+    c
+}
+
+/// DecQN over a library (the per-muscle network as a DQN over patterns) acts only on the
+/// library's patterns; with `dqn.grow_after` the library grows by patterns outside it that
+/// the per-muscle greedy choice prefers, each recorded with its step, the weights carry the
+/// grown library, and a stopped run resumes to the same bytes.
+#[test]
+fn decqn_over_a_growing_library() {
+    use musclepat::harvest::{HarvestConfig, Pattern, PatternLibrary, harvest_runs_with};
+    musclepat::init_threads();
+    let top8 = PatternLibrary::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json")).unwrap();
+    let base: Vec<Pattern> = top8.patterns();
+    let hcfg = HarvestConfig {
+        episodes: 3,
+        threads: Some(1),
+        ..Default::default()
+    };
+    // Fixed library: every executed pattern is one of the eight.
+    let fixed = tempfile::tempdir().unwrap();
+    let s = dqn::train(&decqn_over_library(600, 0), fixed.path(), false, false).unwrap();
+    assert_eq!(s.actions, 8);
+    assert!(!fixed.path().join("library_growth.csv").exists());
+    let h = harvest_runs_with(&[fixed.path().to_path_buf()], &hcfg, &dqn::harvest::harvest_subject).unwrap();
+    assert!(
+        h.library.patterns().iter().all(|p| base.contains(p)),
+        "a pattern outside the library was executed"
+    );
+
+    // Growing: the joined patterns lie outside the eight, in step order, and the agent's
+    // weights choose among all of them.
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let cfg = decqn_over_library(900, 2);
+    let s = dqn::train(&cfg, a.path(), false, false).unwrap();
+    let csv = std::fs::read_to_string(a.path().join("library_growth.csv")).unwrap();
+    let rows: Vec<(u64, Pattern, usize)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[1].parse().unwrap(), f[2].parse().unwrap())
+        })
+        .collect();
+    assert!(!rows.is_empty(), "nothing joined in 900 decisions at grow_after = 2");
+    assert_eq!(s.actions, 8 + rows.len());
+    for (i, (step, p, size)) in rows.iter().enumerate() {
+        assert!(
+            !base.contains(p) && *size == 9 + i && *step >= 100 && *step < 900,
+            "{i}: {step} {p} {size}"
+        );
+        assert!(i == 0 || rows[i - 1].0 <= *step);
+    }
+    let (agent, _) = dqn::decqn::load_agent(a.path(), false).unwrap();
+    let grown = agent.patterns().unwrap();
+    assert_eq!(grown.len(), s.actions);
+    let grown: Vec<String> = grown
+        .iter()
+        .map(|p| musclepat::harvest::binarize(p, 0.5).unwrap().to_string())
+        .collect();
+    assert!(rows.iter().all(|(_, p, _)| grown.contains(&p.to_string())));
+
+    // Resume: stopped at 300 decisions, then on to 900, against 900 straight.
+    dqn::train_until(&cfg, b.path(), false, false, Some(300)).unwrap();
+    dqn::train(&cfg, b.path(), true, false).unwrap();
+    for f in ["checkpoint/model.safetensors", "checkpoint/state.json", "library_growth.csv"] {
+        assert!(
+            std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),
+            "resumed growing DecQN: {f} differs"
+        );
+    }
+
+    // grow_after needs a DecQN agent over a library.
+    let mut bad = decqn_over_library(100, 3);
+    bad.library = None;
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("dqn.grow_after"), "{err}");
+}

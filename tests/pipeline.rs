@@ -84,6 +84,18 @@ fn toy_pipeline_runs_every_stage_and_resumes() {
             .iter()
             .any(|a| a["agent"] == "dqn/seed_0" && a["kind"] == "dqn" && a["episodes"] == 2)
     );
+    // Each DQN row says whose patterns its decisions used, the shares summing to 1.
+    for a in agents.iter().filter(|a| a["kind"].as_str().unwrap().starts_with("dqn")) {
+        let sh = a["decisions_by_source"].as_object().unwrap_or_else(|| panic!("no sources in {a}"));
+        let sum: f64 = sh.values().map(|v| v.as_f64().unwrap()).sum();
+        assert!((sum - 1.0).abs() < 1e-9, "{a}");
+        assert!(
+            sh.keys()
+                .all(|k| k == "shared" || k == "not in library" || k.contains("binary/seed_")),
+            "{a}"
+        );
+    }
+    assert!(text.contains("## Whose patterns the DQNs choose") && text.contains("| dqn/seed_0 |"));
     for a in agents {
         for k in ["agent", "kind", "mean_distance", "falls", "episodes"] {
             assert!(!a[k].is_null(), "{k} missing in {a}");

@@ -4,7 +4,8 @@ use super::*;
 
 #[derive(Args)]
 pub(super) struct HarvestArgs {
-    /// Run folders (or agent folders) of trained DDPG agents.
+    /// Run folders (or agent folders) of trained agents: DDPG (its actor's outputs), a DQN
+    /// over a library (the patterns it chooses) or DecQN (its greedy bits).
     runs: Vec<PathBuf>,
     /// CSV files of recorded excitations (one row of numbers per step) instead of runs.
     #[arg(long = "from-actions", num_args = 1.., conflicts_with = "runs")]
@@ -52,7 +53,7 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             threads: a.threads,
             per: a.per,
         };
-        let h = harvest::harvest_runs(&a.runs, &cfg)?;
+        let h = harvest::harvest_runs_with(&a.runs, &cfg, &musclepat::dqn::harvest::harvest_subject)?;
         (h.library.clone(), Some(h))
     };
     lib.save(&a.out)?;

@@ -13,7 +13,7 @@ pub(super) struct LadderArgs {
     /// Only the library's K most frequent patterns.
     #[arg(long)]
     top: Option<usize>,
-    /// DQN agent folders (or run folders) to add as the last rungs.
+    /// DQN or DecQN agent folders (or run folders) to add as the last rungs.
     #[arg(long, num_args = 1..)]
     dqn: Vec<PathBuf>,
     /// Evaluation episodes per rung.

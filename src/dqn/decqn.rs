@@ -3,8 +3,11 @@
 //! space is every one of the 2^18 patterns and the greedy pattern is each muscle's own argmax.
 //! On another continuous env each action entry is bang-bang between its bounds (Pendulum:
 //! torque -2 or +2).
-//! A `dqn` config with `dqn.decoupled = true` and no library trains one; it runs in the shared
-//! off-policy loop with DQN's settings (epsilon, n-step, Double DQN, Huber, Polyak target).
+//! A `dqn` config with `dqn.decoupled = true` trains one; it runs in the shared off-policy loop
+//! with DQN's settings (epsilon, n-step, Double DQN, Huber, Polyak target). With a library it
+//! chooses among the library's patterns only (the greedy one by the same per-muscle values, a
+//! `[M] x [M, P]` product), and with `dqn.grow_after` the library grows: a pattern outside it
+//! that the per-muscle greedy choice keeps preferring joins it.
 
 use super::shared::{LossState, NStepWindow, epsilon_at, run_loop, update_at};
 use super::{DqnSummary, DqnTrainConfig, build_env};
@@ -19,6 +22,7 @@ use crate::util::{Rng, rng, write_atomic};
 use anyhow::{Context, Result, bail};
 use candle_core::{D, DType, Device, Tensor};
 use rand::Rng as _;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -32,6 +36,59 @@ pub struct DecqnAgent {
     obs_dim: usize,
     updates: u64,
     cfg: super::DqnConfig,
+    /// The patterns it chooses among (None: every pattern).
+    set: Option<PatternSet>,
+}
+
+/// A DecQN agent's library: its patterns as sub-actions (0.0 / 1.0 per muscle), transposed
+/// for scoring, and their bits for membership.
+struct PatternSet {
+    rows: Vec<Vec<f32>>,
+    /// `[M, P]`.
+    t: Vec<f32>,
+    bits: std::collections::HashSet<u32>,
+}
+
+impl PatternSet {
+    /// The set of `patterns` (entries above 0.5 on; duplicates dropped), `muscles` wide.
+    fn of(patterns: &[Vec<f32>], muscles: usize) -> Result<Self> {
+        let mut set = PatternSet {
+            rows: Vec::new(),
+            t: Vec::new(),
+            bits: Default::default(),
+        };
+        for p in patterns {
+            if p.len() != muscles {
+                bail!("a library pattern of {} entries for {muscles} muscles", p.len());
+            }
+            set.push(p.iter().map(|&x| if x > 0.5 { 1.0 } else { 0.0 }).collect());
+        }
+        if set.rows.is_empty() {
+            bail!("an empty library: no patterns to choose among");
+        }
+        Ok(set)
+    }
+
+    fn push(&mut self, row: Vec<f32>) -> bool {
+        if !self.bits.insert(bits_of(&row)) {
+            return false;
+        }
+        let (m, p) = (row.len(), self.rows.len());
+        // Rebuild [M, P + 1] from [M, P].
+        let mut t = Vec::with_capacity(m * (p + 1));
+        for (i, &x) in row.iter().enumerate() {
+            t.extend_from_slice(&self.t[i * p..(i + 1) * p]);
+            t.push(x);
+        }
+        self.t = t;
+        self.rows.push(row);
+        true
+    }
+}
+
+/// A pattern's bits (muscle `i` at bit `i`, as [`crate::harvest::Pattern`]).
+fn bits_of(row: &[f32]) -> u32 {
+    row.iter().enumerate().fold(0, |b, (i, &x)| if x > 0.5 { b | (1 << i) } else { b })
 }
 
 impl DecqnAgent {
@@ -49,21 +106,91 @@ impl DecqnAgent {
             obs_dim,
             updates: 0,
             cfg: cfg.clone(),
+            set: None,
         })
     }
 
+    /// Choose among `patterns` only (sub-actions, 0.0 / 1.0 per muscle; duplicates dropped).
+    pub fn with_patterns(mut self, patterns: &[Vec<f32>]) -> Result<Self> {
+        self.set = Some(PatternSet::of(patterns, self.muscles)?);
+        Ok(self)
+    }
+
+    /// The patterns it chooses among (None: every pattern), in the order they joined.
+    pub fn patterns(&self) -> Option<&[Vec<f32>]> {
+        self.set.as_ref().map(|s| s.rows.as_slice())
+    }
+
+    /// Each state's greedy pattern, in the library if it has one, from the network's
+    /// per-muscle outputs `v` (`[n, 2 M]`).
+    fn greedy_of(&self, v: &[f32], n: usize) -> Vec<f32> {
+        let Some(set) = &self.set else {
+            return v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect();
+        };
+        // Q(s, p) = (sum_i off_i + sum_i p_i (on_i - off_i)) / M: only the second sum varies.
+        let m = self.muscles;
+        let gain: Vec<f32> = v.chunks(2).map(|c| c[1] - c[0]).collect();
+        let p = set.rows.len();
+        let scores = crate::actions::q::product(n, m, p, &gain, &set.t);
+        (0..n)
+            .flat_map(|i| set.rows[crate::actions::argmax(&scores[i * p..(i + 1) * p])].iter().copied())
+            .collect()
+    }
+
+    /// One state's greedy pattern (as [`Self::act`]) and, with a library, the per-muscle
+    /// greedy pattern over every pattern where it lies outside the library.
+    pub fn act_and_outside(&self, obs: &[f32]) -> Result<(Vec<f32>, Option<Vec<f32>>)> {
+        let v: Vec<f32> = self
+            .q
+            .forward_detached(&Tensor::from_slice(obs, (1, self.obs_dim), &Device::Cpu)?)?
+            .flatten_all()?
+            .to_vec1()?;
+        let chosen = self.greedy_of(&v, 1);
+        let outside = self.set.as_ref().and_then(|set| {
+            let free: Vec<f32> = v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect();
+            (!set.bits.contains(&bits_of(&free))).then_some(free)
+        });
+        Ok((chosen, outside))
+    }
+
+    /// Add a pattern to the library (false: already there, or no library).
+    fn grow(&mut self, pattern: Vec<f32>) -> bool {
+        self.set.as_mut().is_some_and(|s| s.push(pattern))
+    }
+
     /// Each muscle's greedy choice for `n` states (`[n, M]` of 0.0 / 1.0), under the online or
-    /// `target` network. Ties go to off.
+    /// `target` network (ties go to off); with a library, its pattern of highest Q (ties to
+    /// the first).
     pub fn greedy(&self, obs: &[f32], n: usize, target: bool) -> Result<Vec<f32>> {
         let net = if target { &self.target } else { &self.q };
         let out = net.forward_detached(&Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?)?;
         let v: Vec<f32> = out.flatten_all()?.to_vec1()?;
-        Ok(v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect())
+        Ok(self.greedy_of(&v, n))
     }
 
     /// The greedy pattern of one state, as excitations.
     pub fn act(&self, obs: &[f32]) -> Result<Vec<f32>> {
         self.greedy(obs, 1, false)
+    }
+
+    /// `Q(s, p) = mean_i Q_i(s, p_i)` of one state at each of `patterns` (sub-actions, 0.0 or
+    /// 1.0 per muscle), under the online network.
+    pub fn q_patterns(&self, obs: &[f32], patterns: &[Vec<f32>]) -> Result<Vec<f32>> {
+        let out: Vec<f32> = self
+            .q
+            .forward_detached(&Tensor::from_slice(obs, (1, self.obs_dim), &Device::Cpu)?)?
+            .flatten_all()?
+            .to_vec1()?;
+        patterns
+            .iter()
+            .map(|p| {
+                if p.len() != self.muscles {
+                    bail!("a pattern of {} entries for {} muscles", p.len(), self.muscles);
+                }
+                let sum: f32 = p.iter().enumerate().map(|(i, &b)| out[2 * i + usize::from(b > 0.5)]).sum();
+                Ok(sum / self.muscles as f32)
+            })
+            .collect()
     }
 
     /// `mean_i Q_i(s, a_i)` of `net` at sub-actions `bits` (`[n, M]`), with gradients.
@@ -127,6 +254,14 @@ impl DecqnAgent {
         let mut t: HashMap<String, Tensor> = HashMap::new();
         t.extend(trio_tensors("decqn", &self.q, &self.target, &self.opt)?);
         t.insert("updates".into(), counter_tensor(self.updates)?);
+        if let Some(set) = &self.set {
+            // The library as it stands (grown patterns included): the weights choose among it.
+            let flat: Vec<f32> = set.rows.iter().flatten().copied().collect();
+            t.insert(
+                "decqn.patterns".into(),
+                Tensor::from_vec(flat, (set.rows.len(), self.muscles), &Device::Cpu)?,
+            );
+        }
         save_tensors(&t, path)
     }
 
@@ -143,13 +278,21 @@ impl DecqnAgent {
         if with_optimizer && let Some(u) = read_counter(&t, "updates")? {
             self.updates = u;
         }
+        match (t.get("decqn.patterns"), &self.set) {
+            (Some(p), _) => {
+                let rows: Vec<Vec<f32>> = p.to_vec2().with_context(|| format!("{}: decqn.patterns", path.display()))?;
+                self.set = Some(PatternSet::of(&rows, self.muscles).with_context(|| format!("{}: decqn.patterns", path.display()))?);
+            }
+            (None, Some(_)) => bail!("{}: no decqn.patterns for an agent over a library", path.display()),
+            (None, None) => {}
+        }
         Ok(())
     }
 }
 
 /// The bang-bang ends of a config's env: each action entry's (low, high); one binary
 /// sub-action per entry (a muscle on the runner).
-fn bounds(env: &dyn Env, cfg: &DqnTrainConfig) -> Result<Bounds> {
+pub fn bounds(env: &dyn Env, cfg: &DqnTrainConfig) -> Result<Bounds> {
     match env.action_space() {
         ActionSpace::Box { low, high } => Ok(Bounds { low, high }),
         ActionSpace::Discrete(_) => bail!("dqn.decoupled: env {} has discrete actions; DecQN needs continuous ones", cfg.env),
@@ -157,14 +300,14 @@ fn bounds(env: &dyn Env, cfg: &DqnTrainConfig) -> Result<Bounds> {
 }
 
 /// Each action entry's two choices.
-struct Bounds {
+pub struct Bounds {
     low: Vec<f32>,
     high: Vec<f32>,
 }
 
 impl Bounds {
     /// The env action of sub-actions `bits` (0: low, 1: high; the runner's 0 and 1).
-    fn action(&self, bits: &[f32]) -> Vec<f32> {
+    pub fn action(&self, bits: &[f32]) -> Vec<f32> {
         bits.iter()
             .zip(self.low.iter().zip(&self.high))
             .map(|(&b, (&l, &h))| l + b * (h - l))
@@ -174,16 +317,20 @@ impl Bounds {
 
 /// Train one DecQN agent into `dir` (see [`super::train_until`]).
 pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
-    if let Some(l) = &cfg.library {
-        bail!("{}: dqn.decoupled chooses among every pattern; drop the library", l.display());
-    }
     if cfg.init_critic.is_some() || cfg.demo.is_some() {
         bail!("dqn.decoupled trains from scratch: drop init_critic and demo");
     }
     let mut env = build_env(cfg)?;
     let ends = bounds(&env, cfg)?;
     let (obs_dim, m) = (env.observation_size(), ends.low.len());
-    let agent = DecqnAgent::new(obs_dim, m, &cfg.dqn, &mut rng(cfg.seed, 0))?;
+    let mut agent = DecqnAgent::new(obs_dim, m, &cfg.dqn, &mut rng(cfg.seed, 0))?;
+    if let Some(l) = &cfg.library {
+        let lib = crate::harvest::PatternLibrary::load(l)?;
+        let patterns: Vec<Vec<f32>> = lib.action_set(cfg.top, cfg.expansion)?.iter().map(|p| p.excitations()).collect();
+        agent = agent
+            .with_patterns(&patterns)
+            .with_context(|| format!("{}: a library for {} sub-actions", l.display(), m))?;
+    }
     let mut learner = Decqn {
         cfg,
         agent,
@@ -195,6 +342,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         obs_dim,
         muscles: m,
         ends,
+        growth: Growth::default(),
     };
     let s = run_loop(&mut learner, &mut env, cfg, dir, (resume, progress, stop_after), Vec::new())?;
     Ok(DqnSummary {
@@ -202,8 +350,11 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         episodes: s.episodes,
         recent_return: s.recent_return,
         sps: s.sps,
-        // Every pattern of the env's entries.
-        actions: 1usize.checked_shl(m as u32).unwrap_or(usize::MAX),
+        // The library as grown, or every pattern of the env's entries.
+        actions: match learner.agent.patterns() {
+            Some(p) => p.len(),
+            None => 1usize.checked_shl(m as u32).unwrap_or(usize::MAX),
+        },
     })
 }
 
@@ -220,10 +371,76 @@ struct Decqn<'a> {
     obs_dim: usize,
     muscles: usize,
     ends: Bounds,
+    growth: Growth,
+}
+
+/// A growing library's record (`dqn.grow_after`): the patterns that joined, and the
+/// decisions so far at which each outside pattern was the per-muscle greedy choice.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct Growth {
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    joined: Vec<Joined>,
+    /// (pattern bits, decisions), by bits.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pending: Vec<(u32, u64)>,
+}
+
+/// One pattern that joined the library.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Joined {
+    /// The agent step of the decision that added it.
+    step: u64,
+    /// The pattern, muscle 0 first.
+    pattern: String,
+    /// Library size after it joined.
+    library: usize,
+}
+
+/// DecQN's part of `state.json`: the last loss, and a growing library's record.
+#[derive(Serialize, Deserialize)]
+struct DecqnState {
+    #[serde(flatten)]
+    loss: LossState,
+    #[serde(default, flatten)]
+    growth: Growth,
+}
+
+impl Decqn<'_> {
+    /// Count a decision at which the per-muscle greedy pattern lay outside the library;
+    /// at `dqn.grow_after` decisions it joins.
+    fn count_outside(&mut self, pattern: Vec<f32>, step: u64) {
+        let bits = bits_of(&pattern);
+        let at = self.growth.pending.partition_point(|&(b, _)| b < bits);
+        if self.growth.pending.get(at).is_none_or(|&(b, _)| b != bits) {
+            self.growth.pending.insert(at, (bits, 0));
+        }
+        self.growth.pending[at].1 += 1;
+        if self.growth.pending[at].1 >= self.cfg.dqn.grow_after {
+            self.growth.pending.remove(at);
+            let text: String = pattern.iter().map(|&x| if x > 0.5 { '1' } else { '0' }).collect();
+            if self.agent.grow(pattern) {
+                let library = self.agent.patterns().map_or(0, <[_]>::len);
+                self.growth.joined.push(Joined {
+                    step,
+                    pattern: text,
+                    library,
+                });
+            }
+        }
+    }
+
+    /// `library_growth.csv`: one row per pattern that joined.
+    fn growth_csv(&self) -> String {
+        let mut s = String::from("step,pattern,library\n");
+        for j in &self.growth.joined {
+            s += &format!("{},{},{}\n", j.step, j.pattern, j.library);
+        }
+        s
+    }
 }
 
 impl Learner for Decqn<'_> {
-    type State = LossState;
+    type State = DecqnState;
     const COLUMNS: &'static str = ",qf_loss,epsilon";
 
     fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
@@ -237,7 +454,16 @@ impl Learner for Decqn<'_> {
         let d = &self.cfg.dqn;
         self.eps = epsilon_at(self.cfg, step);
         self.action = if step < d.learning_starts || rng.random::<f64>() < self.eps {
-            (0..self.muscles).map(|_| if rng.random::<bool>() { 1.0 } else { 0.0 }).collect()
+            match self.agent.patterns() {
+                Some(p) => p[rng.random_range(0..p.len())].clone(),
+                None => (0..self.muscles).map(|_| if rng.random::<bool>() { 1.0 } else { 0.0 }).collect(),
+            }
+        } else if d.grow_after > 0 {
+            let (chosen, outside) = self.agent.act_and_outside(obs)?;
+            if let Some(p) = outside {
+                self.count_outside(p, step);
+            }
+            chosen
         } else {
             self.agent.act(obs)?
         };
@@ -303,6 +529,11 @@ impl Learner for Decqn<'_> {
     }
 
     fn save_checkpoint(&self, tmp: &Path) -> Result<()> {
+        if self.cfg.dqn.grow_after > 0
+            && let Some(dir) = tmp.parent()
+        {
+            write_atomic(&dir.join("library_growth.csv"), self.growth_csv().as_bytes())?;
+        }
         self.agent.save(&tmp.join("model.safetensors"))?;
         self.replay.save(&tmp.join("replay.safetensors"))
     }
@@ -318,12 +549,16 @@ impl Learner for Decqn<'_> {
         write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())
     }
 
-    fn state(&self) -> LossState {
-        LossState::of(self.loss)
+    fn state(&self) -> DecqnState {
+        DecqnState {
+            loss: LossState::of(self.loss),
+            growth: self.growth.clone(),
+        }
     }
 
-    fn restore(&mut self, state: LossState) {
-        self.loss = state.loss();
+    fn restore(&mut self, state: DecqnState) {
+        self.loss = state.loss.loss();
+        self.growth = state.growth;
     }
 }
 

@@ -5,7 +5,7 @@
 //! * this file: the configs, building an agent over its action set, loading and evaluating one.
 //! * [`train`]: how DQN acts, stores n-step returns and learns inside the shared
 //!   off-policy loop ([`crate::run::offpolicy`]), the one DDPG runs in too.
-//! * [`decqn`]: DecQN, decoupled per-muscle Q-values over every pattern (`dqn.decoupled`).
+//! * [`decqn`]: DecQN, decoupled per-muscle Q-values over every pattern or a (growing) library (`dqn.decoupled`).
 //! * ACE, inference-time selection among actors' proposals and library patterns, is
 //!   [`crate::ace`]; `Q(s, p)` over a whole action set is [`crate::actions`].
 //!
@@ -14,6 +14,7 @@
 pub mod agent;
 pub mod decqn;
 pub mod demo;
+pub mod harvest;
 mod shared;
 pub mod train;
 
@@ -78,9 +79,16 @@ pub struct DqnConfig {
     #[serde(skip_serializing_if = "crate::util::is_unit")]
     pub huber_delta: f64,
     /// DecQN ([`decqn`]): one Q-value per muscle and per bang-bang choice, `Q(s, a) =
-    /// mean_i Q_i(s, a_i)`, over every pattern (no library). Default false.
+    /// mean_i Q_i(s, a_i)`, over every pattern, or with a `library` over its patterns only
+    /// (the per-muscle network as a DQN over the library). Default false.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub decoupled: bool,
+    /// A growing library (DecQN over a library): a pattern outside the library that the
+    /// per-muscle greedy choice prefers to every library pattern at this many training
+    /// decisions joins it; `library_growth.csv` records when. 0 (default): the library is
+    /// fixed.
+    #[serde(skip_serializing_if = "crate::util::is_zero")]
+    pub grow_after: u64,
     /// n-step returns (1 = one-step TD). Range: 1-1000.
     pub n_step: usize,
     /// Clip the global gradient norm to this (0: off). Range: >= 0.
@@ -162,6 +170,7 @@ impl Default for DqnConfig {
             shortlist: 0,
             huber_delta: 1.0,
             decoupled: false,
+            grow_after: 0,
         }
     }
 }
@@ -548,6 +557,12 @@ impl DqnTrainConfig {
         if self.env == "runner" {
             self.runner.check()?;
         }
+        crate::util::ensure_setting(
+            "dqn.grow_after",
+            self.dqn.grow_after,
+            "0 unless dqn.decoupled with a library (it grows a DecQN agent's library)",
+            self.dqn.grow_after == 0 || (self.dqn.decoupled && self.library.is_some()),
+        )?;
         self.dqn.validate()
     }
 }

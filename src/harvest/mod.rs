@@ -90,6 +90,11 @@ struct Job {
 /// # Ok::<(), anyhow::Error>(())
 /// ```
 pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
+    harvest_runs_with(runs, cfg, &ddpg_subject)
+}
+
+/// [`harvest_runs`] with agents opened by `open` (for learners of later stages).
+pub fn harvest_runs_with(runs: &[PathBuf], cfg: &HarvestConfig, open: &Opener) -> Result<Harvest> {
     if cfg.episodes == 0 {
         bail!("harvest needs at least one episode per agent");
     }
@@ -129,7 +134,7 @@ pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         let Some(job) = jobs.get(i) else { break };
-                        out.push((i, harvest_job(job, cfg)?));
+                        out.push((i, harvest_job(job, cfg, open)?));
                     }
                     Ok(out)
                 })
@@ -157,48 +162,103 @@ pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
     Ok(total)
 }
 
-fn harvest_job(job: &Job, cfg: &HarvestConfig) -> Result<Harvest> {
-    let (agent, mut tcfg) = load_agent(&job.dir).with_context(|| format!("harvest {}", job.dir.display()))?;
-    if let Some(d) = cfg.difficulty {
-        tcfg.runner.difficulty = d;
-    }
-    if let Some(x) = cfg.reset_noise_scale {
-        crate::util::ensure_at_least("harvest --reset-noise", x, 0.0)?;
-        tcfg.runner.reset_noise_scale = x;
-    }
-    let mut env = build_env(&tcfg)?;
-    let names = env.action_names();
-    let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of {}", job.dir.display(), tcfg.env))?;
-    let dir = portable(&job.dir);
-    let id = format!("run:{}", dir.display());
-    lib.add_source(Source {
-        checkpoint: Some(dir.join("checkpoint/model.safetensors").display().to_string()),
+/// Per observation: the outputs counted and the action the env gets.
+pub type HarvestPolicy = Box<dyn FnMut(&[f32]) -> Result<(Vec<f32>, Vec<f32>)>>;
+
+/// One agent as the harvester runs it: its env (the harvest's conditions applied), its policy
+/// and the [`Source`] its patterns are recorded under.
+pub struct Subject {
+    /// The env the agent acts in, action repeat included.
+    pub env: Box<dyn Env>,
+    /// Per observation: the outputs counted (a continuous actor's raw outputs, whose
+    /// saturation the library records) and the action the env gets.
+    pub policy: HarvestPolicy,
+    /// The library source (its id is the patterns' key).
+    pub source: Source,
+    /// Env steps per decision (a control-step count weighs each decision by it).
+    pub action_repeat: u64,
+}
+
+/// Opens an agent folder as a [`Subject`] under a harvest's settings: [`ddpg_subject`] for
+/// DDPG folders; later stages pass theirs (`dqn::harvest_subject` takes DQN and DecQN ones).
+pub type Opener = dyn Fn(&Path, &HarvestConfig) -> Result<Subject> + Sync;
+
+/// A DDPG agent folder as a harvest [`Subject`]: its deterministic actor, binarized for the
+/// env where it trained with binary actions.
+pub fn ddpg_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
+    let (agent, mut tcfg) = load_agent(dir).with_context(|| format!("harvest {}", dir.display()))?;
+    tcfg.runner = cfg.conditions(&tcfg.runner)?;
+    let env = build_env(&tcfg)?;
+    let source = Source {
+        checkpoint: Some(portable(dir).join("checkpoint/model.safetensors").display().to_string()),
         seed: Some(tcfg.seed),
         env: Some(tcfg.env.clone()),
         difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
         action_repeat: Some(tcfg.ddpg.action_repeat),
-        unit: (cfg.per == StepUnit::ControlStep).then_some(StepUnit::ControlStep),
-        ..Source::new(id.clone(), "run", dir.display().to_string())
-    })?;
-    let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
-    for e in job.episodes.clone() {
-        let mut obs = env.reset(Some(HARVEST_SEED_BASE + e as u64));
-        loop {
-            let t = Instant::now();
-            // The raw outputs are counted (their saturation too); a binary agent's env gets
-            // them binarized, the same pattern at the threshold 0.5.
-            let raw = agent.act_continuous(&obs)?;
+        ..run_source(dir)
+    };
+    Ok(Subject {
+        env: Box::new(env),
+        // The raw outputs are counted (their saturation too); a binary agent's env gets them
+        // binarized, the same pattern at the threshold 0.5.
+        policy: Box::new(move |obs| {
+            let raw = agent.act_continuous(obs)?;
             let a = if agent.binary_actions() {
                 agent.binarize(&raw)
             } else {
                 raw.clone()
             };
+            Ok((raw, a))
+        }),
+        source,
+        action_repeat: tcfg.ddpg.action_repeat as u64,
+    })
+}
+
+/// The [`Source`] of an agent folder, its id `run:<folder>` (the fields an opener knows are
+/// filled in by it).
+pub fn run_source(dir: &Path) -> Source {
+    let dir = portable(dir);
+    Source::new(format!("run:{}", dir.display()), "run", dir.display().to_string())
+}
+
+impl HarvestConfig {
+    /// An agent's runner settings under this harvest's difficulty and start noise.
+    pub fn conditions(&self, runner: &crate::env::RunnerConfig) -> Result<crate::env::RunnerConfig> {
+        let mut r = runner.clone();
+        if let Some(d) = self.difficulty {
+            r.difficulty = d;
+        }
+        if let Some(x) = self.reset_noise_scale {
+            crate::util::ensure_at_least("harvest --reset-noise", x, 0.0)?;
+            r.reset_noise_scale = x;
+        }
+        Ok(r)
+    }
+}
+
+fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest> {
+    let Subject {
+        mut env,
+        mut policy,
+        mut source,
+        action_repeat,
+    } = open(&job.dir, cfg)?;
+    let names = env.action_names();
+    let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of its env", job.dir.display()))?;
+    if cfg.per == StepUnit::ControlStep {
+        source.unit = Some(StepUnit::ControlStep);
+    }
+    let id = source.id.clone();
+    lib.add_source(source)?;
+    let weight = if cfg.per == StepUnit::ControlStep { action_repeat } else { 1 };
+    let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
+    for e in job.episodes.clone() {
+        let mut obs = env.reset(Some(HARVEST_SEED_BASE + e as u64));
+        loop {
+            let t = Instant::now();
+            let (raw, a) = policy(&obs)?;
             let t1 = Instant::now();
-            let weight = if cfg.per == StepUnit::ControlStep {
-                tcfg.ddpg.action_repeat as u64
-            } else {
-                1
-            };
             lib.record_steps(&id, e as u32, &raw, weight)
                 .with_context(|| format!("{}: episode {e}", job.dir.display()))?;
             let t2 = Instant::now();

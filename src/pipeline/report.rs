@@ -15,6 +15,11 @@ pub struct AgentRow {
     /// where the unperturbed start is the one trajectory validation may also have seen.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub perturbed: Option<EvalStats>,
+    /// A DQN's decisions by where their patterns were harvested: the share on patterns
+    /// found in only one DDPG agent's episodes (by source id), in several (`shared`), in
+    /// none (`not in library`) ([`PatternLibrary::source_shares`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decisions_by_source: Option<std::collections::BTreeMap<String, f64>>,
 }
 
 /// One ladder of the report: a source agent over a library, rung by rung.
@@ -49,6 +54,9 @@ pub(super) fn report_json(out: &Path) -> Result<serde_json::Value> {
             if let Some(p) = &r.perturbed {
                 v["perturbed"] = serde_json::json!({"reset_noise_scale": PERTURBED_STARTS, "mean_distance": p.mean_distance,
                     "iqm_distance": p.iqm_distance, "ci95_distance": p.ci95_distance, "falls": p.falls, "episodes": p.episodes});
+            }
+            if let Some(sh) = &r.decisions_by_source {
+                v["decisions_by_source"] = serde_json::json!(sh);
             }
             v
         })
@@ -133,6 +141,7 @@ pub(super) fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> 
         );
     }
     s += "\n`.../best`: the weights validation kept; the others are final weights. `binary`: the DDPG agents binary fine-tuned (their env receives the binarized actions: pattern policies). `A{k}C{m}`: k actors' proposals (and the library's patterns, `+library`) scored by the mean of m critics; C0 averages the actors.\n";
+    s += &sources_section(&rows);
     let ladders: Vec<LadderRows> = serde_json::from_str(&read_to_string(&out.join("ladder.json"))?)?;
     s += "\n## The ladder: from a continuous actor to a pattern policy\n\nEach rung runs the same evaluation: the actor's raw outputs, binarized at the library's threshold, the library pattern nearest to that, the critic's greedy pattern `argmax_p Q(s, p)`, and the DQN agents over the library (final and kept weights). The last column: decisions whose executed pattern equals the binarized actor's.\n";
     for l in &ladders {
@@ -193,4 +202,43 @@ pub(super) fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> 
         s += &format!("**{cap}**\n\n![{cap}](plots/{f})\n\n");
     }
     Ok(s)
+}
+
+/// Where the DQNs' decisions come from: for each DQN row, the share of its decisions on
+/// patterns only one DDPG agent's harvest holds, per agent, and on shared ones. Empty without
+/// DQN rows.
+fn sources_section(rows: &[AgentRow]) -> String {
+    let with: Vec<&AgentRow> = rows.iter().filter(|r| r.decisions_by_source.is_some()).collect();
+    let mut cols: Vec<String> = with
+        .iter()
+        .flat_map(|r| r.decisions_by_source.iter().flatten().map(|(k, _)| k.clone()))
+        .collect();
+    cols.sort();
+    cols.dedup();
+    // Single sources first, then the shared and missing columns.
+    cols.sort_by_key(|c| (c == "shared" || c == "not in library", c == "not in library"));
+    if with.is_empty() {
+        return String::new();
+    }
+    let head = |c: &String| match c.as_str() {
+        "shared" | "not in library" => c.clone(),
+        id => format!("only `{}`", id.strip_prefix("run:").unwrap_or(id)),
+    };
+    let mut s = String::from(
+        "\n## Whose patterns the DQNs choose\n\nThe share of each DQN's evaluation decisions on library patterns that only one DDPG agent's harvest holds, and on patterns several hold: does a DQN over the pooled library combine the agents' local optima, or keep to the one it started from?\n\n",
+    );
+    s += &format!(
+        "| agent | {} |\n|---|{}\n",
+        cols.iter().map(head).collect::<Vec<_>>().join(" | "),
+        "---:|".repeat(cols.len())
+    );
+    for r in with {
+        let sh = r.decisions_by_source.as_ref().expect("filtered");
+        let cells: Vec<String> = cols
+            .iter()
+            .map(|c| format!("{:.1}%", 100.0 * sh.get(c).copied().unwrap_or(0.0)))
+            .collect();
+        s += &format!("| {} | {} |\n", r.name, cells.join(" | "));
+    }
+    s
 }

@@ -191,6 +191,7 @@ impl<'a> Study<'a> {
         }
         // At difficulty 0 every agent is also evaluated from perturbed starts.
         let perturbed = (cfg.train.runner.difficulty == 0).then(|| crate::run::EvalEnv::reset_noise(Some(PERTURBED_STARTS)));
+        let dqn_lib = PatternLibrary::load(&self.sources()?.1)?;
         let mut row = |name: String, kind: String, a: &Path, best: bool| -> Result<()> {
             let eval = |env: &crate::run::EvalEnv| {
                 let opts = crate::evaluate::EvalOptions {
@@ -201,11 +202,23 @@ impl<'a> Study<'a> {
                 };
                 crate::evaluate::evaluate(a, &opts).map(|(_, s)| s)
             };
+            // A DQN's evaluation also counts the patterns it executes, to say whose they are.
+            let (stats, decisions_by_source) = if kind.starts_with("dqn") {
+                let (stats, used) = crate::dqn::evaluate_usage(a, cfg.eval_episodes, &crate::run::EvalEnv::default(), best)?;
+                let used: Vec<(crate::harvest::Pattern, u64)> = used
+                    .iter()
+                    .map(|(x, n)| Ok((crate::harvest::binarize(x, dqn_lib.threshold())?, *n)))
+                    .collect::<Result<_>>()?;
+                (stats, Some(dqn_lib.source_shares(&used)))
+            } else {
+                (eval(&crate::run::EvalEnv::default())?, None)
+            };
             rows.push(AgentRow {
                 name,
                 kind,
-                stats: eval(&crate::run::EvalEnv::default())?,
+                stats,
                 perturbed: perturbed.as_ref().map(eval).transpose()?,
+                decisions_by_source,
             });
             Ok(())
         };
@@ -241,6 +254,7 @@ impl<'a> Study<'a> {
                 kind: "ace".into(),
                 stats,
                 perturbed: None,
+                decisions_by_source: None,
             });
         }
         write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
