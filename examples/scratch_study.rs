@@ -6,9 +6,9 @@
 //! perturbed starts, `eval --reset-noise 0.005`):
 //! * `ddpg`: the `quick` (difficulty 0) or `paper` (difficulty 2) DDPG recipe;
 //! * `decqn`: DecQN over all 2^18 patterns (`dqn-decqn`);
-//! * `library-quick`: a DQN from scratch (`dqn-scratch`) over the merged harvest of the
-//!   shipped `quick` agents (50 perturbed-start episodes each; built into `OUT/libs/` if
-//!   missing);
+//! * `library-quick`: a DQN from scratch (`dqn-scratch`, at difficulty 2 `dqn-scratch-paper`)
+//!   over the merged harvest of the shipped `quick` agents (50 perturbed-start episodes
+//!   each; built into `OUT/libs/` if missing);
 //! * `library-paper`: the same over `patterns/paper-pipeline.json`;
 //! * `decqn-library`: DecQN's per-muscle network over the `quick` merged library;
 //! * `decqn-grow`: the same with a growing library (`dqn.grow_after`, default 50).
@@ -67,6 +67,7 @@ enum ArmConfig {
 
 fn arm_config(arm: &str, a: &Args, quick_lib: &Path) -> Result<ArmConfig> {
     let d2 = a.difficulty == 2;
+    let scratch = if d2 { "dqn-scratch-paper" } else { "dqn-scratch" };
     let dqn = |preset: &str, lib: Option<PathBuf>| -> Result<musclepat::dqn::DqnTrainConfig> {
         let mut c = musclepat::presets::dqn(preset)?;
         c.total_steps = a.budget;
@@ -91,8 +92,8 @@ fn arm_config(arm: &str, a: &Args, quick_lib: &Path) -> Result<ArmConfig> {
             ArmConfig::Ddpg(c)
         }
         "decqn" => ArmConfig::Dqn(dqn("dqn-decqn", None)?),
-        "library-quick" => ArmConfig::Dqn(dqn("dqn-scratch", Some(quick_lib.to_path_buf()))?),
-        "library-paper" => ArmConfig::Dqn(dqn("dqn-scratch", Some("patterns/paper-pipeline.json".into()))?),
+        "library-quick" => ArmConfig::Dqn(dqn(scratch, Some(quick_lib.to_path_buf()))?),
+        "library-paper" => ArmConfig::Dqn(dqn(scratch, Some("patterns/paper-pipeline.json".into()))?),
         "decqn-library" => ArmConfig::Dqn(dqn("dqn-decqn", Some(quick_lib.to_path_buf()))?),
         "decqn-grow" => {
             let mut c = dqn("dqn-decqn", Some(quick_lib.to_path_buf()))?;

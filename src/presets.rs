@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// Name and TOML text of every shipped preset.
-pub const SHIPPED: [(&str, &str); 11] = [
+pub const SHIPPED: [(&str, &str); 12] = [
     ("pendulum", include_str!("../presets/pendulum.toml")),
     ("quick", include_str!("../presets/quick.toml")),
     ("quick-binary", include_str!("../presets/quick-binary.toml")),
@@ -16,6 +16,7 @@ pub const SHIPPED: [(&str, &str); 11] = [
     ("dqn-quick", include_str!("../presets/dqn-quick.toml")),
     ("dqn-paper", include_str!("../presets/dqn-paper.toml")),
     ("dqn-scratch", include_str!("../presets/dqn-scratch.toml")),
+    ("dqn-scratch-paper", include_str!("../presets/dqn-scratch-paper.toml")),
     ("dqn-decqn", include_str!("../presets/dqn-decqn.toml")),
     ("pipeline-quick", include_str!("../presets/pipeline-quick.toml")),
     ("pipeline-paper", include_str!("../presets/pipeline-paper.toml")),

@@ -253,3 +253,15 @@ fn every_preset_is_shipped_in_the_binary() {
     let err = musclepat::presets::train("nope").unwrap_err().to_string();
     assert!(err.contains("unknown preset \"nope\"") && err.contains("quick-binary"), "{err}");
 }
+
+/// `dqn-scratch-paper` is `dqn-scratch` at difficulty 2, validated on its own episode seeds.
+#[test]
+fn scratch_presets_differ_only_in_the_env() {
+    let mut d0 = musclepat::presets::dqn("dqn-scratch").unwrap();
+    let d2 = musclepat::presets::dqn("dqn-scratch-paper").unwrap();
+    assert_eq!((d0.runner.difficulty, d2.runner.difficulty), (0, 2));
+    assert_eq!((d2.eval_reset_noise_scale, d2.eval_unperturbed_episodes), (None, 0));
+    d0.runner.difficulty = 2;
+    (d0.eval_reset_noise_scale, d0.eval_unperturbed_episodes) = (None, 0);
+    assert_eq!(d0, d2);
+}
