@@ -11,7 +11,9 @@
 //!   each; built into `OUT/libs/` if missing);
 //! * `library-paper`: the same over `patterns/paper-pipeline.json`;
 //! * `decqn-library`: DecQN's per-muscle network over the `quick` merged library;
-//! * `decqn-grow`: the same with a growing library (`dqn.grow_after`, default 50).
+//! * `decqn-grow`: the same with a growing library (`dqn.grow_after`, default 50);
+//! * `decqn-restart`, `decqn-library-restart`: `decqn` and `decqn-library` with the DDPG
+//!   recipe's judged restarts (its preset's `[restart]` table).
 //!
 //! Resumable: each run continues from its checkpoints, and each finished evaluation is kept in
 //! `OUT/ARM/eval-seed_S.json`. Writes `OUT/study.md` (the table: decisions to 5 m and 10 m of
@@ -29,7 +31,16 @@ use musclepat::harvest::{HarvestConfig, harvest_runs};
 use musclepat::run::{EvalEnv, EvalStats};
 use std::path::{Path, PathBuf};
 
-const ARMS: [&str; 6] = ["ddpg", "decqn", "library-quick", "library-paper", "decqn-library", "decqn-grow"];
+const ARMS: [&str; 8] = [
+    "ddpg",
+    "decqn",
+    "library-quick",
+    "library-paper",
+    "decqn-library",
+    "decqn-grow",
+    "decqn-restart",
+    "decqn-library-restart",
+];
 
 #[derive(Parser)]
 struct Args {
@@ -98,6 +109,12 @@ fn arm_config(arm: &str, a: &Args, quick_lib: &Path) -> Result<ArmConfig> {
         "decqn-grow" => {
             let mut c = dqn("dqn-decqn", Some(quick_lib.to_path_buf()))?;
             c.dqn.grow_after = a.grow_after;
+            ArmConfig::Dqn(c)
+        }
+        "decqn-restart" | "decqn-library-restart" => {
+            let lib = (arm == "decqn-library-restart").then(|| quick_lib.to_path_buf());
+            let mut c = dqn("dqn-decqn", lib)?;
+            c.restart = musclepat::presets::train(if d2 { "paper" } else { "quick" })?.restart;
             ArmConfig::Dqn(c)
         }
         other => bail!("unknown arm {other:?} (arms: {})", ARMS.join(", ")),

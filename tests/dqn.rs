@@ -787,3 +787,48 @@ fn decqn_over_a_growing_library() {
     let err = bad.validate().unwrap_err().to_string();
     assert!(err.contains("dqn.grow_after"), "{err}");
 }
+
+/// DecQN starts over under a restart judge as DDPG does: an attempt below its score by the
+/// deadline gets fresh weights (another RNG stream), `restarts.csv` lists it, and a run
+/// stopped after a restart resumes to the same bytes. A DQN over a library refuses the table.
+#[test]
+fn decqn_restarts_and_resumes_across_a_restart() {
+    musclepat::init_threads();
+    let mut cfg = decqn_over_library(900, 0);
+    // Every attempt fails the check (distance is never 100 m) until the third, which passes.
+    cfg.restart = musclepat::run::RestartConfig {
+        check_after: 250,
+        window: 100,
+        min_score: 100.0,
+        max_attempts: 3,
+        ..Default::default()
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    dqn::train(&cfg, a.path(), false, false).unwrap();
+    let restarts = std::fs::read_to_string(a.path().join("restarts.csv")).unwrap();
+    let rows: Vec<&str> = restarts.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{restarts}");
+    assert!(
+        rows[0].split(',').nth(1) == Some("0") && rows[1].split(',').nth(1) == Some("1"),
+        "{restarts}"
+    );
+    // The last attempt's weights differ from a run without restarts.
+    let plain = tempfile::tempdir().unwrap();
+    dqn::train(&decqn_over_library(900, 0), plain.path(), false, false).unwrap();
+    let m = |d: &std::path::Path| std::fs::read(d.join("checkpoint/model.safetensors")).unwrap();
+    assert!(m(a.path()) != m(plain.path()));
+    // Stopped at 600 (after the second restart), then resumed: the same bytes.
+    let at = rows[1].split(',').next().unwrap().parse::<u64>().unwrap();
+    dqn::train_until(&cfg, b.path(), false, false, Some(at.max(600))).unwrap();
+    dqn::train(&cfg, b.path(), true, false).unwrap();
+    for f in ["checkpoint/model.safetensors", "checkpoint/state.json", "restarts.csv"] {
+        assert!(
+            std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),
+            "resumed restarting DecQN: {f} differs"
+        );
+    }
+    let mut bad = cfg.clone();
+    bad.dqn.decoupled = false;
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("restart.check_after"), "{err}");
+}

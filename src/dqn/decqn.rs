@@ -315,6 +315,9 @@ impl Bounds {
     }
 }
 
+/// RNG streams of restarted attempts' initial weights: `RESTART_STREAM + attempt` (as DDPG's).
+const RESTART_STREAM: u64 = 1000;
+
 /// Train one DecQN agent into `dir` (see [`super::train_until`]).
 pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
     if cfg.init_critic.is_some() || cfg.demo.is_some() {
@@ -343,6 +346,7 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         muscles: m,
         ends,
         growth: Growth::default(),
+        origin: 0,
     };
     let s = run_loop(&mut learner, &mut env, cfg, dir, (resume, progress, stop_after), Vec::new())?;
     Ok(DqnSummary {
@@ -372,6 +376,9 @@ struct Decqn<'a> {
     muscles: usize,
     ends: Bounds,
     growth: Growth,
+    /// The agent step the current attempt started at: its exploration and learning
+    /// schedules count from here.
+    origin: u64,
 }
 
 /// A growing library's record (`dqn.grow_after`): the patterns that joined, and the
@@ -403,6 +410,9 @@ struct DecqnState {
     loss: LossState,
     #[serde(default, flatten)]
     growth: Growth,
+    /// The agent step the current attempt started at (restarts).
+    #[serde(default, skip_serializing_if = "crate::util::is_zero")]
+    origin: u64,
 }
 
 impl Decqn<'_> {
@@ -452,8 +462,9 @@ impl Learner for Decqn<'_> {
         // Uniform patterns before learning starts, then epsilon-greedy: with probability
         // epsilon a uniform pattern (each muscle a fair coin), else each muscle's argmax.
         let d = &self.cfg.dqn;
-        self.eps = epsilon_at(self.cfg, step);
-        self.action = if step < d.learning_starts || rng.random::<f64>() < self.eps {
+        let age = step - self.origin;
+        self.eps = epsilon_at(self.cfg, age);
+        self.action = if age < d.learning_starts || rng.random::<f64>() < self.eps {
             match self.agent.patterns() {
                 Some(p) => p[rng.random_range(0..p.len())].clone(),
                 None => (0..self.muscles).map(|_| if rng.random::<bool>() { 1.0 } else { 0.0 }).collect(),
@@ -490,7 +501,7 @@ impl Learner for Decqn<'_> {
 
     fn learn(&mut self, step: u64, rng: &mut Rng) -> Result<()> {
         let d = &self.cfg.dqn;
-        if let Some(lr) = update_at(self.cfg, step, self.replay.len()) {
+        if let Some(lr) = update_at(self.cfg, step - self.origin, self.replay.len()) {
             if let Some(lr) = lr {
                 self.agent.set_lr(lr);
             }
@@ -549,16 +560,38 @@ impl Learner for Decqn<'_> {
         write_atomic(&best.join("config.toml"), toml::to_string_pretty(self.cfg)?.as_bytes())
     }
 
+    fn restart(&mut self, attempt: u64, step: u64) -> Result<()> {
+        // Attempt k's weights come from a stream of its own (attempt 0's is stream 0); the
+        // library keeps the patterns that joined it.
+        let mut agent = DecqnAgent::new(
+            self.obs_dim,
+            self.muscles,
+            &self.cfg.dqn,
+            &mut rng(self.cfg.seed, RESTART_STREAM + attempt),
+        )?;
+        if let Some(p) = self.agent.patterns() {
+            agent = agent.with_patterns(p)?;
+        }
+        self.agent = agent;
+        self.replay = ReplayBuffer::new(self.obs_dim, self.muscles + 1, self.cfg.dqn.buffer_size);
+        self.window.clear();
+        self.loss = f32::NAN;
+        self.origin = step;
+        Ok(())
+    }
+
     fn state(&self) -> DecqnState {
         DecqnState {
             loss: LossState::of(self.loss),
             growth: self.growth.clone(),
+            origin: self.origin,
         }
     }
 
     fn restore(&mut self, state: DecqnState) {
         self.loss = state.loss.loss();
         self.growth = state.growth;
+        self.origin = state.origin;
     }
 }
 

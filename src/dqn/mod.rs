@@ -219,6 +219,12 @@ pub struct DqnTrainConfig {
     /// the same scalars under CleanRL's tags, and validation under `eval/`. Default true.
     #[serde(skip_serializing_if = "crate::util::is_true")]
     pub tensorboard: bool,
+    /// Judged restarts, as DDPG's `[restart]` (off by default): an attempt whose training
+    /// distance (or validation) is too low by its deadline starts over with fresh weights
+    /// and an empty replay, its exploration from the beginning; `restarts.csv` lists the
+    /// attempts given up. DecQN only.
+    #[serde(skip_serializing_if = "crate::run::RestartConfig::is_off")]
+    pub restart: crate::run::RestartConfig,
     /// Hyper-parameters.
     pub dqn: DqnConfig,
 }
@@ -241,6 +247,7 @@ impl Default for DqnTrainConfig {
             eval_reset_noise_scale: None,
             eval_unperturbed_episodes: 0,
             tensorboard: true,
+            restart: Default::default(),
             dqn: DqnConfig::default(),
         }
     }
@@ -557,6 +564,13 @@ impl DqnTrainConfig {
         if self.env == "runner" {
             self.runner.check()?;
         }
+        self.restart.validate()?;
+        crate::util::ensure_setting(
+            "restart.check_after",
+            self.restart.check_after,
+            "0 unless dqn.decoupled (only DecQN starts over)",
+            self.restart.check_after == 0 || self.dqn.decoupled,
+        )?;
         crate::util::ensure_setting(
             "dqn.grow_after",
             self.dqn.grow_after,

@@ -30,6 +30,7 @@ pub(super) fn run_loop<L: Learner>(
     let make_env = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(&validation)?)) };
     let make_unperturbed = || -> Result<Box<dyn Env>> { Ok(Box::new(build_env(cfg)?)) };
     let mut lc = crate::loop_config!(cfg, DqnTrainConfig, &make_env, stop_after, files);
+    lc.restart = cfg.restart;
     if cfg.eval_unperturbed_episodes > 0 {
         lc.unperturbed = Some((&make_unperturbed, cfg.eval_unperturbed_episodes));
     }

@@ -104,6 +104,11 @@ impl RestartConfig {
         self.check_after > 0
     }
 
+    /// Whether every setting is the default (restarts off): a config leaves it unsaved.
+    pub fn is_off(&self) -> bool {
+        *self == Self::default()
+    }
+
     /// An episode of `attempt` ended at agent step `step` with `score`: count it if it falls
     /// in the window, and judge the attempt once the deadline has passed.
     pub fn judge(&self, attempt: &mut Attempt, step: u64, score: f64) -> Verdict {
