@@ -116,8 +116,12 @@ pub(super) fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> 
     );
     s += "| stage | seconds |\n|---|---:|\n";
     for stage in ["ddpg", "harvest", "binary", "explore", "dqn", "eval", "ladder", "figures"] {
+        if stage == "binary" && cfg.binary_steps == 0 {
+            continue;
+        }
         s += &format!("| {stage} | {:.0} |\n", stage_seconds(out, stage));
     }
+    s += "\nA stage's seconds are its last invocation's (a resumed stage counts from the resume).\n";
     s += "\n## Agents (true 2017 reward; distance = pelvis x travelled in 10 s)\n\n| agent | kind | mean distance (m) | 95% CI (m) | IQM (m) | max distance (m) | falls | perturbed starts: mean (m), falls | mean return | steps/s |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     let ci = |e: &EvalStats| e.ci95_distance.map(|[lo, hi]| format!("{lo:.2}-{hi:.2}")).unwrap_or_default();
     for r in &rows {
@@ -141,7 +145,7 @@ pub(super) fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> 
         );
     }
     s += "\n`.../best`: the weights validation kept; the others are final weights. `binary`: the DDPG agents binary fine-tuned (their env receives the binarized actions: pattern policies). `A{k}C{m}`: k actors' proposals (and the library's patterns, `+library`) scored by the mean of m critics; C0 averages the actors.\n";
-    s += &sources_section(&rows);
+    s += &sources_section(&rows, out);
     let ladders: Vec<LadderRows> = serde_json::from_str(&read_to_string(&out.join("ladder.json"))?)?;
     s += "\n## The ladder: from a continuous actor to a pattern policy\n\nEach rung runs the same evaluation: the actor's raw outputs, binarized at the library's threshold, the library pattern nearest to that, the critic's greedy pattern `argmax_p Q(s, p)`, and the DQN agents over the library (final and kept weights). The last column: decisions whose executed pattern equals the binarized actor's.\n";
     for l in &ladders {
@@ -207,7 +211,7 @@ pub(super) fn render_report(cfg: &PipelineConfig, out: &Path) -> Result<String> 
 /// Where the DQNs' decisions come from: for each DQN row, the share of its decisions on
 /// patterns only one DDPG agent's harvest holds, per agent, and on shared ones. Empty without
 /// DQN rows.
-fn sources_section(rows: &[AgentRow]) -> String {
+fn sources_section(rows: &[AgentRow], out: &Path) -> String {
     let with: Vec<&AgentRow> = rows.iter().filter(|r| r.decisions_by_source.is_some()).collect();
     let mut cols: Vec<String> = with
         .iter()
@@ -222,7 +226,7 @@ fn sources_section(rows: &[AgentRow]) -> String {
     }
     let head = |c: &String| match c.as_str() {
         "shared" | "not in library" => c.clone(),
-        id => format!("only `{}`", id.strip_prefix("run:").unwrap_or(id)),
+        id => format!("only `{}`", relative(out, Path::new(id.strip_prefix("run:").unwrap_or(id)))),
     };
     let mut s = String::from(
         "\n## Whose patterns the DQNs choose\n\nThe share of each DQN's evaluation decisions on library patterns that only one DDPG agent's harvest holds, and on patterns several hold: does a DQN over the pooled library combine the agents' local optima, or keep to the one it started from?\n\n",
