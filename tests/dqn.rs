@@ -560,7 +560,8 @@ fn decqn_pendulum(steps: u64) -> DqnTrainConfig {
 }
 
 /// DecQN (`dqn.decoupled`): bang-bang torque (-2 or +2) learns Pendulum's swing-up, a run
-/// resumes bit for bit, and the tools refuse what it has not (a library, a DDPG source).
+/// resumes bit for bit, and the tools refuse what does not fit (a library of another width,
+/// an action-set loader).
 #[test]
 fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
     musclepat::init_threads();
@@ -588,12 +589,17 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
         m(a.path(), "checkpoint/model.safetensors") == m(b.path(), "checkpoint/model.safetensors"),
         "resumed DecQN weights differ"
     );
+    // A library must be as wide as the env's sub-actions (the runner's 18, not Pendulum's 1).
     let mut bad = decqn_pendulum(100);
     bad.library = Some("patterns/paper-top8.json".into());
-    let err = dqn::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("drop the library"), "{err}");
+    let err = format!(
+        "{:#}",
+        dqn::train(&bad, tempfile::tempdir().unwrap().path(), false, false).unwrap_err()
+    );
+    assert!(
+        err.contains("patterns/paper-top8.json: a library for 1 sub-actions") && err.contains("18 entries for 1 muscles"),
+        "{err}"
+    );
     let err = dqn::load_agent(dir.path()).err().unwrap().to_string();
     assert!(err.contains("DecQN"), "{err}");
 }
