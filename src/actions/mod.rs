@@ -5,7 +5,7 @@
 
 pub mod q;
 
-pub use q::{LibraryQ, argmax};
+pub use q::{LibraryQ, argmax, range};
 
 use crate::harvest::{Expansion, PatternLibrary};
 use anyhow::{Result, bail};

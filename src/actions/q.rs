@@ -439,9 +439,14 @@ impl LibraryQ {
     /// For one observation: `(max, min)` of Q over the set (the paper's Q-value range).
     pub fn q_range(&self, critic: &Mlp, obs: &[f32]) -> Result<(f32, f32)> {
         let (_, q) = self.best(critic, obs)?;
-        Ok(q.iter()
-            .fold((f32::NEG_INFINITY, f32::INFINITY), |(hi, lo), &v| (hi.max(v), lo.min(v))))
+        Ok(range(&q))
     }
+}
+
+/// `(max, min)` of the values (NaN ignored; `(-inf, inf)` when empty).
+pub fn range(v: &[f32]) -> (f32, f32) {
+    v.iter()
+        .fold((f32::NEG_INFINITY, f32::INFINITY), |(hi, lo), &x| (hi.max(x), lo.min(x)))
 }
 
 /// Index of the largest value (the first of equals); NaN never wins.

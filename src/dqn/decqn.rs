@@ -61,29 +61,40 @@ impl PatternSet {
             if p.len() != muscles {
                 bail!("a library pattern of {} entries for {muscles} muscles", p.len());
             }
-            set.push(p.iter().map(|&x| if x > 0.5 { 1.0 } else { 0.0 }).collect());
+            let row: Vec<f32> = p.iter().map(|&x| if x > 0.5 { 1.0 } else { 0.0 }).collect();
+            if set.bits.insert(bits_of(&row)) {
+                set.rows.push(row);
+            }
         }
         if set.rows.is_empty() {
             bail!("an empty library: no patterns to choose among");
         }
+        set.transpose();
         Ok(set)
     }
 
+    /// Add a pattern (false: already there).
     fn push(&mut self, row: Vec<f32>) -> bool {
         if !self.bits.insert(bits_of(&row)) {
             return false;
         }
-        let (m, p) = (row.len(), self.rows.len());
-        // Rebuild [M, P + 1] from [M, P].
-        let mut t = Vec::with_capacity(m * (p + 1));
-        for (i, &x) in row.iter().enumerate() {
-            t.extend_from_slice(&self.t[i * p..(i + 1) * p]);
-            t.push(x);
-        }
-        self.t = t;
         self.rows.push(row);
+        self.transpose();
         true
     }
+
+    /// `t` from `rows`.
+    fn transpose(&mut self) {
+        let (p, m) = (self.rows.len(), self.rows.first().map_or(0, Vec::len));
+        self.t = (0..m).flat_map(|i| self.rows.iter().map(move |r| r[i])).collect();
+        debug_assert_eq!(self.t.len(), m * p);
+    }
+}
+
+/// Each muscle's greedy choice from the network's outputs `v` (`[n, 2 M]`: off, on per
+/// muscle); ties go to off.
+fn per_muscle(v: &[f32]) -> Vec<f32> {
+    v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect()
 }
 
 /// A pattern's bits (muscle `i` at bit `i`, as [`crate::harvest::Pattern`]).
@@ -125,7 +136,7 @@ impl DecqnAgent {
     /// per-muscle outputs `v` (`[n, 2 M]`).
     fn greedy_of(&self, v: &[f32], n: usize) -> Vec<f32> {
         let Some(set) = &self.set else {
-            return v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect();
+            return per_muscle(v);
         };
         // Q(s, p) = (sum_i off_i + sum_i p_i (on_i - off_i)) / M: only the second sum varies.
         let m = self.muscles;
@@ -147,7 +158,7 @@ impl DecqnAgent {
             .to_vec1()?;
         let chosen = self.greedy_of(&v, 1);
         let outside = self.set.as_ref().and_then(|set| {
-            let free: Vec<f32> = v.chunks(2).map(|c| if c[1] > c[0] { 1.0 } else { 0.0 }).collect();
+            let free = per_muscle(&v);
             (!set.bits.contains(&bits_of(&free))).then_some(free)
         });
         Ok((chosen, outside))

@@ -2,8 +2,7 @@
 //! greedy bits a DecQN agent sets, counted like a DDPG actor's.
 
 use super::{build_env, decqn, is_decoupled, is_dqn_run, load_agent};
-use crate::harvest::library::Source;
-use crate::harvest::{HarvestConfig, Subject, ddpg_subject, portable, run_source};
+use crate::harvest::{HarvestConfig, Subject, agent_source, ddpg_subject};
 use anyhow::{Context, Result};
 use std::path::Path;
 
@@ -15,14 +14,7 @@ pub fn harvest_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
         return ddpg_subject(dir, cfg);
     }
     let context = || format!("harvest {}", dir.display());
-    let source = |qcfg: &super::DqnTrainConfig| Source {
-        checkpoint: Some(portable(dir).join("checkpoint/model.safetensors").display().to_string()),
-        seed: Some(qcfg.seed),
-        env: Some(qcfg.env.clone()),
-        difficulty: (qcfg.env == "runner").then_some(qcfg.runner.difficulty),
-        action_repeat: Some(qcfg.dqn.action_repeat),
-        ..run_source(dir)
-    };
+    let source = |q: &super::DqnTrainConfig| agent_source(dir, q.seed, &q.env, &q.runner, q.dqn.action_repeat);
     if is_decoupled(dir)? {
         let (agent, mut qcfg) = decqn::load_agent(dir, false).with_context(context)?;
         qcfg.runner = cfg.conditions(&qcfg.runner)?;

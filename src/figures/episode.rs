@@ -97,11 +97,7 @@ fn trace_dqn(dir: &Path, seed: u64, library: Option<&PatternLibrary>, frames: bo
             let range = if patterns.is_empty() {
                 None
             } else {
-                let v = agent.q_patterns(obs, &patterns)?;
-                Some(
-                    v.iter()
-                        .fold((f32::NEG_INFINITY, f32::INFINITY), |(hi, lo), &x| (hi.max(x), lo.min(x))),
-                )
+                Some(crate::actions::range(&agent.q_patterns(obs, &patterns)?))
             };
             Ok((ends.action(&bits), q, range))
         })
@@ -110,10 +106,7 @@ fn trace_dqn(dir: &Path, seed: u64, library: Option<&PatternLibrary>, frames: bo
         Box::new(move |obs| {
             let q = agent.q_all(obs, 1, false)?;
             let i = crate::actions::argmax(&q);
-            let range = q
-                .iter()
-                .fold((f32::NEG_INFINITY, f32::INFINITY), |(hi, lo), &x| (hi.max(x), lo.min(x)));
-            Ok((set.env_actions[i].clone(), q[i], Some(range)))
+            Ok((set.env_actions[i].clone(), q[i], Some(crate::actions::range(&q))))
         })
     };
     if cfg.env == "runner" {

@@ -189,14 +189,7 @@ pub fn ddpg_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
     let (agent, mut tcfg) = load_agent(dir).with_context(|| format!("harvest {}", dir.display()))?;
     tcfg.runner = cfg.conditions(&tcfg.runner)?;
     let env = build_env(&tcfg)?;
-    let source = Source {
-        checkpoint: Some(portable(dir).join("checkpoint/model.safetensors").display().to_string()),
-        seed: Some(tcfg.seed),
-        env: Some(tcfg.env.clone()),
-        difficulty: (tcfg.env == "runner").then_some(tcfg.runner.difficulty),
-        action_repeat: Some(tcfg.ddpg.action_repeat),
-        ..run_source(dir)
-    };
+    let source = agent_source(dir, tcfg.seed, &tcfg.env, &tcfg.runner, tcfg.ddpg.action_repeat);
     Ok(Subject {
         env: Box::new(env),
         // The raw outputs are counted (their saturation too); a binary agent's env gets them
@@ -215,11 +208,18 @@ pub fn ddpg_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
     })
 }
 
-/// The [`Source`] of an agent folder, its id `run:<folder>` (the fields an opener knows are
-/// filled in by it).
-pub fn run_source(dir: &Path) -> Source {
+/// The [`Source`] of an agent folder trained with `seed` on `env` (the runner's difficulty
+/// recorded from `runner`) at `action_repeat`: its id `run:<folder>`, its final weights.
+pub fn agent_source(dir: &Path, seed: u64, env: &str, runner: &crate::env::RunnerConfig, action_repeat: usize) -> Source {
     let dir = portable(dir);
-    Source::new(format!("run:{}", dir.display()), "run", dir.display().to_string())
+    Source {
+        checkpoint: Some(dir.join("checkpoint/model.safetensors").display().to_string()),
+        seed: Some(seed),
+        env: Some(env.to_string()),
+        difficulty: (env == "runner").then_some(runner.difficulty),
+        action_repeat: Some(action_repeat),
+        ..Source::new(format!("run:{}", dir.display()), "run", dir.display().to_string())
+    }
 }
 
 impl HarvestConfig {
