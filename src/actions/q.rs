@@ -9,6 +9,7 @@
 use crate::nn::{Activation, Head, Mlp};
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
+use std::sync::OnceLock;
 
 /// The critic's weights as plain arrays, for the fused path (ReLU, no layer norm, linear head).
 #[derive(Debug, Clone)]
@@ -16,12 +17,46 @@ struct Fused {
     w_s: Vec<f32>,                                 // [obs, h1]
     w_a: Vec<f32>,                                 // [a, h1]
     b1: Vec<f32>,                                  // [h1]
-    pre_t: Vec<f32>,                               // [h1, P] = (P W_a + b1)^T
-    pre_rows: Vec<f32>,                            // [P, h1], the same values
     rest: Vec<(Vec<f32>, Vec<f32>, usize, usize)>, // (w [in, out], b, in, out) of layers 2..
+    // The action half of every pattern, made on first use after a weight change: a target
+    // critic's update reads a few rows, not the whole library.
+    pre_t: OnceLock<Vec<f32>>,    // [h1, P] = (P W_a + b1)^T
+    pre_rows: OnceLock<Vec<f32>>, // [P, h1], the same values
 }
 
 impl Fused {
+    /// `(P W_a + b1)^T` for the set's actions `actions_t` (`[a, P]`).
+    fn pre_t(&self, actions_t: &[f32], p: usize) -> &[f32] {
+        self.pre_t.get_or_init(|| {
+            let h1 = self.b1.len();
+            let a = self.w_a.len() / h1;
+            let mut pre_t = vec![0.0f32; h1 * p];
+            sgemm(h1, a, p, &self.w_a, (1, h1), actions_t, (p, 1), &mut pre_t);
+            for (row, bb) in pre_t.chunks_exact_mut(p).zip(&self.b1) {
+                row.iter_mut().for_each(|v| *v += bb);
+            }
+            pre_t
+        })
+    }
+
+    /// `P W_a + b1`, `[P, h1]`.
+    fn pre_rows(&self, actions_t: &[f32], p: usize) -> &[f32] {
+        self.pre_rows.get_or_init(|| transpose(self.pre_t(actions_t, p), self.b1.len(), p))
+    }
+
+    /// `A W_a + b1` for the rows `actions` (`[m, a]`): the bits of [`Self::pre_rows`]'s rows
+    /// (the same products, summed in the same order).
+    fn pre_of(&self, actions: &[f32], m: usize) -> Vec<f32> {
+        let h1 = self.b1.len();
+        let a = self.w_a.len() / h1;
+        let mut out = vec![0.0f32; m * h1];
+        sgemm(m, a, h1, actions, (a, 1), &self.w_a, (h1, 1), &mut out);
+        for row in out.chunks_exact_mut(h1) {
+            row.iter_mut().zip(&self.b1).for_each(|(v, bb)| *v += bb);
+        }
+        out
+    }
+
     /// [`Self::after_first`] on row-major activations (`cur[..rows * h1]`, one row per pair).
     fn after_first_rows(&self, rows: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
         let mut width = h1;
@@ -161,27 +196,13 @@ impl LibraryQ {
                     (w, b, inp, out)
                 })
                 .collect();
-            // (P W_a + b)^T = W_a^T P^T + b: [h1, a] x [a, P], each row plus its bias.
-            let w_a = w0[self.obs_dim * h1..].to_vec();
-            let a = w_a.len() / h1;
-            let mut pre_t = vec![0.0f32; h1 * self.n];
-            sgemm(h1, a, self.n, &w_a, (1, h1), &self.actions_t, (self.n, 1), &mut pre_t);
-            for (row, bb) in pre_t.chunks_exact_mut(self.n).zip(&b0) {
-                row.iter_mut().for_each(|v| *v += bb);
-            }
-            let mut pre_rows = vec![0.0f32; h1 * self.n];
-            for (j, row) in pre_t.chunks_exact(self.n).enumerate() {
-                for (k, &v) in row.iter().enumerate() {
-                    pre_rows[k * h1 + j] = v;
-                }
-            }
             Some(Fused {
-                pre_rows,
                 w_s: w0[..self.obs_dim * h1].to_vec(),
-                w_a,
+                w_a: w0[self.obs_dim * h1..].to_vec(),
                 b1: b0,
-                pre_t,
                 rest,
+                pre_t: OnceLock::new(),
+                pre_rows: OnceLock::new(),
             })
         } else {
             None
@@ -212,7 +233,7 @@ impl LibraryQ {
             let x = Tensor::from_slice(obs, (b, self.obs_dim), &Device::Cpu)?;
             return Ok(self.q(critic, &x)?.flatten_all()?.to_vec1()?);
         };
-        let h1 = f.pre_t.len() / self.n;
+        let h1 = f.b1.len();
         // Blocks of whole states, ~1024 rows each: intermediates stay in L2 and the weight
         // packing of each product is amortised over many rows.
         let per_block = (1024 / self.n).max(1);
@@ -246,13 +267,14 @@ impl LibraryQ {
         nxt: &mut Vec<f32>,
     ) -> Vec<f32> {
         let p = self.n;
+        let pre_t = f.pre_t(&self.actions_t, p);
         let s = &mut s[..b * h1];
         sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), s);
         let mut q = Vec::with_capacity(b * p);
         for states in s.chunks(per_block * h1) {
             let rows = states.len() / h1 * p;
             // First layer, feature j of row (state i, pattern k): ReLU(pre[k, j] + (s W_s)[i, j]).
-            for (j, pre_j) in f.pre_t.chunks_exact(p).enumerate() {
+            for (j, pre_j) in pre_t.chunks_exact(p).enumerate() {
                 let dst_j = &mut cur[j * rows..(j + 1) * rows];
                 for (dst, srow) in dst_j.chunks_exact_mut(p).zip(states.chunks_exact(h1)) {
                     let x = srow[j];
@@ -285,7 +307,30 @@ impl LibraryQ {
             let all = self.q_rows(critic, obs, b)?;
             return Ok(pairs.iter().map(|&(i, k)| all[i as usize * self.n + k as usize]).collect());
         };
-        let h1 = f.pre_t.len() / self.n;
+        let h1 = f.b1.len();
+        // The action half of the pairs' patterns: the library's table where it exists or most
+        // of the library is asked for, else only the patterns asked for (the same bits).
+        let mut slot = vec![u32::MAX; self.n];
+        let mut asked: Vec<u32> = Vec::new();
+        for &(_, k) in pairs {
+            if slot[k as usize] == u32::MAX {
+                slot[k as usize] = asked.len() as u32;
+                asked.push(k);
+            }
+        }
+        let gathered;
+        let (pre, row_of): (&[f32], &[u32]) = if f.pre_rows.get().is_some() || f.pre_t.get().is_some() || 2 * asked.len() >= self.n {
+            slot.iter_mut().enumerate().for_each(|(k, s)| *s = k as u32);
+            (f.pre_rows(&self.actions_t, self.n), &slot)
+        } else {
+            let a = f.w_a.len() / h1;
+            let acts: Vec<f32> = asked
+                .iter()
+                .flat_map(|&k| self.actions_flat[k as usize * a..(k as usize + 1) * a].iter().copied())
+                .collect();
+            gathered = f.pre_of(&acts, asked.len());
+            (&gathered, &slot)
+        };
         let per_block = 1024;
         let widest = f.rest.iter().map(|l| l.3).max().unwrap_or(1).max(h1);
         SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
@@ -302,10 +347,8 @@ impl LibraryQ {
             for block in pairs.chunks(per_block) {
                 let rows = block.len();
                 for (dst, &(i, k)) in cur[..rows * h1].chunks_exact_mut(h1).zip(block) {
-                    let (pre, x) = (
-                        &f.pre_rows[k as usize * h1..(k as usize + 1) * h1],
-                        &s[i as usize * h1..(i as usize + 1) * h1],
-                    );
+                    let r = row_of[k as usize] as usize;
+                    let (pre, x) = (&pre[r * h1..(r + 1) * h1], &s[i as usize * h1..(i as usize + 1) * h1]);
                     for ((d, p), x) in dst.iter_mut().zip(pre).zip(x) {
                         *d = (p + x).max(0.0);
                     }
@@ -443,6 +486,23 @@ impl LibraryQ {
     }
 }
 
+/// The `[c, r]` row-major transpose of a row-major `[r, c]` array, in tiles that stay in
+/// cache (a strided pass over a large library's table misses on every write).
+fn transpose(a: &[f32], r: usize, c: usize) -> Vec<f32> {
+    const T: usize = 16;
+    let mut t = vec![0.0f32; r * c];
+    for i0 in (0..r).step_by(T) {
+        for j0 in (0..c).step_by(T) {
+            for i in i0..(i0 + T).min(r) {
+                for j in j0..(j0 + T).min(c) {
+                    t[j * r + i] = a[i * c + j];
+                }
+            }
+        }
+    }
+    t
+}
+
 /// `(max, min)` of the values (NaN ignored; `(-inf, inf)` when empty).
 pub fn range(v: &[f32]) -> (f32, f32) {
     v.iter()
@@ -503,5 +563,61 @@ fn sgemm(m: usize, k: usize, n: usize, a: &[f32], (rsa, csa): (usize, usize), b:
             n as isize,
             1,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LibraryQ;
+    use crate::nn::{Activation, Head, Mlp, MlpConfig};
+    use rand::Rng;
+
+    /// A pair scored before the library's table exists (its few patterns' action half alone)
+    /// has the bits of the same pair scored from the table, and of `q_rows`.
+    #[test]
+    fn pairs_scored_without_the_table_have_its_bits() {
+        let mut r = crate::util::rng(3, 0);
+        for (hidden, p) in [(vec![64, 64], 2000), (vec![256, 256], 300), (vec![37], 50)] {
+            let cfg = MlpConfig {
+                hidden,
+                activation: Activation::Relu,
+                layer_norm: false,
+                layer_norm_primitives: false,
+                head: Head::Linear,
+                final_init: 3e-3,
+            };
+            let critic = Mlp::new(41 + 18, 1, &cfg, &mut r).unwrap();
+            let pats: Vec<Vec<f32>> = (0..p)
+                .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+                .collect();
+            let b = 5;
+            let obs: Vec<f32> = (0..b * 41).map(|_| r.random_range(-1.0..1.0)).collect();
+            let pairs: Vec<(u32, u32)> = (0..12)
+                .map(|_| (r.random_range(0..b as u32), r.random_range(0..p as u32)))
+                .collect();
+            let lq = LibraryQ::new(&critic, 41, &pats).unwrap();
+            let few = lq.q_pairs(&critic, &obs, b, &pairs).unwrap();
+            assert!(lq.fused.as_ref().unwrap().pre_t.get().is_none(), "a few pairs built the table");
+            let all = lq.q_rows(&critic, &obs, b).unwrap();
+            let from_table = lq.q_pairs(&critic, &obs, b, &pairs).unwrap();
+            for (j, &(i, k)) in pairs.iter().enumerate() {
+                let full = all[i as usize * p + k as usize];
+                assert_eq!(few[j].to_bits(), full.to_bits(), "pair {j}");
+                assert_eq!(from_table[j].to_bits(), full.to_bits(), "pair {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_moves_every_entry() {
+        for (r, c) in [(1, 1), (3, 40), (64, 214), (17, 16)] {
+            let a: Vec<f32> = (0..r * c).map(|x| x as f32).collect();
+            let t = super::transpose(&a, r, c);
+            for i in 0..r {
+                for j in 0..c {
+                    assert_eq!(t[j * r + i], a[i * c + j]);
+                }
+            }
+        }
     }
 }

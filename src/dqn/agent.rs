@@ -388,33 +388,68 @@ pub(super) fn td_loss(err: &Tensor, cfg: &DqnConfig) -> Result<Tensor> {
     })
 }
 
+/// The indices of the `k` largest values, largest first, ties to the lower index; NaN never
+/// enters.
 fn top_k(v: &[f32], k: usize) -> Vec<u32> {
-    const W: usize = 16;
-    // Each block's maximum (a vectorised pass); the k-th largest of those is at most the k-th
-    // largest value, so only blocks whose maximum reaches it can hold one of the top k.
-    let maxima: Vec<f32> = v
-        .chunks(W)
-        .map(|b| b.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m }))
-        .collect();
-    let floor = if maxima.len() > k {
+    if k == 0 {
+        return Vec::new();
+    }
+    // Blocks as strided columns (block `j` holds `j, j + w, j + 2w, ...`), so their maxima
+    // are one element-wise pass over contiguous rows. The k-th largest block maximum is a
+    // floor: k values reach it, so every one of the top k does.
+    let p = v.len();
+    let w = (4 * k).max(p.div_ceil(16)).min(p.max(1));
+    let mut maxima = vec![f32::NEG_INFINITY; w];
+    for row in v.chunks(w) {
+        for (m, &x) in maxima.iter_mut().zip(row) {
+            *m = if x > *m { x } else { *m };
+        }
+    }
+    let floor = if w > k {
         let mut m = maxima.clone();
         *m.select_nth_unstable_by(k - 1, |x, y| y.total_cmp(x)).1
     } else {
         f32::NEG_INFINITY
     };
-    let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-    for (b, (block, &top)) in v.chunks(W).zip(&maxima).enumerate() {
-        if top < floor {
-            continue;
-        }
-        for (j, &x) in block.iter().enumerate() {
-            if x.is_nan() || (best.len() == k && x <= best[k - 1].0) {
-                continue;
-            }
-            let at = best.partition_point(|&(y, _)| y >= x);
-            best.insert(at, (x, (W * b + j) as u32));
-            best.truncate(k);
-        }
+    let mut cand: Vec<(f32, u32)> = Vec::with_capacity(4 * k);
+    for (j, _) in maxima.iter().enumerate().filter(|(_, m)| **m >= floor) {
+        cand.extend((j..p).step_by(w).filter(|&i| v[i] >= floor).map(|i| (v[i], i as u32)));
     }
-    best.into_iter().map(|(_, i)| i).collect()
+    // No NaN is left (it never reaches the floor), so partial_cmp is total here.
+    cand.sort_unstable_by(|a, b| b.0.partial_cmp(&a.0).expect("no NaN").then(a.1.cmp(&b.1)));
+    cand.truncate(k);
+    cand.into_iter().map(|(_, i)| i).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::top_k;
+    use rand::Rng;
+
+    /// `top_k` by sorting: value descending, ties to the lower index, NaN left out.
+    fn reference(v: &[f32], k: usize) -> Vec<u32> {
+        let mut idx: Vec<u32> = (0..v.len() as u32).filter(|&i| !v[i as usize].is_nan()).collect();
+        idx.sort_by(|&a, &b| v[b as usize].total_cmp(&v[a as usize]).then(a.cmp(&b)));
+        idx.truncate(k);
+        idx
+    }
+
+    #[test]
+    fn top_k_is_the_k_largest_with_ties_to_the_lower_index() {
+        let mut r = crate::util::rng(7, 0);
+        for trial in 0..400 {
+            let p = 1 + trial % 70 + if trial % 9 == 0 { 2000 } else { 0 };
+            // Few distinct values make ties common; some NaN.
+            let v: Vec<f32> = (0..p)
+                .map(|_| match r.random_range(0..20) {
+                    0 => f32::NAN,
+                    _ => r.random_range(0..12) as f32 - 6.0,
+                })
+                .collect();
+            for k in [1, 2, 4, 8, 30] {
+                assert_eq!(top_k(&v, k), reference(&v, k), "p = {p}, k = {k}");
+            }
+        }
+        assert!(top_k(&[1.0, 2.0], 0).is_empty());
+    }
 }
