@@ -100,7 +100,7 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
     let conditions = EvalEnv {
         reset_noise_scale: cfg.reset_noise_scale,
         difficulty: cfg.difficulty,
-        sets: Vec::new(),
+        ..Default::default()
     };
     tcfg.runner = conditions.apply(&tcfg.runner)?;
     let threshold = lib.threshold();

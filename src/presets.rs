@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// Name and TOML text of every shipped preset.
-pub const SHIPPED: [(&str, &str); 12] = [
+pub const SHIPPED: [(&str, &str); 14] = [
     ("pendulum", include_str!("../presets/pendulum.toml")),
     ("quick", include_str!("../presets/quick.toml")),
     ("quick-binary", include_str!("../presets/quick-binary.toml")),
@@ -15,6 +15,8 @@ pub const SHIPPED: [(&str, &str); 12] = [
     ("dqn-cartpole", include_str!("../presets/dqn-cartpole.toml")),
     ("dqn-quick", include_str!("../presets/dqn-quick.toml")),
     ("dqn-paper", include_str!("../presets/dqn-paper.toml")),
+    ("dqn-quick-20ms", include_str!("../presets/dqn-quick-20ms.toml")),
+    ("dqn-paper-20ms", include_str!("../presets/dqn-paper-20ms.toml")),
     ("dqn-scratch", include_str!("../presets/dqn-scratch.toml")),
     ("dqn-scratch-paper", include_str!("../presets/dqn-scratch-paper.toml")),
     ("dqn-decqn", include_str!("../presets/dqn-decqn.toml")),

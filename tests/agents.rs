@@ -160,3 +160,54 @@ fn shipped_pattern_agents_reproduce_their_eval_json() {
         }
     }
 }
+
+/// `eval --action-repeat` and `harvest --action-repeat`: an agent evaluated or harvested at
+/// another decision interval does what a copy whose `config.toml` says that interval does,
+/// and the interval is recorded (the eval JSON's `action_repeat`, the library's provenance).
+#[test]
+fn another_action_repeat_is_the_agent_with_that_repeat() {
+    musclepat::init_threads();
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_1");
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("ar2");
+    std::fs::create_dir_all(copy.join("checkpoint")).unwrap();
+    std::fs::copy(src.join("checkpoint/model.safetensors"), copy.join("checkpoint/model.safetensors")).unwrap();
+    let cfg = std::fs::read_to_string(src.join("config.toml")).unwrap();
+    assert!(cfg.contains("action_repeat = 4\n"), "the quick recipe decides every 4 steps");
+    std::fs::write(copy.join("config.toml"), cfg.replace("action_repeat = 4\n", "action_repeat = 2\n")).unwrap();
+    let at2 = musclepat::run::EvalEnv {
+        reset_noise_scale: Some(0.005),
+        action_repeat: Some(2),
+        ..Default::default()
+    };
+    let online = musclepat::ddpg::EvalActor::Online;
+    let a = musclepat::ddpg::evaluate_in(&src, 3, online, &at2).unwrap();
+    let b = musclepat::ddpg::evaluate_in(&copy, 3, online, &musclepat::run::EvalEnv::reset_noise(Some(0.005))).unwrap();
+    let c = musclepat::ddpg::evaluate_in(&src, 3, online, &musclepat::run::EvalEnv::reset_noise(Some(0.005))).unwrap();
+    assert_eq!(a.episode_scores, b.episode_scores);
+    assert_ne!(a.episode_scores, c.episode_scores, "the repeat reached the env");
+    assert_eq!(at2.record()["action_repeat"], 2);
+    let zero = musclepat::run::EvalEnv {
+        action_repeat: Some(0),
+        ..Default::default()
+    };
+    let err = musclepat::ddpg::evaluate_in(&src, 1, online, &zero).unwrap_err();
+    assert!(format!("{err:#}").contains("action_repeat = 0"), "{err:#}");
+    // The harvest: the same counts, the repeat in the provenance.
+    let h = |dir: &Path, repeat| {
+        let cfg = musclepat::harvest::HarvestConfig {
+            episodes: 2,
+            threads: Some(1),
+            reset_noise_scale: Some(0.005),
+            action_repeat: repeat,
+            ..Default::default()
+        };
+        musclepat::harvest::harvest_runs(&[dir.to_path_buf()], &cfg).unwrap().library
+    };
+    let (la, lb) = (h(&src, Some(2)), h(&copy, None));
+    let counts = |l: &musclepat::harvest::PatternLibrary| l.patterns().iter().map(|p| (p.bits(), l.count(p))).collect::<Vec<_>>();
+    assert_eq!(counts(&la), counts(&lb));
+    assert!(la.total_steps() > 0);
+    let repeats: Vec<Option<usize>> = la.sources().values().map(|s| s.action_repeat).collect();
+    assert_eq!(repeats, vec![Some(2)]);
+}

@@ -34,6 +34,10 @@ pub(super) struct EvalArgs {
     /// `runner.max_obstacles=10`, 2017 round 2).
     #[arg(long = "set", value_name = "runner.KEY=VALUE")]
     sets: Vec<String>,
+    /// Decide every N env steps in place of each agent's own `action_repeat` (e.g. 2: every
+    /// 20 ms instead of 40; DDPG and DQN agents alike).
+    #[arg(long)]
+    action_repeat: Option<usize>,
     /// Compare with another agent (folder) on the same episodes: the probability that an
     /// episode of each agent of --run beats one of this agent's, with its 95% interval.
     #[arg(long)]
@@ -55,6 +59,7 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
         reset_noise_scale: a.reset_noise,
         difficulty: a.difficulty,
         sets: a.sets.clone(),
+        action_repeat: a.action_repeat,
     };
     let opts = EvalOptions {
         episodes: a.episodes,

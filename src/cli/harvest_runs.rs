@@ -30,6 +30,10 @@ pub(super) struct HarvestArgs {
     /// paper's unit); recorded in the library's provenance.
     #[arg(long, value_enum, default_value = "decision")]
     per: harvest::StepUnit,
+    /// Decide every N env steps in place of each agent's own `action_repeat` (e.g. 2: every
+    /// 20 ms instead of 40); recorded in the library's provenance.
+    #[arg(long)]
+    action_repeat: Option<usize>,
     /// Library file to write.
     #[arg(long)]
     out: PathBuf,
@@ -52,6 +56,7 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             threshold: a.threshold,
             threads: a.threads,
             per: a.per,
+            action_repeat: a.action_repeat,
         };
         let h = harvest::harvest_runs_with(&a.runs, &cfg, &musclepat::dqn::harvest::harvest_subject)?;
         (h.library.clone(), Some(h))

@@ -91,7 +91,7 @@ pub(super) struct RunArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Named preset, compiled in from `presets/` (pendulum, quick, quick-binary, paper,
-    /// dqn-cartpole, dqn-quick, dqn-paper, dqn-scratch, dqn-decqn; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
+    /// dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms, dqn-scratch, dqn-scratch-paper, dqn-decqn; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
     /// `dqn --env cartpole` defaults to dqn-cartpole.
     #[arg(long)]
     preset: Option<String>,

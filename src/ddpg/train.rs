@@ -462,6 +462,7 @@ pub fn evaluate_in(dir: &Path, episodes: usize, actor: EvalActor, changes: &Eval
         agent.act_with_target_actor()?;
     }
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.ddpg.action_repeat = changes.repeat(cfg.ddpg.action_repeat)?;
     evaluate_agent(&agent, &cfg, episodes)
 }
 

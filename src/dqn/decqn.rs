@@ -627,6 +627,7 @@ pub fn load_agent(dir: &Path, best: bool) -> Result<(DecqnAgent, DqnTrainConfig)
 pub fn evaluate(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -> Result<EvalStats> {
     let (agent, mut cfg) = load_agent(dir, best)?;
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.dqn.action_repeat = changes.repeat(cfg.dqn.action_repeat)?;
     let mut env = build_env(&cfg)?;
     let ends = bounds(&env, &cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(ends.action(&agent.act(o)?)))

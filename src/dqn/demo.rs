@@ -18,18 +18,17 @@ pub struct Demonstrator {
 
 impl Demonstrator {
     /// The agent in `dir` choosing among `lib`'s action set (`top`, `expansion`: the DQN's),
-    /// for a DQN whose env is `runner` with `action_repeat`; an agent trained on other
-    /// observations or another action repeat is an error naming both files.
+    /// for a DQN whose env is `runner`; an agent trained on other observations is an error
+    /// naming both files. One trained at another action repeat demonstrates at the DQN's (a
+    /// policy maps observations to actions at any decision interval).
     pub fn new(dir: &Path, lib: &PatternLibrary, set: &[Pattern], dqn: &super::DqnTrainConfig) -> Result<Self> {
         let (agent, cfg) = load_agent(dir).with_context(|| format!("demo {}", dir.display()))?;
-        if cfg.env != dqn.env || cfg.runner.observation != dqn.runner.observation || cfg.ddpg.action_repeat != dqn.dqn.action_repeat {
+        if cfg.env != dqn.env || cfg.runner.observation != dqn.runner.observation {
             bail!(
-                "demo {}: its env, observation or action repeat differs from the DQN's (env {} / {}, action repeat {} / {})",
+                "demo {}: its env or observation differs from the DQN's (env {} / {})",
                 dir.join("config.toml").display(),
                 cfg.env,
                 dqn.env,
-                cfg.ddpg.action_repeat,
-                dqn.dqn.action_repeat
             );
         }
         if cfg.env == "runner" {

@@ -18,6 +18,7 @@ pub fn harvest_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
     if is_decoupled(dir)? {
         let (agent, mut qcfg) = decqn::load_agent(dir, false).with_context(context)?;
         qcfg.runner = cfg.conditions(&qcfg.runner)?;
+        qcfg.dqn.action_repeat = cfg.repeat(qcfg.dqn.action_repeat)?;
         let env = build_env(&qcfg)?;
         let ends = decqn::bounds(&env, &qcfg)?;
         return Ok(Subject {
@@ -33,6 +34,7 @@ pub fn harvest_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
     }
     let (agent, mut qcfg, set) = load_agent(dir).with_context(context)?;
     qcfg.runner = cfg.conditions(&qcfg.runner)?;
+    qcfg.dqn.action_repeat = cfg.repeat(qcfg.dqn.action_repeat)?;
     let env = build_env(&qcfg)?;
     Ok(Subject {
         source: source(&qcfg),

@@ -392,6 +392,7 @@ pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Result<Eva
     }
     let (agent, mut cfg, set) = load_agent(dir)?;
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.dqn.action_repeat = changes.repeat(cfg.dqn.action_repeat)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
@@ -410,6 +411,7 @@ pub fn evaluate_usage(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool
         agent.load(&b, false)?;
     }
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.dqn.action_repeat = changes.repeat(cfg.dqn.action_repeat)?;
     let mut env = build_env(&cfg)?;
     let mut counts = vec![0u64; set.env_actions.len()];
     let stats = evaluate_policy(&mut env, episodes, |o| {
@@ -444,6 +446,7 @@ pub fn evaluate_best_in(dir: &Path, episodes: usize, changes: &EvalEnv) -> Resul
     let (mut agent, mut cfg, set) = load_agent(dir)?;
     agent.load(&best, false)?;
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.dqn.action_repeat = changes.repeat(cfg.dqn.action_repeat)?;
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| Ok(set.env_actions[agent.act(o)?].clone()))
 }
@@ -491,6 +494,7 @@ pub fn evaluate_ensemble(dirs: &[PathBuf], episodes: usize, changes: &EvalEnv, b
     }
     let mut cfg = cfg0.clone();
     cfg.runner = changes.apply(&cfg.runner)?;
+    cfg.dqn.action_repeat = changes.repeat(cfg.dqn.action_repeat)?;
     let mut env = build_env(&cfg)?;
     let env_actions = set0.env_actions.clone();
     let mut sum = vec![0f32; env_actions.len()];

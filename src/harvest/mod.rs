@@ -40,6 +40,9 @@ pub struct HarvestConfig {
     pub threads: Option<usize>,
     /// Count per decision, or per control step (each decision `action_repeat` times).
     pub per: StepUnit,
+    /// Decide every this many env steps in place of each agent's own `action_repeat`
+    /// (default: its own). Range: >= 1.
+    pub action_repeat: Option<usize>,
 }
 
 impl Default for HarvestConfig {
@@ -51,6 +54,7 @@ impl Default for HarvestConfig {
             threshold: 0.5,
             threads: None,
             per: StepUnit::Decision,
+            action_repeat: None,
         }
     }
 }
@@ -188,6 +192,7 @@ pub type Opener = dyn Fn(&Path, &HarvestConfig) -> Result<Subject> + Sync;
 pub fn ddpg_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
     let (agent, mut tcfg) = load_agent(dir).with_context(|| format!("harvest {}", dir.display()))?;
     tcfg.runner = cfg.conditions(&tcfg.runner)?;
+    tcfg.ddpg.action_repeat = cfg.repeat(tcfg.ddpg.action_repeat)?;
     let env = build_env(&tcfg)?;
     let source = agent_source(dir, tcfg.seed, &tcfg.env, &tcfg.runner, tcfg.ddpg.action_repeat);
     Ok(Subject {
@@ -234,6 +239,15 @@ impl HarvestConfig {
             r.reset_noise_scale = x;
         }
         Ok(r)
+    }
+
+    /// The action repeat to harvest at: this harvest's, else the agent's `own`.
+    pub fn repeat(&self, own: usize) -> Result<usize> {
+        match self.action_repeat {
+            Some(0) => anyhow::bail!("harvest --action-repeat 0: must be >= 1"),
+            Some(n) => Ok(n),
+            None => Ok(own),
+        }
     }
 }
 

@@ -72,9 +72,21 @@ pub struct EvalEnv {
     /// Runner settings as `runner.KEY=VALUE` overrides (e.g. `runner.max_obstacles=10`, 2017
     /// round 2's course), applied last.
     pub sets: Vec<String>,
+    /// Decide every this many env steps in place of the agent's own `action_repeat` (e.g.
+    /// 2: every 20 ms instead of 40). Range: >= 1.
+    pub action_repeat: Option<usize>,
 }
 
 impl EvalEnv {
+    /// The action repeat to evaluate at: this evaluation's, else the agent's `own`.
+    pub fn repeat(&self, own: usize) -> Result<usize> {
+        match self.action_repeat {
+            Some(0) => bail!("evaluation action_repeat = 0: must be >= 1"),
+            Some(n) => Ok(n),
+            None => Ok(own),
+        }
+    }
+
     /// Perturbed starts of scale `x` only.
     pub fn reset_noise(x: Option<f64>) -> Self {
         Self {
@@ -118,6 +130,9 @@ impl EvalEnv {
         }
         if !self.sets.is_empty() {
             m.insert("sets".into(), self.sets.clone().into());
+        }
+        if let Some(n) = self.action_repeat {
+            m.insert("action_repeat".into(), n.into());
         }
         m
     }
