@@ -1,9 +1,10 @@
 //! `Q(s, p)` for every pattern `p` of a library at once: the hot path of the DQN stage.
 //!
 //! A critic's first layer is `[s, a] W + b = s W_s + (a W_a + b)`. The action half does not
-//! depend on the state, so for a fixed action set `P` it is computed once per weight change
-//! (`P W_a + b`, `[P, h]`) and each batch of `B` states costs one `[B, s] x [s, h]` product,
-//! a broadcast add to `[B, P, h]`, and the remaining layers on `B * P` rows. The naive way
+//! depend on the state, so for a fixed action set `P` it is computed once per weight change,
+//! on first use (`P W_a + b`, `[P, h]`), and each batch of `B` states costs one
+//! `[B, s] x [s, h]` product, a broadcast add to `[B, P, h]`, and the remaining layers on
+//! `B * P` rows. The naive way
 //! concatenates every (state, pattern) pair and multiplies `[B P, s + a] x [s + a, h]`.
 
 use crate::nn::{Activation, Head, Mlp};
@@ -180,7 +181,7 @@ impl LibraryQ {
         Ok(q)
     }
 
-    /// Recompute the action half after the critic's weights changed.
+    /// Take the critic's changed weights; the action half is remade on first use.
     pub fn refresh(&mut self, critic: &Mlp) -> Result<()> {
         let c = critic.config();
         // The fused path needs a hidden layer (its first product feeds the rest).
