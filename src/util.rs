@@ -191,6 +191,14 @@ pub fn ensure_at_least(field: &str, v: f64, lo: f64) -> Result<()> {
     ensure_setting(field, v, &format!("a finite number >= {lo}"), v.is_finite() && v >= lo)
 }
 
+/// An action repeat given in place of an agent's `own` (`field` names it in the error), else
+/// `own`. Range: >= 1.
+pub fn repeat_or(field: &str, given: Option<usize>, own: usize) -> Result<usize> {
+    let n = given.unwrap_or(own);
+    ensure_setting(field, n, ">= 1", n >= 1)?;
+    Ok(n)
+}
+
 /// A finite `f64` setting above 0.
 pub fn ensure_positive(field: &str, v: f64) -> Result<()> {
     ensure_setting(field, v, "a finite number > 0", v.is_finite() && v > 0.0)

@@ -243,11 +243,7 @@ impl HarvestConfig {
 
     /// The action repeat to harvest at: this harvest's, else the agent's `own`.
     pub fn repeat(&self, own: usize) -> Result<usize> {
-        match self.action_repeat {
-            Some(0) => anyhow::bail!("harvest --action-repeat 0: must be >= 1"),
-            Some(n) => Ok(n),
-            None => Ok(own),
-        }
+        crate::util::repeat_or("harvest --action-repeat", self.action_repeat, own)
     }
 }
 

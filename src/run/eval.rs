@@ -80,11 +80,7 @@ pub struct EvalEnv {
 impl EvalEnv {
     /// The action repeat to evaluate at: this evaluation's, else the agent's `own`.
     pub fn repeat(&self, own: usize) -> Result<usize> {
-        match self.action_repeat {
-            Some(0) => bail!("evaluation action_repeat = 0: must be >= 1"),
-            Some(n) => Ok(n),
-            None => Ok(own),
-        }
+        crate::util::repeat_or("evaluation action_repeat", self.action_repeat, own)
     }
 
     /// Perturbed starts of scale `x` only.
