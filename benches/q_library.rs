@@ -9,7 +9,7 @@
 //! (per-muscle advantage + large-margin loss toward demonstrator labels), side by side.
 //!
 //! First, the pattern agent's update from `agents/paper/seed_0` over 214, 1,000 and 2,000
-//! harvested patterns, scoring the whole library and a shortlist of 8, beside the DDPG update
+//! harvested patterns, scoring the whole library and shortlists of 8 and 4, beside the DDPG update
 //! at the same widths and batch (`dqn_update` objects; `--dqn-update` runs only these).
 //!
 //! `cargo bench --bench q_library [-- --json] [--dqn-update]`
@@ -63,7 +63,7 @@ fn main() {
     let flops_naive = 2.0 * ((od + ad) * 64 + 64 * 64 + 64) as f64;
     let flops_split = 2.0 * (64 * 64 + 64) as f64; // + the per-state s W_s, amortised over P
     let only_update = std::env::args().any(|a| a == "--dqn-update");
-    dqn_update_vs_ddpg(json, 8);
+    dqn_update_vs_ddpg(json, &[8, 4]);
     if only_update {
         return;
     }
@@ -155,12 +155,13 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
 /// The issue-38 measurement: one pattern-agent DQN update (Double DQN, per-muscle advantage,
 /// margin loss toward demonstrator labels; batch 64) over libraries of P = 214, 1,000 and 2,000
 /// patterns, started from `agents/paper/seed_0` (its critic and actor) on states its policy
-/// visits at difficulty 2, scoring the whole library (`shortlist = 0`) and a shortlist; beside
+/// visits at difficulty 2, scoring the whole library (`shortlist = 0`) and shortlists of 8 (the
+/// presets') and 4; beside
 /// it the DDPG update at the same hidden sizes and batch, in the same run. The library is the
 /// four `agents/paper` agents' binarized actions in order of frequency (topped up with random
 /// patterns where they hold fewer); `argmax_agreement` is the share of batch states whose
 /// update-time greedy pattern equals full scoring's, after the timed updates moved the weights.
-fn dqn_update_vs_ddpg(json: bool, shortlist: usize) {
+fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
     use musclepat::ddpg::{Agent, train::load_agent};
     use musclepat::dqn::{DqnAgent, DqnConfig};
     use musclepat::env::Env;
@@ -251,7 +252,7 @@ fn dqn_update_vs_ddpg(json: bool, shortlist: usize) {
             })
             .collect();
         let mut out = Vec::new();
-        for k in [0, shortlist] {
+        for &k in std::iter::once(&0).chain(shortlists) {
             let dcfg = DqnConfig {
                 branch_advantage: true,
                 batch_size: n,

@@ -9,7 +9,8 @@
 //! * `library-quick`: a DQN from scratch (`dqn-scratch`, at difficulty 2 `dqn-scratch-paper`)
 //!   over the merged harvest of the shipped `quick` agents (50 perturbed-start episodes
 //!   each; built into `OUT/libs/` if missing);
-//! * `library-paper`: the same over `patterns/paper-pipeline.json`;
+//! * `library-paper`: the same over the 214 most frequent patterns of
+//!   `patterns/paper-pipeline.json` (the paper's library size; the whole file holds 7,055);
 //! * `decqn-library`: DecQN's per-muscle network over the `quick` merged library;
 //! * `decqn-grow`: the same with a growing library (`dqn.grow_after`, default 50);
 //! * `decqn-restart`, `decqn-library-restart`: `decqn` and `decqn-library` with the DDPG
@@ -41,6 +42,9 @@ const ARMS: [&str; 8] = [
     "decqn-restart",
     "decqn-library-restart",
 ];
+
+/// Patterns of `patterns/paper-pipeline.json` the `library-paper` arm chooses among (`--top`).
+const PAPER_TOP: usize = 214;
 
 #[derive(Parser)]
 struct Args {
@@ -104,7 +108,11 @@ fn arm_config(arm: &str, a: &Args, quick_lib: &Path) -> Result<ArmConfig> {
         }
         "decqn" => ArmConfig::Dqn(dqn("dqn-decqn", None)?),
         "library-quick" => ArmConfig::Dqn(dqn(scratch, Some(quick_lib.to_path_buf()))?),
-        "library-paper" => ArmConfig::Dqn(dqn(scratch, Some("patterns/paper-pipeline.json".into()))?),
+        "library-paper" => {
+            let mut c = dqn(scratch, Some("patterns/paper-pipeline.json".into()))?;
+            c.top = Some(PAPER_TOP);
+            ArmConfig::Dqn(c)
+        }
         "decqn-library" => ArmConfig::Dqn(dqn("dqn-decqn", Some(quick_lib.to_path_buf()))?),
         "decqn-grow" => {
             let mut c = dqn("dqn-decqn", Some(quick_lib.to_path_buf()))?;

@@ -90,6 +90,11 @@ pub fn is_zero(x: &u64) -> bool {
     *x == 0
 }
 
+/// For `skip_serializing_if`: a value left at 0.0 (off) stays out of saved configs.
+pub fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// Read a whole file, naming it on error.
 pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))

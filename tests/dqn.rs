@@ -838,3 +838,49 @@ fn decqn_restarts_and_resumes_across_a_restart() {
     let err = bad.validate().unwrap_err().to_string();
     assert!(err.contains("restart.check_after"), "{err}");
 }
+
+/// A library DQN from scratch exploring by the library's counts with held actions
+/// (`dqn.explore_by_count`, `dqn.explore_hold`) resumes to the same bytes: a hold ends with
+/// its episode, and checkpoints fall between episodes.
+#[test]
+fn held_exploration_by_count_resumes_bit_for_bit() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let lib = root.path().join("top8.json");
+    musclepat::harvest::paper_top8().unwrap().save(&lib).unwrap();
+    let mut cfg = DqnTrainConfig {
+        env: "runner".into(),
+        total_steps: 600,
+        checkpoint_every: 200,
+        library: Some(lib),
+        ..Default::default()
+    };
+    (cfg.dqn.action_repeat, cfg.dqn.learning_starts, cfg.dqn.batch_size) = (2, 100, 16);
+    (cfg.dqn.explore_by_count, cfg.dqn.explore_hold, cfg.dqn.exploration_fraction) = (true, 2.0, 0.5);
+    let (a, b) = (root.path().join("a"), root.path().join("b"));
+    musclepat::dqn::train(&cfg, &a, false, false).unwrap();
+    let cut = musclepat::dqn::train_until(&cfg, &b, false, false, Some(300)).unwrap();
+    assert!(cut.steps >= 300 && cut.steps < 600, "stopped at {}", cut.steps);
+    musclepat::dqn::train(&cfg, &b, true, false).unwrap();
+    for f in [
+        "checkpoint/model.safetensors",
+        "checkpoint/replay.safetensors",
+        "checkpoint/state.json",
+    ] {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f} differs after resume"
+        );
+    }
+    let rows = |d: &std::path::Path| musclepat::run::offpolicy::without_sps_column(&std::fs::read_to_string(d.join("train.csv")).unwrap());
+    assert_eq!(rows(&a), rows(&b));
+    // The options change what the agent explores: another replay than uniform exploration's.
+    let plain = root.path().join("plain");
+    let mut uniform = cfg.clone();
+    (uniform.dqn.explore_by_count, uniform.dqn.explore_hold) = (false, 0.0);
+    musclepat::dqn::train(&uniform, &plain, false, false).unwrap();
+    assert!(
+        std::fs::read(a.join("checkpoint/replay.safetensors")).unwrap()
+            != std::fs::read(plain.join("checkpoint/replay.safetensors")).unwrap()
+    );
+}

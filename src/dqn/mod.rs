@@ -133,7 +133,23 @@ pub struct DqnConfig {
     /// exact advantage. 0 (default): every pattern. The acting policy always scores every
     /// pattern.
     pub shortlist: usize,
+    /// Draw exploratory actions (uniform before `learning_starts`, epsilon's afterwards) in
+    /// proportion to each library pattern's harvest count instead of uniformly, so that
+    /// exploration executes the patterns the library's agents executed as often as they did
+    /// (a pattern with no count, e.g. a mirror, weighs as one). Needs a library; not DecQN.
+    /// Default false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub explore_by_count: bool,
+    /// Temporally-extended epsilon-greedy (Dabney et al. 2021, "ez-greedy"): an exploratory
+    /// action is held for `n ~ zeta(explore_hold)` decisions (`P(n) ~ n^-mu`, at most
+    /// [`EXPLORE_HOLD_MAX`], ending with the episode) instead of one; not DecQN. 0 (default):
+    /// off. Range: 0 or > 1 (Dabney's mu = 2).
+    #[serde(skip_serializing_if = "crate::util::is_zero_f64")]
+    pub explore_hold: f64,
 }
+
+/// The longest hold of an exploratory action under `dqn.explore_hold`, in decisions.
+pub const EXPLORE_HOLD_MAX: usize = 100;
 
 impl Default for DqnConfig {
     fn default() -> Self {
@@ -171,6 +187,8 @@ impl Default for DqnConfig {
             huber_delta: 1.0,
             decoupled: false,
             grow_after: 0,
+            explore_by_count: false,
+            explore_hold: 0.0,
         }
     }
 }
@@ -546,6 +564,12 @@ impl DqnConfig {
         ensure_at_least("dqn.margin", self.margin, 0.0)?;
         ensure_at_least("dqn.margin_weight", self.margin_weight, 0.0)?;
         ensure_setting("dqn.branch_scale", self.branch_scale, "finite", self.branch_scale.is_finite())?;
+        ensure_setting(
+            "dqn.explore_hold",
+            self.explore_hold,
+            "0 (off) or a finite exponent above 1",
+            self.explore_hold == 0.0 || (self.explore_hold > 1.0 && self.explore_hold.is_finite()),
+        )?;
         Ok(())
     }
 }
@@ -580,6 +604,18 @@ impl DqnTrainConfig {
             self.dqn.grow_after,
             "0 unless dqn.decoupled with a library (it grows a DecQN agent's library)",
             self.dqn.grow_after == 0 || (self.dqn.decoupled && self.library.is_some()),
+        )?;
+        crate::util::ensure_setting(
+            "dqn.explore_by_count",
+            self.dqn.explore_by_count,
+            "false unless a library gives the counts (library), and false with dqn.decoupled (DecQN explores uniformly)",
+            !self.dqn.explore_by_count || (self.library.is_some() && !self.dqn.decoupled),
+        )?;
+        crate::util::ensure_setting(
+            "dqn.explore_hold",
+            self.dqn.explore_hold,
+            "0 with dqn.decoupled (DecQN's exploratory patterns last one decision)",
+            self.dqn.explore_hold == 0.0 || !self.dqn.decoupled,
         )?;
         self.dqn.validate()
     }

@@ -3,7 +3,7 @@
 //! and learns. A config with `dqn.decoupled` trains DecQN ([`super::decqn`]) instead.
 
 use super::shared::{LossState, NStepWindow, epsilon_at, run_loop, update_at};
-use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, agent_for, decqn};
+use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, EXPLORE_HOLD_MAX, agent_for, decqn};
 use crate::actions::ActionSet;
 use crate::env::{Env, Step};
 use crate::harvest::PatternLibrary;
@@ -53,7 +53,9 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         (None, _) => None,
     };
     let names = serde_json::to_string_pretty(&set.names)?.into_bytes();
+    let explore = Exploration::new(cfg, set.env_actions.len())?;
     let mut learner = Dqn {
+        explore,
         cfg,
         agent,
         // Replay action rows are [index, k]: the action's index and the rewards summed (n-step).
@@ -83,9 +85,86 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     })
 }
 
+/// How a DQN picks its exploratory actions: uniformly or by the library's counts
+/// (`dqn.explore_by_count`), each for one decision or held (`dqn.explore_hold`).
+struct Exploration {
+    /// Cumulative weights of the actions (None: uniform).
+    cumulative: Option<Vec<f64>>,
+    /// Cumulative probabilities of holding for 1, 2, ... decisions (None: one decision).
+    hold: Option<Vec<f64>>,
+    /// The action being held and the decisions it still has.
+    held: Option<(usize, usize)>,
+}
+
+impl Exploration {
+    fn new(cfg: &DqnTrainConfig, n_act: usize) -> Result<Self> {
+        let d = &cfg.dqn;
+        let cumulative = match (&cfg.library, d.explore_by_count) {
+            (Some(l), true) => {
+                let lib = PatternLibrary::load(l)?;
+                let pats = lib.action_set(cfg.top, cfg.expansion)?;
+                if pats.len() != n_act {
+                    bail!("{}: {} patterns for {n_act} actions", l.display(), pats.len());
+                }
+                Some(cumsum(pats.iter().map(|p| lib.count(p).max(1) as f64)))
+            }
+            _ => None,
+        };
+        let hold = (d.explore_hold > 0.0).then(|| cumsum((1..=EXPLORE_HOLD_MAX).map(|n| (n as f64).powf(-d.explore_hold))));
+        Ok(Exploration {
+            cumulative,
+            hold,
+            held: None,
+        })
+    }
+
+    /// An exploratory action, a new one or the one held.
+    fn action(&mut self, n_act: usize, rng: &mut Rng) -> usize {
+        if let Some((a, left)) = self.held.take() {
+            if left > 1 {
+                self.held = Some((a, left - 1));
+            }
+            return a;
+        }
+        let a = match &self.cumulative {
+            Some(c) => draw(c, rng),
+            None => rng.random_range(0..n_act),
+        };
+        if let Some(h) = &self.hold {
+            let n = draw(h, rng) + 1;
+            if n > 1 {
+                self.held = Some((a, n - 1));
+            }
+        }
+        a
+    }
+
+    /// Whether an action is being held (the next decision is exploratory whatever epsilon).
+    fn holding(&self) -> bool {
+        self.held.is_some()
+    }
+}
+
+/// Running sums of `w`.
+fn cumsum(w: impl Iterator<Item = f64>) -> Vec<f64> {
+    w.scan(0.0, |t, x| {
+        *t += x;
+        Some(*t)
+    })
+    .collect()
+}
+
+/// An index drawn with the probabilities of cumulative weights `c`.
+fn draw(c: &[f64], rng: &mut Rng) -> usize {
+    let x = rng.random::<f64>() * c[c.len() - 1];
+    c.partition_point(|&t| t <= x).min(c.len() - 1)
+}
+
 /// DQN's part of the off-policy loop: Q over the action set, n-step returns, a target network.
 struct Dqn<'a> {
     cfg: &'a DqnTrainConfig,
+    /// Exploratory actions.
+    explore: Exploration,
     agent: DqnAgent,
     replay: ReplayBuffer,
     set: ActionSet,
@@ -106,6 +185,8 @@ impl Learner for Dqn<'_> {
 
     fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
         self.window.clear();
+        // A held action ends with its episode (checkpoints fall between episodes).
+        self.explore.held = None;
         Ok(())
     }
 
@@ -123,7 +204,8 @@ impl Learner for Dqn<'_> {
                     dm.choose(obs)?
                 }
             }
-            _ if step < d.learning_starts || rng.random::<f64>() < self.eps => rng.random_range(0..n_act),
+            _ if self.explore.holding() => self.explore.action(n_act, rng),
+            _ if step < d.learning_starts || rng.random::<f64>() < self.eps => self.explore.action(n_act, rng),
             _ => self.agent.act(obs)?,
         };
         Ok(self.set.env_actions[self.action].clone())
@@ -227,6 +309,93 @@ pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool,
         let c = DqnTrainConfig { seed, ..cfg.clone() };
         train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
     })
+}
+
+#[cfg(test)]
+mod exploration_tests {
+    use super::*;
+
+    fn config(lib: Option<&Path>, by_count: bool, hold: f64) -> DqnTrainConfig {
+        let mut c = DqnTrainConfig {
+            env: "runner".into(),
+            library: lib.map(Path::to_path_buf),
+            ..Default::default()
+        };
+        c.dqn.explore_by_count = by_count;
+        c.dqn.explore_hold = hold;
+        c
+    }
+
+    #[test]
+    fn exploration_by_count_draws_patterns_as_often_as_the_library_counted_them() -> Result<()> {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("top8.json");
+        let lib = crate::harvest::paper_top8()?;
+        lib.save(&path)?;
+        let pats = lib.action_set(None, Default::default())?;
+        let counts: Vec<f64> = pats.iter().map(|p| lib.count(p) as f64).collect();
+        let total: f64 = counts.iter().sum();
+        let mut ex = Exploration::new(&config(Some(&path), true, 0.0), pats.len())?;
+        let mut rng = crate::util::rng(7, 0);
+        let draws = 40_000;
+        let mut seen = vec![0usize; pats.len()];
+        for _ in 0..draws {
+            seen[ex.action(pats.len(), &mut rng)] += 1;
+        }
+        for (s, c) in seen.iter().zip(&counts) {
+            let (got, want) = (*s as f64 / draws as f64, c / total);
+            assert!((got - want).abs() < 0.01, "drawn {got:.4}, counted {want:.4}");
+        }
+        // Uniform without the option, from the same stream as before it existed.
+        let mut ex = Exploration::new(&config(Some(&path), false, 0.0), pats.len())?;
+        let (mut r1, mut r2) = (crate::util::rng(3, 0), crate::util::rng(3, 0));
+        for _ in 0..100 {
+            assert_eq!(ex.action(pats.len(), &mut r1), r2.random_range(0..pats.len()));
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_held_action_repeats_for_zeta_distributed_decisions_and_ends_with_the_episode() -> Result<()> {
+        let mu = 2.0;
+        let mut ex = Exploration::new(&config(None, false, mu), 1000)?;
+        let mut rng = crate::util::rng(11, 0);
+        // Runs of one action: the first decision, then the held ones.
+        let mut lengths = Vec::new();
+        for _ in 0..20_000 {
+            let a = ex.action(1000, &mut rng);
+            let mut n = 1;
+            while ex.holding() {
+                assert_eq!(ex.action(1000, &mut rng), a);
+                n += 1;
+            }
+            lengths.push(n);
+        }
+        assert!(lengths.iter().all(|&n| (1..=EXPLORE_HOLD_MAX).contains(&n)));
+        let z: f64 = (1..=EXPLORE_HOLD_MAX).map(|n| (n as f64).powf(-mu)).sum();
+        let once = lengths.iter().filter(|&&n| n == 1).count() as f64 / lengths.len() as f64;
+        assert!((once - 1.0 / z).abs() < 0.015, "P(hold 1) = {once:.3}, zeta's {:.3}", 1.0 / z);
+        // An episode's start drops the hold.
+        while !ex.holding() {
+            ex.action(1000, &mut rng);
+        }
+        ex.held = None;
+        assert!(!ex.holding());
+        Ok(())
+    }
+
+    #[test]
+    fn exploration_settings_out_of_range_are_refused_by_name() {
+        let err = config(None, true, 0.0).validate().unwrap_err().to_string();
+        assert!(err.contains("dqn.explore_by_count"), "{err}");
+        let err = config(None, false, 0.5).validate().unwrap_err().to_string();
+        assert!(err.contains("dqn.explore_hold"), "{err}");
+        assert!(config(None, false, 2.0).validate().is_ok());
+        let mut decqn = config(None, false, 2.0);
+        decqn.dqn.decoupled = true;
+        let err = decqn.validate().unwrap_err().to_string();
+        assert!(err.contains("dqn.explore_hold"), "{err}");
+    }
 }
 
 #[cfg(test)]
