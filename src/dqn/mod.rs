@@ -136,7 +136,8 @@ pub struct DqnConfig {
     /// Draw exploratory actions (uniform before `learning_starts`, epsilon's afterwards) in
     /// proportion to each library pattern's harvest count instead of uniformly, so that
     /// exploration executes the patterns the library's agents executed as often as they did
-    /// (a pattern with no count, e.g. a mirror, weighs as one). Needs a library; not DecQN.
+    /// (a pattern with no count, e.g. a mirror, weighs as one). Needs a library (training
+    /// refuses it without one); not DecQN.
     /// Default false.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub explore_by_count: bool,
@@ -608,8 +609,8 @@ impl DqnTrainConfig {
         crate::util::ensure_setting(
             "dqn.explore_by_count",
             self.dqn.explore_by_count,
-            "false unless a library gives the counts (library), and false with dqn.decoupled (DecQN explores uniformly)",
-            !self.dqn.explore_by_count || (self.library.is_some() && !self.dqn.decoupled),
+            "false with dqn.decoupled (DecQN explores uniformly)",
+            !self.dqn.explore_by_count || !self.dqn.decoupled,
         )?;
         crate::util::ensure_setting(
             "dqn.explore_hold",

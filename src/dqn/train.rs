@@ -108,7 +108,8 @@ impl Exploration {
                 }
                 Some(cumsum(pats.iter().map(|p| lib.count(p).max(1) as f64)))
             }
-            _ => None,
+            (None, true) => bail!("dqn.explore_by_count = true: the counts come from a pattern library (library, or --library)"),
+            (_, false) => None,
         };
         let hold = (d.explore_hold > 0.0).then(|| cumsum((1..=EXPLORE_HOLD_MAX).map(|n| (n as f64).powf(-d.explore_hold))));
         Ok(Exploration {
@@ -386,7 +387,13 @@ mod exploration_tests {
 
     #[test]
     fn exploration_settings_out_of_range_are_refused_by_name() {
-        let err = config(None, true, 0.0).validate().unwrap_err().to_string();
+        // A preset may leave the library to the command line; training refuses the counts without it.
+        assert!(config(None, true, 0.0).validate().is_ok());
+        let err = Exploration::new(&config(None, true, 0.0), 8).err().unwrap().to_string();
+        assert!(err.contains("dqn.explore_by_count") && err.contains("library"), "{err}");
+        let mut decqn = config(None, true, 0.0);
+        decqn.dqn.decoupled = true;
+        let err = decqn.validate().unwrap_err().to_string();
         assert!(err.contains("dqn.explore_by_count"), "{err}");
         let err = config(None, false, 0.5).validate().unwrap_err().to_string();
         assert!(err.contains("dqn.explore_hold"), "{err}");
