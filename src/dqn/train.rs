@@ -44,16 +44,26 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
     }
     let (agent, mut env, set) = agent_for(cfg)?;
     let obs_dim = env.observation_size();
-    let demo = match (&cfg.demo, &cfg.library) {
-        (Some(dir), Some(l)) => {
+    // The library's patterns again, read once for the demonstrator's labels and the counts.
+    let lib = match &cfg.library {
+        Some(l) if cfg.demo.is_some() || d.explore_by_count => {
             let lib = PatternLibrary::load(l)?;
-            Some(Demonstrator::new(dir, &lib, &lib.action_set(cfg.top, cfg.expansion)?, cfg)?)
+            let pats = lib.action_set(cfg.top, cfg.expansion)?;
+            Some((lib, pats))
         }
+        _ => None,
+    };
+    let demo = match (&cfg.demo, &lib) {
+        (Some(dir), Some((lib, pats))) => Some(Demonstrator::new(dir, lib, pats, cfg)?),
         (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
         (None, _) => None,
     };
+    let counts = lib
+        .as_ref()
+        .filter(|_| d.explore_by_count)
+        .map(|(lib, pats)| pats.iter().map(|p| lib.count(p)).collect());
     let names = serde_json::to_string_pretty(&set.names)?.into_bytes();
-    let explore = Exploration::new(cfg, set.env_actions.len())?;
+    let explore = Exploration::new(d, counts, set.env_actions.len())?;
     let mut learner = Dqn {
         explore,
         cfg,
@@ -97,16 +107,14 @@ struct Exploration {
 }
 
 impl Exploration {
-    fn new(cfg: &DqnTrainConfig, n_act: usize) -> Result<Self> {
-        let d = &cfg.dqn;
-        let cumulative = match (&cfg.library, d.explore_by_count) {
-            (Some(l), true) => {
-                let lib = PatternLibrary::load(l)?;
-                let pats = lib.action_set(cfg.top, cfg.expansion)?;
-                if pats.len() != n_act {
-                    bail!("{}: {} patterns for {n_act} actions", l.display(), pats.len());
+    /// `counts`: the harvest count of each of the `n_act` actions (`dqn.explore_by_count`).
+    fn new(d: &super::DqnConfig, counts: Option<Vec<u64>>, n_act: usize) -> Result<Self> {
+        let cumulative = match (counts, d.explore_by_count) {
+            (Some(c), true) => {
+                if c.len() != n_act {
+                    bail!("dqn.explore_by_count: {} counts for {n_act} actions", c.len());
                 }
-                Some(cumsum(pats.iter().map(|p| lib.count(p).max(1) as f64)))
+                Some(cumsum(c.iter().map(|&n| n.max(1) as f64)))
             }
             (None, true) => bail!("dqn.explore_by_count = true: the counts come from a pattern library (library, or --library)"),
             (_, false) => None,
@@ -334,9 +342,9 @@ mod exploration_tests {
         let lib = crate::harvest::paper_top8()?;
         lib.save(&path)?;
         let pats = lib.action_set(None, Default::default())?;
-        let counts: Vec<f64> = pats.iter().map(|p| lib.count(p) as f64).collect();
-        let total: f64 = counts.iter().sum();
-        let mut ex = Exploration::new(&config(Some(&path), true, 0.0), pats.len())?;
+        let counts: Vec<u64> = pats.iter().map(|p| lib.count(p)).collect();
+        let total = counts.iter().sum::<u64>() as f64;
+        let mut ex = Exploration::new(&config(Some(&path), true, 0.0).dqn, Some(counts.clone()), pats.len())?;
         let mut rng = crate::util::rng(7, 0);
         let draws = 40_000;
         let mut seen = vec![0usize; pats.len()];
@@ -344,11 +352,11 @@ mod exploration_tests {
             seen[ex.action(pats.len(), &mut rng)] += 1;
         }
         for (s, c) in seen.iter().zip(&counts) {
-            let (got, want) = (*s as f64 / draws as f64, c / total);
+            let (got, want) = (*s as f64 / draws as f64, *c as f64 / total);
             assert!((got - want).abs() < 0.01, "drawn {got:.4}, counted {want:.4}");
         }
         // Uniform without the option, from the same stream as before it existed.
-        let mut ex = Exploration::new(&config(Some(&path), false, 0.0), pats.len())?;
+        let mut ex = Exploration::new(&config(Some(&path), false, 0.0).dqn, None, pats.len())?;
         let (mut r1, mut r2) = (crate::util::rng(3, 0), crate::util::rng(3, 0));
         for _ in 0..100 {
             assert_eq!(ex.action(pats.len(), &mut r1), r2.random_range(0..pats.len()));
@@ -359,7 +367,7 @@ mod exploration_tests {
     #[test]
     fn a_held_action_repeats_for_zeta_distributed_decisions_and_ends_with_the_episode() -> Result<()> {
         let mu = 2.0;
-        let mut ex = Exploration::new(&config(None, false, mu), 1000)?;
+        let mut ex = Exploration::new(&config(None, false, mu).dqn, None, 1000)?;
         let mut rng = crate::util::rng(11, 0);
         // Runs of one action: the first decision, then the held ones.
         let mut lengths = Vec::new();
@@ -389,7 +397,7 @@ mod exploration_tests {
     fn exploration_settings_out_of_range_are_refused_by_name() {
         // A preset may leave the library to the command line; training refuses the counts without it.
         assert!(config(None, true, 0.0).validate().is_ok());
-        let err = Exploration::new(&config(None, true, 0.0), 8).err().unwrap().to_string();
+        let err = Exploration::new(&config(None, true, 0.0).dqn, None, 8).err().unwrap().to_string();
         assert!(err.contains("dqn.explore_by_count") && err.contains("library"), "{err}");
         let mut decqn = config(None, true, 0.0);
         decqn.dqn.decoupled = true;
