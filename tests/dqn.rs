@@ -234,9 +234,30 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
     musclepat::dqn::train(&cfg, a.path(), false, false).unwrap();
     // b: stopped at its first checkpoint after 1500 steps (epsilon decays over the whole run,
     // so the run is cut short rather than shortened), then resumed.
-    let cut = musclepat::dqn::train_until(&cfg, b.path(), false, false, Some(1500)).unwrap();
+    // Cut without a TensorBoard log: a resume may turn it on (it is rebuilt from the CSVs).
+    let quiet = musclepat::dqn::DqnTrainConfig {
+        tensorboard: false,
+        ..cfg.clone()
+    };
+    let cut = musclepat::dqn::train_until(&quiet, b.path(), false, false, Some(1500)).unwrap();
     assert!(cut.steps >= 1500 && cut.steps < 3000, "stopped at {}", cut.steps);
+    assert!(!b.path().join(musclepat::run::tensorboard::EVENT_FILE).exists());
     musclepat::dqn::train(&cfg, b.path(), true, false).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(a.path().join("config.toml")).unwrap(),
+        std::fs::read_to_string(b.path().join("config.toml")).unwrap(),
+        "the resumed folder's config says its new logging"
+    );
+    let events = |d: &std::path::Path| {
+        musclepat::run::tensorboard::read_scalars(&d.join(musclepat::run::tensorboard::EVENT_FILE))
+            .unwrap()
+            .len()
+    };
+    assert_eq!(
+        events(a.path()),
+        events(b.path()),
+        "the event file covers the steps before the resume too"
+    );
     for f in ["checkpoint/model.safetensors", "checkpoint/replay.safetensors"] {
         assert!(
             std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),

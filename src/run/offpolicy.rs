@@ -144,6 +144,23 @@ macro_rules! loop_config {
     };
 }
 
+/// Config fields that only choose what a run logs, so a resume may change them.
+const LOGGING_FIELDS: [&str; 1] = ["tensorboard"];
+
+/// Whether two configs are the same but for [`LOGGING_FIELDS`].
+fn differs_only_in_logging<C: Serialize>(a: &C, b: &C) -> Result<bool> {
+    let strip = |c: &C| -> Result<toml::Value> {
+        let mut v = toml::Value::try_from(c)?;
+        if let Some(t) = v.as_table_mut() {
+            for f in LOGGING_FIELDS {
+                t.remove(f);
+            }
+        }
+        Ok(v)
+    };
+    Ok(strip(a)? == strip(b)?)
+}
+
 /// Everything besides weights and replay that a bit-for-bit resume needs.
 #[derive(Serialize, Deserialize)]
 struct State<S> {
@@ -213,10 +230,14 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let log = if resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
-            bail!(
-                "{}: config differs from the run being resumed (use the saved config, or a new --out)",
-                dir.join("config.toml").display()
-            );
+            if !differs_only_in_logging(&saved, c.config)? {
+                bail!(
+                    "{}: config differs from the run being resumed (use the saved config, or a new --out)",
+                    dir.join("config.toml").display()
+                );
+            }
+            // The event file is rebuilt from the CSV logs below, so the folder says the new setting.
+            write_atomic(&dir.join("config.toml"), toml::to_string_pretty(c.config)?.as_bytes())?;
         }
         learner.load_checkpoint(&ck)?;
         let text = read_to_string(&ck.join("state.json"))?;
