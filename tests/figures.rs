@@ -114,6 +114,23 @@ fn episode_figures_qrange_raster_gait_and_curves() {
     let c = dir.path().join("c.png");
     figures::curves::plot(std::slice::from_ref(&run), &c).unwrap();
     assert!(ink(&c, 1400, 520) > 0.01, "return and distance panels");
+    // With validations in every seed a third panel draws their mean distance, step by step.
+    for (seed, d) in [(0, 1.5), (1, 2.5)] {
+        let v = format!(
+            "step,mean_return,mean_distance,falls,episodes\n100,0.5,{d},1,1\n200,0.7,{},1,1\n",
+            d + 1.0
+        );
+        std::fs::write(run.join(format!("seed_{seed}/validation.csv")), v).unwrap();
+    }
+    let curves = figures::curves::load(&run, 10).unwrap();
+    let at = |step: f64| {
+        let k = curves.steps.iter().rposition(|&s| s <= step).unwrap();
+        curves.validation.as_ref().unwrap()[k]
+    };
+    assert_eq!(at(150.0), (2.0, 1.5, 2.5), "mean, min, max of the latest validations");
+    assert_eq!(at(300.0), (3.0, 2.5, 3.5));
+    figures::curves::plot(std::slice::from_ref(&run), &c).unwrap();
+    assert!(ink(&c, 2100, 520) > 0.01, "return, distance and validation panels");
     // Without a library there is no Q range; a run without a log is an error.
     let plain = figures::episode::trace(&agent, 0, None, false).unwrap();
     assert!(figures::qrange::plot(&plain, &dir.path().join("x.png")).is_err());

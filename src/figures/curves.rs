@@ -1,5 +1,6 @@
 //! Learning curves: episodic return and distance vs env steps from `train.csv` files, one
-//! line per run (the mean across its seeds) with the min-max band across seeds. DDPG,
+//! line per run (the mean across its seeds) with the min-max band across seeds, and the
+//! greedy validations' mean distance from `validation.csv` where every run has one. DDPG,
 //! exploration and DQN runs share the columns `step`, `return`, `distance`.
 
 use super::{CAPTION, FONT, LABEL, PALETTE};
@@ -20,6 +21,9 @@ pub struct RunCurves {
     pub ret: Vec<(f64, f64, f64)>,
     /// The same for distance, when the env reports it.
     pub distance: Option<Vec<(f64, f64, f64)>>,
+    /// The same for the validations' mean distance (`validation.csv`, the latest validation
+    /// at or before each grid point, not smoothed), when every seed has validated.
+    pub validation: Option<Vec<(f64, f64, f64)>>,
     /// Seeds (agents) in the run.
     pub seeds: usize,
 }
@@ -60,6 +64,36 @@ fn read_log(path: &Path) -> Result<Log> {
         bail!("{}: the training log has no episodes yet", path.display());
     }
     Ok(log)
+}
+
+/// The steps and mean distances of an agent folder's validations (None: no `validation.csv`,
+/// or no row in it).
+fn read_validation(dir: &Path) -> Result<Option<(Vec<f64>, Vec<f64>)>> {
+    let path = dir.join("validation.csv");
+    if !path.exists() {
+        return Ok(None);
+    }
+    let mut rd = csv::Reader::from_path(&path).with_context(|| format!("{}: cannot read the validation log", path.display()))?;
+    let h = rd.headers()?.clone();
+    let col = |name: &str| {
+        h.iter()
+            .position(|c| c == name)
+            .with_context(|| format!("{}: no `{name}` column", path.display()))
+    };
+    let (cs, cd) = (col("step")?, col("mean_distance")?);
+    let (mut steps, mut dist) = (Vec::new(), Vec::new());
+    for (i, rec) in rd.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+        let num = |c: usize| -> Result<f64> {
+            rec.get(c)
+                .unwrap_or("")
+                .parse::<f64>()
+                .with_context(|| format!("{}: row {}: not a number", path.display(), i + 2))
+        };
+        steps.push(num(cs)?);
+        dist.push(num(cd)?);
+    }
+    Ok((!steps.is_empty()).then_some((steps, dist)))
 }
 
 /// Smooth with a trailing window of `w` episodes, then sample at `grid` (last value at or
@@ -114,17 +148,24 @@ pub fn load(run: &Path, window: usize) -> Result<RunCurves> {
             .collect();
         (0..grid.len()).map(|k| band(&ds, k)).collect()
     });
+    let vals: Vec<Option<(Vec<f64>, Vec<f64>)>> = dirs.iter().map(|d| read_validation(d)).collect::<Result<_>>()?;
+    let validation = vals.iter().all(Option::is_some).then(|| {
+        let vs: Vec<Vec<f64>> = vals.iter().flatten().map(|(st, d)| sample(st, d, 1, &grid)).collect();
+        (0..grid.len()).map(|k| band(&vs, k)).collect()
+    });
     Ok(RunCurves {
         label: run.display().to_string(),
         ret: (0..grid.len()).map(|k| band(&rets, k)).collect(),
         steps: grid,
         distance,
+        validation,
         seeds: dirs.len(),
     })
 }
 
-/// Draw the curves of several runs side by side (return; distance when every run has it),
-/// each named in the legend by its path as given.
+/// Draw the curves of several runs side by side (return; distance when every run has it; the
+/// validations' distance when every run has them), each named in the legend by its path as
+/// given.
 pub fn plot(runs: &[PathBuf], out: &Path) -> Result<()> {
     let named: Vec<(PathBuf, String)> = runs.iter().map(|r| (r.clone(), r.display().to_string())).collect();
     plot_named(&named, out)
@@ -139,22 +180,40 @@ pub fn plot_named(runs: &[(PathBuf, String)], out: &Path) -> Result<()> {
         .iter()
         .map(|(r, name)| load(r, 10).map(|c| RunCurves { label: name.clone(), ..c }))
         .collect::<Result<_>>()?;
-    let with_dist = curves.iter().all(|c| c.distance.is_some());
-    let size = if with_dist { (1400, 520) } else { (800, 520) };
-    crate::render_to!(out, size, draw, &curves, with_dist)
+    let mut panels = vec![Panel::Return];
+    if curves.iter().all(|c| c.distance.is_some()) {
+        panels.push(Panel::Distance);
+        if curves.iter().all(|c| c.validation.is_some()) {
+            panels.push(Panel::Validation);
+        }
+    }
+    let size = if panels.len() == 1 {
+        (800, 520)
+    } else {
+        (700 * panels.len() as u32, 520)
+    };
+    crate::render_to!(out, size, draw, &curves, &panels)
 }
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[RunCurves], with_dist: bool) -> Result<()>
+/// What one panel of the figure shows.
+#[derive(Clone, Copy, PartialEq)]
+enum Panel {
+    Return,
+    Distance,
+    Validation,
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, curves: &[RunCurves], panels: &[Panel]) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let panels: Vec<DrawingArea<DB, Shift>> = if with_dist { root.split_evenly((1, 2)) } else { vec![root.clone()] };
-    for (pi, area) in panels.iter().enumerate() {
+    let areas: Vec<DrawingArea<DB, Shift>> = root.split_evenly((1, panels.len()));
+    for (&panel, area) in panels.iter().zip(&areas) {
         let get = |c: &RunCurves| -> Vec<(f64, f64, f64)> {
-            if pi == 0 {
-                c.ret.clone()
-            } else {
-                c.distance.clone().unwrap_or_default()
+            match panel {
+                Panel::Return => c.ret.clone(),
+                Panel::Distance => c.distance.clone().unwrap_or_default(),
+                Panel::Validation => c.validation.clone().unwrap_or_default(),
             }
         };
         let xmax = curves.iter().map(|c| *c.steps.last().unwrap_or(&1.0)).fold(1.0, f64::max);
@@ -167,10 +226,10 @@ where
             bail!("curves: no finite values to draw");
         }
         let pad = ((hi - lo) * 0.05).max(1e-6);
-        let (title, ylab) = if pi == 0 {
-            ("Episodic return (mean of 10 episodes)", "return")
-        } else {
-            ("Distance per episode (mean of 10 episodes)", "distance (m)")
+        let (title, ylab) = match panel {
+            Panel::Return => ("Episodic return (mean of 10 episodes)", "return"),
+            Panel::Distance => ("Distance per episode (mean of 10 episodes)", "distance (m)"),
+            Panel::Validation => ("Greedy validation: mean distance", "distance (m)"),
         };
         let mut c = ChartBuilder::on(area)
             .caption(title, (FONT, CAPTION))
