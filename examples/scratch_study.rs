@@ -19,7 +19,8 @@
 //! Resumable: each run continues from its checkpoints, and each finished evaluation is kept in
 //! `OUT/ARM/eval-seed_S.json`. Writes `OUT/study.md` (the table: decisions to 5 m and 10 m of
 //! validation distance, final and kept distance at the budget) and `OUT/curves.png` (training
-//! distance against env steps, mean and band over seeds, one curve per arm).
+//! return and distance, and the greedy validations' distance, against env steps: mean and band
+//! over seeds, one curve per arm).
 //!
 //! ```sh
 //! cargo run --release --example scratch_study -- --out runs/study-d0                    # all arms, 3 seeds, 600k
@@ -238,14 +239,16 @@ fn main() -> Result<()> {
         ""
     };
     let mut md = format!(
-        "# From scratch: library DQN, DecQN and DDPG at {} decisions (difficulty {})\n\n{} evaluation episodes per agent{starts}; decisions to 5 m / 10 m: the first validation at that mean distance (-: not reached). `cargo run --release --example scratch_study -- --out {} --difficulty {} --seeds {} --budget {}`\n\n| arm | seed | decisions to 5 m | to 10 m | final: mean (95% CI), falls | kept: mean (95% CI), falls |\n|---|---:|---:|---:|---:|---:|\n",
+        "# From scratch: library DQN, DecQN and DDPG at {} decisions (difficulty {})\n\n{} evaluation episodes per agent{starts}; decisions to 5 m / 10 m: the first validation at that mean distance (-: not reached). `cargo run --release --example scratch_study -- --out {} --difficulty {} --arms {} --seeds {} --budget {} --episodes {}`\n\n| arm | seed | decisions to 5 m | to 10 m | final: mean (95% CI), falls | kept: mean (95% CI), falls |\n|---|---:|---:|---:|---:|---:|\n",
         a.budget,
         a.difficulty,
         a.episodes,
         a.out.display(),
         a.difficulty,
+        a.arms.join(","),
         a.seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
-        a.budget
+        a.budget,
+        a.episodes
     );
     let at = |x: Option<u64>| x.map_or("-".to_string(), |s| s.to_string());
     let cell = |e: &EvalStats| {
@@ -271,7 +274,7 @@ fn main() -> Result<()> {
             }
         }
     }
-    md += "\n![Training distance against env steps, mean and band over seeds](curves.png)\n";
+    md += "\n![Training return and distance, and greedy validation distance, against env steps: mean and band over seeds](curves.png)\n";
     musclepat::util::write_atomic(&a.out.join("study.md"), md.as_bytes())?;
     if !a.json {
         print!("{md}");
