@@ -131,6 +131,15 @@ fn episode_figures_qrange_raster_gait_and_curves() {
     assert_eq!(at(300.0), (3.0, 2.5, 3.5));
     figures::curves::plot(std::slice::from_ref(&run), &c).unwrap();
     assert!(ink(&c, 2100, 520) > 0.01, "return, distance and validation panels");
+    // Validations without distance (an env that reports none) draw no third panel.
+    std::fs::write(
+        run.join("seed_1/validation.csv"),
+        "step,mean_return,mean_distance,falls,episodes\n100,0.5,,1,1\n",
+    )
+    .unwrap();
+    assert!(figures::curves::load(&run, 10).unwrap().validation.is_none());
+    figures::curves::plot(std::slice::from_ref(&run), &c).unwrap();
+    assert!(ink(&c, 1400, 520) > 0.01);
     // Without a library there is no Q range; a run without a log is an error.
     let plain = figures::episode::trace(&agent, 0, None, false).unwrap();
     assert!(figures::qrange::plot(&plain, &dir.path().join("x.png")).is_err());

@@ -67,7 +67,7 @@ fn read_log(path: &Path) -> Result<Log> {
 }
 
 /// The steps and mean distances of an agent folder's validations (None: no `validation.csv`,
-/// or no row in it).
+/// no row in it, or an env without distance, whose rows leave it empty).
 fn read_validation(dir: &Path) -> Result<Option<(Vec<f64>, Vec<f64>)>> {
     let path = dir.join("validation.csv");
     if !path.exists() {
@@ -90,6 +90,9 @@ fn read_validation(dir: &Path) -> Result<Option<(Vec<f64>, Vec<f64>)>> {
                 .parse::<f64>()
                 .with_context(|| format!("{}: row {}: not a number", path.display(), i + 2))
         };
+        if rec.get(cd).unwrap_or("").is_empty() {
+            return Ok(None);
+        }
         steps.push(num(cs)?);
         dist.push(num(cd)?);
     }
