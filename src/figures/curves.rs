@@ -34,30 +34,44 @@ struct Log {
     dist: Vec<Option<f64>>,
 }
 
-fn read_log(path: &Path) -> Result<Log> {
-    let mut rd = csv::Reader::from_path(path).with_context(|| format!("{}: cannot read the training log", path.display()))?;
+/// The records of CSV log `path` (`what` names it in errors) and the positions of the
+/// columns `names`, each of which must exist.
+fn read_rows<const N: usize>(path: &Path, what: &str, names: [&str; N]) -> Result<([usize; N], Vec<csv::StringRecord>)> {
+    let mut rd = csv::Reader::from_path(path).with_context(|| format!("{}: cannot read the {what}", path.display()))?;
     let h = rd.headers()?.clone();
-    let col = |name: &str| {
-        h.iter()
-            .position(|c| c == name)
-            .with_context(|| format!("{}: no `{name}` column", path.display()))
-    };
-    let (cs, cr, cd) = (col("step")?, col("return")?, col("distance")?);
+    let mut cols = [0; N];
+    for (c, name) in cols.iter_mut().zip(names) {
+        *c = h
+            .iter()
+            .position(|x| x == name)
+            .with_context(|| format!("{}: no `{name}` column", path.display()))?;
+    }
+    let rows = rd
+        .records()
+        .enumerate()
+        .map(|(i, r)| r.with_context(|| format!("{}: row {}", path.display(), i + 2)))
+        .collect::<Result<_>>()?;
+    Ok((cols, rows))
+}
+
+/// Field `c` of record `i` (the first after the header is 0) of log `path`, as a number.
+fn number(path: &Path, i: usize, rec: &csv::StringRecord, c: usize) -> Result<f64> {
+    rec.get(c)
+        .unwrap_or("")
+        .parse::<f64>()
+        .with_context(|| format!("{}: row {}: not a number", path.display(), i + 2))
+}
+
+fn read_log(path: &Path) -> Result<Log> {
+    let ([cs, cr, cd], rows) = read_rows(path, "training log", ["step", "return", "distance"])?;
     let mut log = Log {
         step: vec![],
         ret: vec![],
         dist: vec![],
     };
-    for (i, rec) in rd.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
-        let num = |c: usize| -> Result<f64> {
-            rec.get(c)
-                .unwrap_or("")
-                .parse::<f64>()
-                .with_context(|| format!("{}: row {}: not a number", path.display(), i + 2))
-        };
-        log.step.push(num(cs)?);
-        log.ret.push(num(cr)?);
+    for (i, rec) in rows.iter().enumerate() {
+        log.step.push(number(path, i, rec, cs)?);
+        log.ret.push(number(path, i, rec, cr)?);
         log.dist.push(rec.get(cd).filter(|s| !s.is_empty()).and_then(|s| s.parse().ok()));
     }
     if log.step.is_empty() {
@@ -73,28 +87,14 @@ fn read_validation(dir: &Path) -> Result<Option<(Vec<f64>, Vec<f64>)>> {
     if !path.exists() {
         return Ok(None);
     }
-    let mut rd = csv::Reader::from_path(&path).with_context(|| format!("{}: cannot read the validation log", path.display()))?;
-    let h = rd.headers()?.clone();
-    let col = |name: &str| {
-        h.iter()
-            .position(|c| c == name)
-            .with_context(|| format!("{}: no `{name}` column", path.display()))
-    };
-    let (cs, cd) = (col("step")?, col("mean_distance")?);
+    let ([cs, cd], rows) = read_rows(&path, "validation log", ["step", "mean_distance"])?;
     let (mut steps, mut dist) = (Vec::new(), Vec::new());
-    for (i, rec) in rd.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
-        let num = |c: usize| -> Result<f64> {
-            rec.get(c)
-                .unwrap_or("")
-                .parse::<f64>()
-                .with_context(|| format!("{}: row {}: not a number", path.display(), i + 2))
-        };
+    for (i, rec) in rows.iter().enumerate() {
         if rec.get(cd).unwrap_or("").is_empty() {
             return Ok(None);
         }
-        steps.push(num(cs)?);
-        dist.push(num(cd)?);
+        steps.push(number(&path, i, rec, cs)?);
+        dist.push(number(&path, i, rec, cd)?);
     }
     Ok((!steps.is_empty()).then_some((steps, dist)))
 }
