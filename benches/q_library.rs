@@ -12,7 +12,7 @@
 //! harvested patterns, scoring the whole library and shortlists of 8 and 4, beside the DDPG update
 //! at the same widths and batch (`dqn_update` objects; `--dqn-update` runs only these).
 //!
-//! `cargo bench --bench q_library [-- --json] [--dqn-update]`
+//! `cargo bench --bench q_library [-- --json] [--dqn-update] [--patterns 214,1000,2000] [--shortlists 0,8,4]`
 use candle_core::{Device, Tensor};
 use musclepat::actions::LibraryQ;
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
@@ -63,7 +63,17 @@ fn main() {
     let flops_naive = 2.0 * ((od + ad) * 64 + 64 * 64 + 64) as f64;
     let flops_split = 2.0 * (64 * 64 + 64) as f64; // + the per-state s W_s, amortised over P
     let only_update = std::env::args().any(|a| a == "--dqn-update");
-    dqn_update_vs_ddpg(json, &[8, 4]);
+    let list = |flag: &str, default: &[usize]| -> Vec<usize> {
+        let args: Vec<String> = std::env::args().collect();
+        match args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)) {
+            Some(v) => v
+                .split(',')
+                .map(|x| x.trim().parse().unwrap_or_else(|_| panic!("{flag}: {x:?} is not a count")))
+                .collect(),
+            None => default.to_vec(),
+        }
+    };
+    dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &list("--shortlists", &[0, 8, 4]));
     if only_update {
         return;
     }
@@ -160,8 +170,10 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
 /// it the DDPG update at the same hidden sizes and batch, in the same run. The library is the
 /// four `agents/paper` agents' binarized actions in order of frequency (topped up with random
 /// patterns where they hold fewer); `argmax_agreement` is the share of batch states whose
-/// update-time greedy pattern equals full scoring's, after the timed updates moved the weights.
-fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
+/// update-time greedy pattern equals full scoring's, after 2,000 updates of a shortlist moved
+/// the weights (a count, so it does not depend on the machine's speed). The DDPG update is timed in slices
+/// alternating with each configuration's, so each ratio compares adjacent timings.
+fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
     use musclepat::ddpg::{Agent, train::load_agent};
     use musclepat::dqn::{DqnAgent, DqnConfig};
     use musclepat::env::Env;
@@ -204,21 +216,20 @@ fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
     let mut r = rng(3, 0);
     let model = musclepat::run::ckpt_dir(&src).join("model.safetensors");
     let (ddpg_agent, _) = load_agent(&src).unwrap();
-    let ddpg_rate = {
-        let mut agent = Agent::new(od, &ddpg_agent_space(), &cfg.ddpg, &mut rng(4, 0)).unwrap();
-        let mut buf = ReplayBuffer::new(od, 18, 10_000);
-        for i in 0..states.len().min(10_000) - 1 {
-            let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
-            buf.push(&states[i], &a, r.random(), &states[i + 1], false);
-        }
-        let mut rr = rng(4, 1);
-        rate(1.5, || {
-            agent.update(&buf.sample(64, &mut rr), None, &mut rr).unwrap();
-            1
-        })
+    // The DDPG update, timed in slices between the DQN's (`interleaved`): this machine's
+    // speed drifts by half within minutes, and a ratio of two adjacent timings does not.
+    let mut ddpg = Agent::new(od, &ddpg_agent_space(), &cfg.ddpg, &mut rng(4, 0)).unwrap();
+    let mut buf = ReplayBuffer::new(od, 18, 10_000);
+    for i in 0..states.len().min(10_000) - 1 {
+        let a: Vec<f32> = (0..18).map(|_| r.random()).collect();
+        buf.push(&states[i], &a, r.random(), &states[i + 1], false);
+    }
+    let mut rr = rng(4, 1);
+    let mut ddpg_update = move || {
+        ddpg.update(&buf.sample(64, &mut rr), None, &mut rr).unwrap();
     };
     let n = 64;
-    for p in [214usize, 1000, 2000] {
+    for &p in sizes {
         let mut bits: Vec<u32> = ranked.iter().take(p).map(|x| x.0).collect();
         let harvested = bits.len();
         while bits.len() < p {
@@ -252,7 +263,7 @@ fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
             })
             .collect();
         let mut out = Vec::new();
-        for &k in std::iter::once(&0).chain(shortlists) {
+        for &k in shortlists {
             let dcfg = DqnConfig {
                 branch_advantage: true,
                 batch_size: n,
@@ -266,14 +277,17 @@ fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
             let mut agent = DqnAgent::new(od, &pats, &dcfg, &mut rng(2, 0)).unwrap();
             agent.init_critic_from(&model).unwrap();
             agent.init_branch_from_actor(&model, 1.0).unwrap();
+            // The agreement after a fixed 2,000 updates (not the timed ones: their count is
+            // the machine's speed), on the batches' next states; full scoring is its own
+            // reference at any weights.
+            let before = if k == 0 { 0 } else { AGREEMENT_AFTER };
             let mut i = 0;
-            let ups = rate(2.0, || {
+            for _ in 0..before {
                 let (b, l) = &batches[i % batches.len()];
                 agent.update(b, Some(l), None).unwrap();
                 agent.sync_target().unwrap();
                 i += 1;
-                1
-            });
+            }
             let (mut same, mut total) = (0usize, 0usize);
             for (b, _) in &batches {
                 let exact = agent.greedy_exact(&b.next_obs, n).unwrap();
@@ -281,9 +295,18 @@ fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
                 same += exact.iter().zip(&upd).filter(|(a, b)| a == b).count();
                 total += n;
             }
-            out.push((k, ups, same as f64 / total as f64));
+            let (ups, ddpg_rate) = interleaved(
+                || {
+                    let (b, l) = &batches[i % batches.len()];
+                    agent.update(b, Some(l), None).unwrap();
+                    agent.sync_target().unwrap();
+                    i += 1;
+                },
+                &mut ddpg_update,
+            );
+            out.push((k, ups, ddpg_rate, same as f64 / total as f64));
         }
-        for (k, ups, agree) in out {
+        for (k, ups, ddpg_rate, agree) in out {
             if json {
                 println!(
                     "{}",
@@ -300,6 +323,33 @@ fn dqn_update_vs_ddpg(json: bool, shortlists: &[usize]) {
             }
         }
     }
+}
+
+/// Updates before the argmax agreement is measured.
+const AGREEMENT_AFTER: usize = 2000;
+
+/// Updates per second of `dqn` and of `ddpg`, timed in 8 alternating slices of 0.25 s each
+/// after a warm-up of both.
+fn interleaved(mut dqn: impl FnMut(), mut ddpg: impl FnMut()) -> (f64, f64) {
+    let slice = |f: &mut dyn FnMut(), secs: f64| {
+        let t0 = Instant::now();
+        let mut n = 0u64;
+        while t0.elapsed().as_secs_f64() < secs {
+            f();
+            n += 1;
+        }
+        (n, t0.elapsed().as_secs_f64())
+    };
+    slice(&mut dqn, 0.2);
+    slice(&mut ddpg, 0.2);
+    let (mut a, mut b) = ((0u64, 0.0f64), (0u64, 0.0f64));
+    for _ in 0..8 {
+        let (n, t) = slice(&mut dqn, 0.25);
+        a = (a.0 + n, a.1 + t);
+        let (n, t) = slice(&mut ddpg, 0.25);
+        b = (b.0 + n, b.1 + t);
+    }
+    (a.0 as f64 / a.1, b.0 as f64 / b.1)
 }
 
 fn ddpg_agent_space() -> musclepat::env::ActionSpace {

@@ -3,6 +3,7 @@
 //! ([`LibraryQ`]). Shared by critic-guided exploration, the ladder, ACE, the figures and the
 //! DQN.
 
+mod kernel;
 pub mod q;
 
 pub use q::{LibraryQ, argmax, range};

@@ -7,6 +7,7 @@
 //! `B * P` rows. The naive way
 //! concatenates every (state, pattern) pair and multiplies `[B P, s + a] x [s + a, h]`.
 
+use super::kernel;
 use crate::nn::{Activation, Head, Mlp};
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
@@ -15,10 +16,12 @@ use std::sync::OnceLock;
 /// The critic's weights as plain arrays, for the fused path (ReLU, no layer norm, linear head).
 #[derive(Debug, Clone)]
 struct Fused {
-    w_s: Vec<f32>,                                 // [obs, h1]
-    w_a: Vec<f32>,                                 // [a, h1]
-    b1: Vec<f32>,                                  // [h1]
-    rest: Vec<(Vec<f32>, Vec<f32>, usize, usize)>, // (w [in, out], b, in, out) of layers 2..
+    w_s: Vec<f32>,            // [obs, h1]
+    w_a: Vec<f32>,            // [a, h1]
+    b1: Vec<f32>,             // [h1]
+    rest: Vec<kernel::Layer>, // (w [in, out], b, in, out) of layers 2..
+    // Layers 2.. on the AVX-512 kernel (feature-major, rows padded to 16), else sgemm.
+    simd: bool,
     // The action half of every pattern, made on first use after a weight change: a target
     // critic's update reads a few rows, not the whole library.
     pre_t: OnceLock<Vec<f32>>,    // [h1, P] = (P W_a + b1)^T
@@ -93,9 +96,28 @@ impl Fused {
         }
     }
 
+    /// The feature stride of `rows` feature-major activations: padded to the kernel's lanes
+    /// where it runs, to an odd number of cache lines (features a multiple of 4 KB apart share
+    /// one L1 set, and writing one row's features then thrashes it).
+    fn stride(&self, rows: usize) -> usize {
+        if !self.simd {
+            return rows;
+        }
+        let s = rows.next_multiple_of(kernel::LANES);
+        if (s / kernel::LANES).is_multiple_of(2) {
+            s + kernel::LANES
+        } else {
+            s
+        }
+    }
+
     /// Layers 2.. and the value head on `rows` first-layer activations held feature-major in
-    /// `cur[..h1 * rows]`; appends one value per row to `q`.
-    fn after_first(&self, rows: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
+    /// `cur[j * stride + r]` (`stride` from [`Self::stride`]); appends one value per row to `q`.
+    fn after_first(&self, rows: usize, stride: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
+        if self.simd {
+            return kernel::after_first(&self.rest, rows, stride, cur, nxt, q);
+        }
+        debug_assert_eq!(stride, rows);
         let mut width = h1;
         for (w, bias, inp, out) in &self.rest[..self.rest.len() - 1] {
             debug_assert_eq!(*inp, width);
@@ -189,7 +211,7 @@ impl LibraryQ {
             let mut layers = critic.layer_params()?;
             let h1 = layers[0].1.len();
             let (w0, b0) = layers.remove(0);
-            let rest = layers
+            let rest: Vec<kernel::Layer> = layers
                 .into_iter()
                 .map(|(w, b)| {
                     let out = b.len();
@@ -198,6 +220,7 @@ impl LibraryQ {
                 })
                 .collect();
             Some(Fused {
+                simd: kernel::applies(&rest),
                 w_s: w0[..self.obs_dim * h1].to_vec(),
                 w_a: w0[self.obs_dim * h1..].to_vec(),
                 b1: b0,
@@ -244,8 +267,8 @@ impl LibraryQ {
         SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
             for (v, n) in [
                 (&mut *s, b * h1),
-                (&mut *cur, per_block * self.n * widest),
-                (&mut *nxt, per_block * self.n * widest),
+                (&mut *cur, f.stride(per_block * self.n) * widest),
+                (&mut *nxt, f.stride(per_block * self.n) * widest),
             ] {
                 if v.len() < n {
                     v.resize(n, 0.0);
@@ -274,9 +297,10 @@ impl LibraryQ {
         let mut q = Vec::with_capacity(b * p);
         for states in s.chunks(per_block * h1) {
             let rows = states.len() / h1 * p;
+            let stride = f.stride(rows);
             // First layer, feature j of row (state i, pattern k): ReLU(pre[k, j] + (s W_s)[i, j]).
             for (j, pre_j) in pre_t.chunks_exact(p).enumerate() {
-                let dst_j = &mut cur[j * rows..(j + 1) * rows];
+                let dst_j = &mut cur[j * stride..j * stride + rows];
                 for (dst, srow) in dst_j.chunks_exact_mut(p).zip(states.chunks_exact(h1)) {
                     let x = srow[j];
                     for (d, pre) in dst.iter_mut().zip(pre_j) {
@@ -284,7 +308,7 @@ impl LibraryQ {
                     }
                 }
             }
-            f.after_first(rows, h1, cur, nxt, &mut q);
+            f.after_first(rows, stride, h1, cur, nxt, &mut q);
         }
         q
     }
@@ -335,7 +359,8 @@ impl LibraryQ {
         let per_block = 1024;
         let widest = f.rest.iter().map(|l| l.3).max().unwrap_or(1).max(h1);
         SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
-            for (v, n) in [(&mut *s, b * h1), (&mut *cur, per_block * widest), (&mut *nxt, per_block * widest)] {
+            let block_len = f.stride(per_block) * widest;
+            for (v, n) in [(&mut *s, b * h1), (&mut *cur, block_len), (&mut *nxt, block_len)] {
                 if v.len() < n {
                     v.resize(n, 0.0);
                 }
@@ -343,6 +368,22 @@ impl LibraryQ {
             let s = &mut s[..b * h1];
             sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), s);
             let mut q = Vec::with_capacity(pairs.len());
+            if f.simd {
+                // Feature-major as `q_rows`' blocks, for the kernel: the same operations per value.
+                for block in pairs.chunks(per_block) {
+                    let rows = block.len();
+                    let stride = f.stride(rows);
+                    for (r, &(i, k)) in block.iter().enumerate() {
+                        let at = row_of[k as usize] as usize;
+                        let (pre, x) = (&pre[at * h1..(at + 1) * h1], &s[i as usize * h1..(i as usize + 1) * h1]);
+                        for (j, (p, x)) in pre.iter().zip(x).enumerate() {
+                            cur[j * stride + r] = (p + x).max(0.0);
+                        }
+                    }
+                    f.after_first(rows, stride, h1, cur, nxt, &mut q);
+                }
+                return Ok(q);
+            }
             // Row-major here (one row per pair, its first layer a contiguous add): the same
             // operations per value as the feature-major blocks of `q_rows`, in the same order.
             for block in pairs.chunks(per_block) {
@@ -605,6 +646,52 @@ mod tests {
                 let full = all[i as usize * p + k as usize];
                 assert_eq!(few[j].to_bits(), full.to_bits(), "pair {j}");
                 assert_eq!(from_table[j].to_bits(), full.to_bits(), "pair {j}");
+            }
+        }
+    }
+
+    /// The AVX-512 layers give the sgemm path's bits: every Q-value of a set, and of pairs,
+    /// for widths the kernel takes (and one it leaves to sgemm), at row counts off its lanes.
+    #[test]
+    fn the_kernel_has_the_sgemm_paths_bits() {
+        let mut r = crate::util::rng(5, 0);
+        for (hidden, p) in [
+            (vec![64, 64], 214),
+            (vec![256, 256], 37),
+            (vec![32, 48, 16], 101),
+            (vec![64, 40], 20),
+        ] {
+            let cfg = MlpConfig {
+                hidden: hidden.clone(),
+                activation: Activation::Relu,
+                layer_norm: false,
+                layer_norm_primitives: false,
+                head: Head::Linear,
+                final_init: 3e-1,
+            };
+            let critic = Mlp::new(41 + 18, 1, &cfg, &mut r).unwrap();
+            let pats: Vec<Vec<f32>> = (0..p)
+                .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+                .collect();
+            let mut lq = LibraryQ::new(&critic, 41, &pats).unwrap();
+            let simd = lq.fused.as_ref().unwrap().simd;
+            let on_lanes = hidden[1..].iter().all(|w| w.is_multiple_of(super::kernel::LANES));
+            assert_eq!(simd, on_lanes && super::kernel::avx512(), "{hidden:?}");
+            for b in [1, 3, 7] {
+                let obs: Vec<f32> = (0..b * 41).map(|_| r.random_range(-1.0..1.0)).collect();
+                let pairs: Vec<(u32, u32)> = (0..23)
+                    .map(|_| (r.random_range(0..b as u32), r.random_range(0..p as u32)))
+                    .collect();
+                let rows = lq.q_rows(&critic, &obs, b).unwrap();
+                let picked = lq.q_pairs(&critic, &obs, b, &pairs).unwrap();
+                lq.fused.as_mut().unwrap().simd = false;
+                let rows_sgemm = lq.q_rows(&critic, &obs, b).unwrap();
+                let picked_sgemm = lq.q_pairs(&critic, &obs, b, &pairs).unwrap();
+                lq.fused.as_mut().unwrap().simd = simd;
+                assert!(rows.iter().any(|&q| q != 0.0));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&rows), bits(&rows_sgemm), "{hidden:?}, {b} states");
+                assert_eq!(bits(&picked), bits(&picked_sgemm), "{hidden:?}, {b} states: pairs");
             }
         }
     }

@@ -160,7 +160,8 @@ impl DqnAgent {
 
     /// The greedy action of each of `n` states under the online or `target` networks; with
     /// `bonus = (labels, m)`, of `Q(s, a) + m (a != label)` (the margin loss's maximum), for
-    /// the states whose label is not `usize::MAX`.
+    /// the states whose label is not `usize::MAX`. `u_known`: the online advantage's `u(s)` of
+    /// these states where the caller has it (`[n, a]`, the values it would compute).
     ///
     /// `dqn.shortlist = 0` scores every action. Otherwise the critic is modelled to first
     /// order around an anchor `p0`: the advantage's best unconstrained pattern `u(s) > 0`, else
@@ -168,7 +169,7 @@ impl DqnAgent {
     /// `u . (2p - 1)` is linear in `p`). The `shortlist` best patterns of that model, with the
     /// label, are scored exactly and the best of them wins: `n * shortlist` critic rows
     /// instead of `n * P`, and one `[n, a] x [a, P]` product.
-    fn greedy(&self, obs: &[f32], n: usize, target: bool, bonus: Option<(&[usize], f32)>) -> Result<Vec<usize>> {
+    fn greedy(&self, obs: &[f32], n: usize, target: bool, bonus: Option<(&[usize], f32)>, u_known: Option<&[f32]>) -> Result<Vec<usize>> {
         let (lib, critic) = if target {
             (&self.lib_target, &self.target)
         } else {
@@ -194,7 +195,10 @@ impl DqnAgent {
             return full_scoring();
         }
         let ad = lib.actions().dim(1)?;
-        let u = self.advantage_weights(obs, n, target)?;
+        let u = match u_known {
+            Some(u) if !target && self.branch.is_some() => Some(u.to_vec()),
+            _ => self.advantage_weights(obs, n, target)?,
+        };
         let anchors: Vec<f32> = match &u {
             Some(u) => u.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect(),
             None => (0..n).flat_map(|_| lib.actions_flat()[..ad].iter().copied()).collect(),
@@ -261,7 +265,7 @@ impl DqnAgent {
 
     /// The greedy actions the update uses (`dqn.shortlist`), under the online networks.
     pub fn greedy_update(&self, obs: &[f32], n: usize) -> Result<Vec<usize>> {
-        self.greedy(obs, n, false, None)
+        self.greedy(obs, n, false, None, None)
     }
 
     /// `Q(s, a)` with gradients, for batch states `obs` and action rows `act` (`[n, a]`,

@@ -30,7 +30,7 @@ impl DqnAgent {
     fn targets(&self, b: &Batch, next_labels: Option<&[usize]>) -> Result<Vec<f32>> {
         let a_next = match next_labels {
             Some(l) => l.to_vec(),
-            None => self.greedy(&b.next_obs, b.n, !self.cfg.double_dqn, None)?,
+            None => self.greedy(&b.next_obs, b.n, !self.cfg.double_dqn, None, None)?,
         };
         self.targets_at(b, &a_next)
     }
@@ -55,16 +55,34 @@ impl DqnAgent {
         let (n, od) = (b.n, self.obs_dim);
         let margin = labels.filter(|_| self.cfg.margin_weight > 0.0);
         let m = self.cfg.margin as f32;
-        // Double DQN's next actions and the margin's maxima both use the online networks: one
-        // pass over the next states and the batch states together.
+        // The advantage network's pass over the batch states, kept for its backward: its
+        // outputs are also the margin's u(s) there.
+        let branch = match &self.branch {
+            Some(br) => {
+                let bs = Shape::of(&br.u)?;
+                let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
+                Some((bs, bt))
+            }
+            None => None,
+        };
+        let u_batch = branch.as_ref().map(|(_, bt)| bt.out.as_slice());
         let (y, star) = match margin {
+            // Double DQN's next actions and the margin's maxima both use the online networks:
+            // one pass over the next states and the batch states together.
             Some(l) if next_labels.is_none() && self.cfg.double_dqn => {
                 let both = [b.next_obs.as_slice(), &b.obs].concat();
                 let tags: Vec<usize> = std::iter::repeat_n(usize::MAX, n).chain(l.iter().copied()).collect();
-                let picks = self.greedy(&both, 2 * n, false, Some((&tags, m)))?;
+                let u = match (self.advantage_weights(&b.next_obs, n, false)?, u_batch) {
+                    (Some(next), Some(batch)) => Some([next.as_slice(), batch].concat()),
+                    _ => None,
+                };
+                let picks = self.greedy(&both, 2 * n, false, Some((&tags, m)), u.as_deref())?;
                 (self.targets_at(b, &picks[..n])?, Some(picks[n..].to_vec()))
             }
-            Some(l) => (self.targets(b, next_labels)?, Some(self.greedy(&b.obs, n, false, Some((l, m)))?)),
+            Some(l) => (
+                self.targets(b, next_labels)?,
+                Some(self.greedy(&b.obs, n, false, Some((l, m)), u_batch)?),
+            ),
             None => (self.targets(b, next_labels)?, None),
         };
         let taken: Vec<usize> = (0..n).map(|i| b.act[2 * i] as usize).collect();
@@ -106,17 +124,11 @@ impl DqnAgent {
         let shape = Shape::of(&self.q)?;
         let tape = with_params(&self.q, |p| shape.forward(p, &x, rows.len()))?;
         let mut q = tape.out.clone();
-        let branch = match &self.branch {
-            Some(br) => {
-                let bs = Shape::of(&br.u)?;
-                let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
-                for (r, &(i, a)) in rows.iter().enumerate() {
-                    q[r] += br.term(&bt.out[i * ad..(i + 1) * ad], a);
-                }
-                Some((bs, bt))
+        if let (Some(br), Some((_, bt))) = (&self.branch, &branch) {
+            for (r, &(i, a)) in rows.iter().enumerate() {
+                q[r] += br.term(&bt.out[i * ad..(i + 1) * ad], a);
             }
-            None => None,
-        };
+        }
         // dL/dQ per row: the TD loss's mean, then the margin's, weighted.
         let inv_n = 1.0 / n as f32;
         let mut grad_q = vec![0.0f32; rows.len()];
@@ -223,7 +235,7 @@ impl DqnAgent {
         let n = labels.len();
         let m = self.cfg.margin as f32;
         let star: Vec<u32> = self
-            .greedy(obs_flat, n, false, Some((labels, m)))?
+            .greedy(obs_flat, n, false, Some((labels, m)), None)?
             .into_iter()
             .map(|a| a as u32)
             .collect();
