@@ -20,7 +20,7 @@ struct Fused {
     w_a: Vec<f32>,            // [a, h1]
     b1: Vec<f32>,             // [h1]
     rest: Vec<kernel::Layer>, // (w [in, out], b, in, out) of layers 2..
-    // Layers 2.. on the AVX-512 kernel (feature-major, rows padded to 16), else sgemm.
+    // Layers 2.. on the AVX-512 kernel, else sgemm (feature-major either way).
     simd: bool,
     // The action half of every pattern, made on first use after a weight change: a target
     // critic's update reads a few rows, not the whole library.
@@ -61,48 +61,10 @@ impl Fused {
         out
     }
 
-    /// [`Self::after_first`] on row-major activations (`cur[..rows * h1]`, one row per pair).
-    fn after_first_rows(&self, rows: usize, h1: usize, cur: &mut Vec<f32>, nxt: &mut Vec<f32>, q: &mut Vec<f32>) {
-        let mut width = h1;
-        for (w, bias, inp, out) in &self.rest[..self.rest.len() - 1] {
-            debug_assert_eq!(*inp, width);
-            sgemm(
-                rows,
-                *inp,
-                *out,
-                &cur[..rows * inp],
-                (*inp, 1),
-                w,
-                (*out, 1),
-                &mut nxt[..rows * out],
-            );
-            for row in nxt[..rows * out].chunks_exact_mut(*out) {
-                for (v, bb) in row.iter_mut().zip(bias) {
-                    *v += bb;
-                    *v = v.max(0.0);
-                }
-            }
-            std::mem::swap(cur, nxt);
-            width = *out;
-        }
-        let (w, bias, inp, _) = self.rest.last().expect("a critic has an output layer");
-        debug_assert_eq!(*inp, width);
-        for row in cur[..rows * width].chunks_exact(width) {
-            let mut a = -0.0f32;
-            for (x, wk) in row.iter().zip(w) {
-                a += x * wk;
-            }
-            q.push(a + bias[0]);
-        }
-    }
-
-    /// The feature stride of `rows` feature-major activations: padded to the kernel's lanes
-    /// where it runs, to an odd number of cache lines (features a multiple of 4 KB apart share
+    /// The feature stride of `rows` feature-major first-layer activations: padded to the
+    /// kernel's lanes, to an odd number of cache lines (features a multiple of 4 KB apart share
     /// one L1 set, and writing one row's features then thrashes it).
-    fn stride(&self, rows: usize) -> usize {
-        if !self.simd {
-            return rows;
-        }
+    fn stride(rows: usize) -> usize {
         let s = rows.next_multiple_of(kernel::LANES);
         if (s / kernel::LANES).is_multiple_of(2) {
             s + kernel::LANES
@@ -117,8 +79,8 @@ impl Fused {
         if self.simd {
             return kernel::after_first(&self.rest, rows, stride, cur, nxt, q);
         }
-        debug_assert_eq!(stride, rows);
-        let mut width = h1;
+        // Features `ld` apart: the first layer's at `stride`, sgemm's outputs packed at `rows`.
+        let (mut width, mut ld) = (h1, stride);
         for (w, bias, inp, out) in &self.rest[..self.rest.len() - 1] {
             debug_assert_eq!(*inp, width);
             // [out, rows] = W^T [out, in] x [in, rows]; W is stored [in, out].
@@ -128,8 +90,8 @@ impl Fused {
                 rows,
                 w,
                 (1, *out),
-                &cur[..inp * rows],
-                (rows, 1),
+                &cur[..(inp - 1) * ld + rows],
+                (ld, 1),
                 &mut nxt[..out * rows],
             );
             for (row, bb) in nxt[..out * rows].chunks_exact_mut(rows).zip(bias) {
@@ -139,7 +101,7 @@ impl Fused {
                 }
             }
             std::mem::swap(cur, nxt);
-            width = *out;
+            (width, ld) = (*out, rows);
         }
         // The value head: a dot product per row, over the features in order, starting from
         // -0.0 as `Iterator::sum` does.
@@ -148,8 +110,8 @@ impl Fused {
         let start = q.len();
         q.resize(start + rows, -0.0);
         let acc = &mut q[start..];
-        for (feature, wk) in cur[..width * rows].chunks_exact(rows).zip(w) {
-            for (a, x) in acc.iter_mut().zip(feature) {
+        for (j, wk) in w.iter().enumerate() {
+            for (a, x) in acc.iter_mut().zip(&cur[j * ld..j * ld + rows]) {
                 *a += x * wk;
             }
         }
@@ -267,8 +229,8 @@ impl LibraryQ {
         SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
             for (v, n) in [
                 (&mut *s, b * h1),
-                (&mut *cur, f.stride(per_block * self.n) * widest),
-                (&mut *nxt, f.stride(per_block * self.n) * widest),
+                (&mut *cur, Fused::stride(per_block * self.n) * widest),
+                (&mut *nxt, Fused::stride(per_block * self.n) * widest),
             ] {
                 if v.len() < n {
                     v.resize(n, 0.0);
@@ -297,7 +259,7 @@ impl LibraryQ {
         let mut q = Vec::with_capacity(b * p);
         for states in s.chunks(per_block * h1) {
             let rows = states.len() / h1 * p;
-            let stride = f.stride(rows);
+            let stride = Fused::stride(rows);
             // First layer, feature j of row (state i, pattern k): ReLU(pre[k, j] + (s W_s)[i, j]).
             for (j, pre_j) in pre_t.chunks_exact(p).enumerate() {
                 let dst_j = &mut cur[j * stride..j * stride + rows];
@@ -359,7 +321,7 @@ impl LibraryQ {
         let per_block = 1024;
         let widest = f.rest.iter().map(|l| l.3).max().unwrap_or(1).max(h1);
         SCRATCH.with_borrow_mut(|(s, cur, nxt)| {
-            let block_len = f.stride(per_block) * widest;
+            let block_len = Fused::stride(per_block) * widest;
             for (v, n) in [(&mut *s, b * h1), (&mut *cur, block_len), (&mut *nxt, block_len)] {
                 if v.len() < n {
                     v.resize(n, 0.0);
@@ -368,34 +330,18 @@ impl LibraryQ {
             let s = &mut s[..b * h1];
             sgemm(b, self.obs_dim, h1, obs, (self.obs_dim, 1), &f.w_s, (h1, 1), s);
             let mut q = Vec::with_capacity(pairs.len());
-            if f.simd {
-                // Feature-major as `q_rows`' blocks, for the kernel: the same operations per value.
-                for block in pairs.chunks(per_block) {
-                    let rows = block.len();
-                    let stride = f.stride(rows);
-                    for (r, &(i, k)) in block.iter().enumerate() {
-                        let at = row_of[k as usize] as usize;
-                        let (pre, x) = (&pre[at * h1..(at + 1) * h1], &s[i as usize * h1..(i as usize + 1) * h1]);
-                        for (j, (p, x)) in pre.iter().zip(x).enumerate() {
-                            cur[j * stride + r] = (p + x).max(0.0);
-                        }
-                    }
-                    f.after_first(rows, stride, h1, cur, nxt, &mut q);
-                }
-                return Ok(q);
-            }
-            // Row-major here (one row per pair, its first layer a contiguous add): the same
-            // operations per value as the feature-major blocks of `q_rows`, in the same order.
+            // Feature-major as `q_rows`' blocks: the same operations per value, in the same order.
             for block in pairs.chunks(per_block) {
                 let rows = block.len();
-                for (dst, &(i, k)) in cur[..rows * h1].chunks_exact_mut(h1).zip(block) {
-                    let r = row_of[k as usize] as usize;
-                    let (pre, x) = (&pre[r * h1..(r + 1) * h1], &s[i as usize * h1..(i as usize + 1) * h1]);
-                    for ((d, p), x) in dst.iter_mut().zip(pre).zip(x) {
-                        *d = (p + x).max(0.0);
+                let stride = Fused::stride(rows);
+                for (r, &(i, k)) in block.iter().enumerate() {
+                    let at = row_of[k as usize] as usize;
+                    let (pre, x) = (&pre[at * h1..(at + 1) * h1], &s[i as usize * h1..(i as usize + 1) * h1]);
+                    for (j, (p, x)) in pre.iter().zip(x).enumerate() {
+                        cur[j * stride + r] = (p + x).max(0.0);
                     }
                 }
-                f.after_first_rows(rows, h1, cur, nxt, &mut q);
+                f.after_first(rows, stride, h1, cur, nxt, &mut q);
             }
             Ok(q)
         })
@@ -614,24 +560,30 @@ mod tests {
     use crate::nn::{Activation, Head, Mlp, MlpConfig};
     use rand::Rng;
 
+    /// A critic over 41 observations and 18 muscles on the fused path, and `p` random patterns.
+    fn critic_and_patterns(hidden: &[usize], final_init: f32, p: usize, r: &mut crate::util::Rng) -> (Mlp, Vec<Vec<f32>>) {
+        let cfg = MlpConfig {
+            hidden: hidden.to_vec(),
+            activation: Activation::Relu,
+            layer_norm: false,
+            layer_norm_primitives: false,
+            head: Head::Linear,
+            final_init,
+        };
+        let critic = Mlp::new(41 + 18, 1, &cfg, r).unwrap();
+        let pats = (0..p)
+            .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
+            .collect();
+        (critic, pats)
+    }
+
     /// A pair scored before the library's table exists (its few patterns' action half alone)
     /// has the bits of the same pair scored from the table, and of `q_rows`.
     #[test]
     fn pairs_scored_without_the_table_have_its_bits() {
         let mut r = crate::util::rng(3, 0);
         for (hidden, p) in [(vec![64, 64], 2000), (vec![256, 256], 300), (vec![37], 50)] {
-            let cfg = MlpConfig {
-                hidden,
-                activation: Activation::Relu,
-                layer_norm: false,
-                layer_norm_primitives: false,
-                head: Head::Linear,
-                final_init: 3e-3,
-            };
-            let critic = Mlp::new(41 + 18, 1, &cfg, &mut r).unwrap();
-            let pats: Vec<Vec<f32>> = (0..p)
-                .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
-                .collect();
+            let (critic, pats) = critic_and_patterns(&hidden, 3e-3, p, &mut r);
             let b = 5;
             let obs: Vec<f32> = (0..b * 41).map(|_| r.random_range(-1.0..1.0)).collect();
             let pairs: Vec<(u32, u32)> = (0..12)
@@ -662,18 +614,7 @@ mod tests {
             (vec![32, 48, 16], 101),
             (vec![64, 40], 20),
         ] {
-            let cfg = MlpConfig {
-                hidden: hidden.clone(),
-                activation: Activation::Relu,
-                layer_norm: false,
-                layer_norm_primitives: false,
-                head: Head::Linear,
-                final_init: 3e-1,
-            };
-            let critic = Mlp::new(41 + 18, 1, &cfg, &mut r).unwrap();
-            let pats: Vec<Vec<f32>> = (0..p)
-                .map(|_| (0..18).map(|_| if r.random::<bool>() { 1.0 } else { 0.0 }).collect())
-                .collect();
+            let (critic, pats) = critic_and_patterns(&hidden, 3e-1, p, &mut r);
             let mut lq = LibraryQ::new(&critic, 41, &pats).unwrap();
             let simd = lq.fused.as_ref().unwrap().simd;
             let on_lanes = hidden[1..].iter().all(|w| w.is_multiple_of(super::kernel::LANES));
