@@ -9,10 +9,12 @@
 //! (per-muscle advantage + large-margin loss toward demonstrator labels), side by side.
 //!
 //! First, the pattern agent's update from `agents/paper/seed_0` over 214, 1,000 and 2,000
-//! harvested patterns, scoring the whole library and shortlists of 8 and 4, beside the DDPG update
-//! at the same widths and batch (`dqn_update` objects; `--dqn-update` runs only these).
+//! harvested patterns, scoring the whole library and shortlists of 8 and 4, each also with the
+//! margin's maximiser from one candidate on the training pass (`8:1`, `4:1`:
+//! `dqn.margin_shortlist`), beside the DDPG update at the same widths and batch (`dqn_update`
+//! objects; `--dqn-update` runs only these).
 //!
-//! `cargo bench --bench q_library [-- --json] [--dqn-update] [--patterns 214,1000,2000] [--shortlists 0,8,4]`
+//! `cargo bench --bench q_library [-- --json] [--dqn-update] [--patterns 214,1000,2000] [--shortlists 0,8,4,8:1,4:1]`
 use candle_core::{Device, Tensor};
 use musclepat::actions::LibraryQ;
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
@@ -73,7 +75,24 @@ fn main() {
             None => default.to_vec(),
         }
     };
-    dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &list("--shortlists", &[0, 8, 4]));
+    // `k` or `k:m`: the update's shortlist k, the margin's m (`dqn.margin_shortlist`, 0 if left out).
+    let configs: Vec<(usize, usize)> = {
+        let args: Vec<String> = std::env::args().collect();
+        match args.iter().position(|a| a == "--shortlists").and_then(|i| args.get(i + 1)) {
+            Some(v) => v
+                .split(',')
+                .map(|x| {
+                    let count = |c: &str| c.trim().parse().unwrap_or_else(|_| panic!("--shortlists: {x:?} is not k or k:m"));
+                    match x.split_once(':') {
+                        Some((k, m)) => (count(k), count(m)),
+                        None => (count(x), 0),
+                    }
+                })
+                .collect(),
+            None => vec![(0, 0), (8, 0), (4, 0), (8, 1), (4, 1)],
+        }
+    };
+    dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &configs);
     if only_update {
         return;
     }
@@ -166,14 +185,15 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
 /// margin loss toward demonstrator labels; batch 64) over libraries of P = 214, 1,000 and 2,000
 /// patterns, started from `agents/paper/seed_0` (its critic and actor) on states its policy
 /// visits at difficulty 2, scoring the whole library (`shortlist = 0`) and shortlists of 8 (the
-/// presets') and 4; beside
+/// presets') and 4, each also with `margin_shortlist = 1`; beside
 /// it the DDPG update at the same hidden sizes and batch, in the same run. The library is the
 /// four `agents/paper` agents' binarized actions in order of frequency (topped up with random
-/// patterns where they hold fewer); `argmax_agreement` is the share of batch states whose
-/// update-time greedy pattern equals full scoring's, after 2,000 updates of a shortlist moved
+/// patterns where they hold fewer); `argmax_agreement` is the share of the batches' next states whose
+/// update-time greedy pattern equals full scoring's (`margin_agreement`: the margin loss's
+/// maximiser at the batch states, against full scoring's), after 2,000 updates of a shortlist moved
 /// the weights (a count, so it does not depend on the machine's speed). The DDPG update is timed in slices
 /// alternating with each configuration's, so each ratio compares adjacent timings.
-fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
+fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]) {
     use musclepat::ddpg::{Agent, train::load_agent};
     use musclepat::dqn::{DqnAgent, DqnConfig};
     use musclepat::env::Env;
@@ -263,7 +283,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
             })
             .collect();
         let mut out = Vec::new();
-        for &k in shortlists {
+        for &(k, km) in shortlists {
             let dcfg = DqnConfig {
                 branch_advantage: true,
                 batch_size: n,
@@ -272,6 +292,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
                 margin: 5.0,
                 margin_weight: 10.0,
                 shortlist: k,
+                margin_shortlist: km,
                 ..Default::default()
             };
             let mut agent = DqnAgent::new(od, &pats, &dcfg, &mut rng(2, 0)).unwrap();
@@ -288,11 +309,14 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
                 agent.sync_target().unwrap();
                 i += 1;
             }
-            let (mut same, mut total) = (0usize, 0usize);
-            for (b, _) in &batches {
+            let (mut same, mut same_margin, mut total) = (0usize, 0usize, 0usize);
+            for (b, l) in &batches {
                 let exact = agent.greedy_exact(&b.next_obs, n).unwrap();
                 let upd = agent.greedy_update(&b.next_obs, n).unwrap();
                 same += exact.iter().zip(&upd).filter(|(a, b)| a == b).count();
+                let exact = agent.margin_maximisers(&b.obs, n, l, true).unwrap();
+                let upd = agent.margin_maximisers(&b.obs, n, l, false).unwrap();
+                same_margin += exact.iter().zip(&upd).filter(|(a, b)| a == b).count();
                 total += n;
             }
             let (ups, ddpg_rate) = interleaved(
@@ -304,21 +328,23 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[usize]) {
                 },
                 &mut ddpg_update,
             );
-            out.push((k, ups, ddpg_rate, same as f64 / total as f64));
+            out.push((k, km, ups, ddpg_rate, same as f64 / total as f64, same_margin as f64 / total as f64));
         }
-        for (k, ups, ddpg_rate, agree) in out {
+        for (k, km, ups, ddpg_rate, agree, agree_margin) in out {
             if json {
                 println!(
                     "{}",
                     serde_json::json!({"name": "dqn_update", "value": ups, "unit": "updates/s", "patterns": p, "shortlist": k,
-                        "harvested_patterns": harvested, "batch": n, "updates_per_s": ups, "ddpg_updates_per_s": ddpg_rate,
-                        "ratio_vs_ddpg": ups / ddpg_rate, "argmax_agreement": agree})
+                        "margin_shortlist": km, "harvested_patterns": harvested, "batch": n, "updates_per_s": ups,
+                        "ddpg_updates_per_s": ddpg_rate, "ratio_vs_ddpg": ups / ddpg_rate, "argmax_agreement": agree,
+                        "margin_agreement": agree_margin})
                 );
             } else {
                 println!(
-                    "DQN update from agents/paper/seed_0, P = {p:>4} ({harvested} harvested), shortlist {k:>3}: {ups:>6.0} updates/s, DDPG {ddpg_rate:.0} ({:.2}x), argmax agreement {:.4}",
+                    "DQN update from agents/paper/seed_0, P = {p:>4} ({harvested} harvested), shortlist {k:>3}, margin's {km}: {ups:>6.0} updates/s, DDPG {ddpg_rate:.0} ({:.2}x), argmax agreement {:.4}, margin's {:.4}",
                     ups / ddpg_rate,
-                    agree
+                    agree,
+                    agree_margin
                 );
             }
         }

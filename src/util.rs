@@ -86,8 +86,8 @@ pub fn is_unit(x: &f64) -> bool {
 }
 
 /// For `skip_serializing_if`: a count left at 0 (off) stays out of saved configs.
-pub fn is_zero(x: &u64) -> bool {
-    *x == 0
+pub fn is_zero<T: Default + PartialEq>(x: &T) -> bool {
+    *x == T::default()
 }
 
 /// For `skip_serializing_if`: a value left at 0.0 (off) stays out of saved configs.

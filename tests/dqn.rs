@@ -905,3 +905,58 @@ fn held_exploration_by_count_resumes_bit_for_bit() {
             != std::fs::read(plain.join("checkpoint/replay.safetensors")).unwrap()
     );
 }
+
+#[test]
+fn the_margin_on_the_training_pass_is_dqfds_margin_over_its_candidates() {
+    // dqn.margin_shortlist: the dense update and the autograd one agree; over every other
+    // pattern its hinge is DQfD's margin over the whole library (full scoring's maximiser,
+    // the same loss up to rounding).
+    let (pats, b, labels) = pattern_batch(40, 13);
+    let base = DqnConfig {
+        branch_advantage: true,
+        lr: 1e-3,
+        margin: 0.8,
+        margin_weight: 2.0,
+        shortlist: 8,
+        ..Default::default()
+    };
+    for margin_shortlist in [1, 3] {
+        let cfg = DqnConfig {
+            margin_shortlist,
+            ..base.clone()
+        };
+        let mut dense = DqnAgent::new(41, &pats, &cfg, &mut rng(5, 0)).unwrap();
+        let mut reference = DqnAgent::new(41, &pats, &cfg, &mut rng(5, 0)).unwrap();
+        for step in 0..5 {
+            let l1 = dense.update(&b, Some(&labels), None).unwrap();
+            let l2 = reference.update_autograd(&b, Some(&labels), None).unwrap();
+            assert!(
+                (l1 - l2).abs() < 1e-4 * (1.0 + l2.abs()),
+                "margin_shortlist {margin_shortlist}, step {step}: loss {l1} vs {l2}"
+            );
+        }
+        let picked = dense.margin_maximisers(&b.obs, b.n, &labels, false).unwrap();
+        assert!(picked.iter().all(|&a| a < 40));
+    }
+    // Every other pattern a candidate, next states scored in full (shortlist >= P).
+    let every = DqnConfig {
+        shortlist: 40,
+        margin_shortlist: 39,
+        ..base.clone()
+    };
+    let exact = DqnConfig { shortlist: 0, ..base };
+    let mut a = DqnAgent::new(41, &pats, &every, &mut rng(7, 0)).unwrap();
+    let mut e = DqnAgent::new(41, &pats, &exact, &mut rng(7, 0)).unwrap();
+    for step in 0..3 {
+        assert_eq!(
+            a.margin_maximisers(&b.obs, b.n, &labels, false).unwrap(),
+            a.margin_maximisers(&b.obs, b.n, &labels, true).unwrap(),
+            "step {step}"
+        );
+        let (la, le) = (
+            a.update(&b, Some(&labels), None).unwrap(),
+            e.update(&b, Some(&labels), None).unwrap(),
+        );
+        assert!((la - le).abs() < 1e-5 * (1.0 + le.abs()), "step {step}: loss {la} vs {le}");
+    }
+}

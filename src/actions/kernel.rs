@@ -1,4 +1,5 @@
-//! The fused Q path's layers after the first on AVX-512, without a general matmul.
+//! The fused Q path's layers after the first on AVX-512, without a general matmul, and the
+//! small products around it ([`product`]).
 //!
 //! Activations are feature-major with 16 rows to a vector (`x[k * stride + r]`). Each output
 //! is one FMA chain over the inputs in order from zero, as matrixmultiply's kernels compute
@@ -103,5 +104,94 @@ unsafe fn layers_avx512(rest: &[Layer], stride: usize, cur: &mut Vec<f32>, nxt: 
         if !last {
             std::mem::swap(cur, nxt);
         }
+    }
+}
+
+/// Whether [`product`] computes a product over `k` inputs on this machine (AVX-512F, `k` at
+/// most matrixmultiply's `kc`).
+pub(super) fn product_applies(k: usize) -> bool {
+    k <= MAX_INPUTS && avx512()
+}
+
+/// `out[m, n] = a[m, k] x b[k, n]`: `a` at strides `(rsa, csa)`, `b`'s rows `rsb` apart with
+/// contiguous columns, `out` row-major. Each output is one FMA chain over `k` in order from
+/// zero, so the values are matrixmultiply's sgemm's bit for bit (`k` <= 256); without its
+/// packing of both operands, which is most of a product this small. Panics unless
+/// [`product_applies`] holds and the operands hold the spans.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn product(m: usize, k: usize, n: usize, a: &[f32], (rsa, csa): (usize, usize), b: &[f32], rsb: usize, out: &mut [f32]) {
+    assert!(product_applies(k), "the AVX-512 product does not apply here");
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        k > 0 && a.len() > (m - 1) * rsa + (k - 1) * csa && b.len() >= (k - 1) * rsb + n && out.len() >= m * n,
+        "product operands of {}, {} and {} values for [{m}, {k}] x [{k}, {n}]",
+        a.len(),
+        b.len(),
+        out.len()
+    );
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `product_applies` checked AVX-512F; the assert bounds every read of `a` and `b`
+    // and every write of `out`.
+    unsafe {
+        product_avx512(m, k, n, a.as_ptr(), (rsa, csa), b.as_ptr(), rsb, out.as_mut_ptr())
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn product_avx512(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: *const f32,
+    (rsa, csa): (usize, usize),
+    b: *const f32,
+    rsb: usize,
+    out: *mut f32,
+) {
+    use std::arch::x86_64::*;
+    // Column blocks of up to 4 vectors (the last one masked where partial), 4 rows at a time:
+    // 16 independent FMA chains, each B vector loaded once for the 4 rows.
+    let mut c0 = 0;
+    while c0 < n {
+        let width = (n - c0).min(4 * LANES);
+        let vectors = width.div_ceil(LANES);
+        let tail = width - (vectors - 1) * LANES;
+        let last_mask: __mmask16 = if tail == LANES { 0xffff } else { (1u16 << tail) - 1 };
+        let masks: [__mmask16; 4] = std::array::from_fn(|v| if v + 1 == vectors { last_mask } else { 0xffff });
+        let mut i0 = 0;
+        while i0 < m {
+            let rows = (m - i0).min(4);
+            let mut acc = [[_mm512_setzero_ps(); 4]; 4];
+            for kk in 0..k {
+                // SAFETY (all pointer reads and writes): rows i0 + r < m, kk < k, and columns
+                // c0 + 16 v + lane < n under the masks, inside the spans `product` checked.
+                let brow = unsafe { b.add(kk * rsb + c0) };
+                let bv: [__m512; 4] = std::array::from_fn(|v| {
+                    if v < vectors {
+                        unsafe { _mm512_maskz_loadu_ps(masks[v], brow.add(v * LANES)) }
+                    } else {
+                        _mm512_setzero_ps()
+                    }
+                });
+                for (r, acc) in acc.iter_mut().enumerate().take(rows) {
+                    let av = _mm512_set1_ps(unsafe { *a.add((i0 + r) * rsa + kk * csa) });
+                    for (v, acc) in acc.iter_mut().enumerate().take(vectors) {
+                        *acc = _mm512_fmadd_ps(av, bv[v], *acc);
+                    }
+                }
+            }
+            for (r, acc) in acc.iter().enumerate().take(rows) {
+                let orow = unsafe { out.add((i0 + r) * n + c0) };
+                for (v, acc) in acc.iter().enumerate().take(vectors) {
+                    unsafe { _mm512_mask_storeu_ps(orow.add(v * LANES), masks[v], *acc) };
+                }
+            }
+            i0 += rows;
+        }
+        c0 += width;
     }
 }

@@ -26,6 +26,9 @@ struct Fused {
     // critic's update reads a few rows, not the whole library.
     pre_t: OnceLock<Vec<f32>>,    // [h1, P] = (P W_a + b1)^T
     pre_rows: OnceLock<Vec<f32>>, // [P, h1], the same values
+    // W^T of every layer after the first but the head ([out, in]) and W_a^T ([h1, a]), made
+    // on first use: the slopes' backward products read them with contiguous columns.
+    transposed: OnceLock<(Vec<Vec<f32>>, Vec<f32>)>,
 }
 
 impl Fused {
@@ -46,6 +49,16 @@ impl Fused {
     /// `P W_a + b1`, `[P, h1]`.
     fn pre_rows(&self, actions_t: &[f32], p: usize) -> &[f32] {
         self.pre_rows.get_or_init(|| transpose(self.pre_t(actions_t, p), self.b1.len(), p))
+    }
+
+    /// The transposed weights the slopes' backward reads (see the field).
+    fn transposed(&self) -> &(Vec<Vec<f32>>, Vec<f32>) {
+        self.transposed.get_or_init(|| {
+            let h1 = self.b1.len();
+            let hidden = &self.rest[..self.rest.len() - 1];
+            let rest_t = hidden.iter().map(|(w, _, inp, out)| transpose(w, *inp, *out)).collect();
+            (rest_t, transpose(&self.w_a, self.w_a.len() / h1, h1))
+        })
     }
 
     /// `A W_a + b1` for the rows `actions` (`[m, a]`): the bits of [`Self::pre_rows`]'s rows
@@ -189,6 +202,7 @@ impl LibraryQ {
                 rest,
                 pre_t: OnceLock::new(),
                 pre_rows: OnceLock::new(),
+                transposed: OnceLock::new(),
             })
         } else {
             None
@@ -392,17 +406,18 @@ impl LibraryQ {
         // Backward from the linear head: g is dQ/d(the last hidden layer's output), per state.
         let (w_head, _, _, _) = f.rest.last().expect("a critic has an output layer");
         let mut g: Vec<f32> = (0..b).flat_map(|_| w_head.iter().copied()).collect();
-        for (l, (w, _, inp, out_w)) in f.rest[..f.rest.len() - 1].iter().enumerate().rev() {
+        let (rest_t, w_a_t) = f.transposed();
+        for (l, (_, _, inp, out_w)) in f.rest[..f.rest.len() - 1].iter().enumerate().rev() {
             g.iter_mut().zip(&zs[l + 1]).for_each(|(g, z)| *g = if *z > 0.0 { *g } else { 0.0 });
-            // [b, in] = [b, out] x W^T, W stored [in, out].
+            // [b, in] = [b, out] x W^T (stored [out, in]).
             let mut gi = vec![0.0f32; b * inp];
-            sgemm(b, *out_w, *inp, &g, (*out_w, 1), w, (1, *out_w), &mut gi);
+            sgemm(b, *out_w, *inp, &g, (*out_w, 1), &rest_t[l], (*inp, 1), &mut gi);
             g = gi;
         }
         g.iter_mut().zip(&zs[0]).for_each(|(g, z)| *g = if *z > 0.0 { *g } else { 0.0 });
-        // dQ/da = g W_a^T, W_a stored [a, h1].
+        // dQ/da = g W_a^T (stored [h1, a]).
         let mut out = vec![0.0f32; b * a];
-        sgemm(b, h1, a, &g, (h1, 1), &f.w_a, (1, h1), &mut out);
+        sgemm(b, h1, a, &g, (h1, 1), w_a_t, (a, 1), &mut out);
         Ok(Some(out))
     }
 
@@ -532,8 +547,32 @@ fn sgemm(m: usize, k: usize, n: usize, a: &[f32], (rsa, csa): (usize, usize), b:
         m > 0 && k > 0 && n > 0 && a.len() >= span(m, k, rsa, csa) && b.len() >= span(k, n, rsb, csb) && out.len() >= m * n,
         "matmul operand sizes"
     );
-    // SAFETY: the assert bounds every index touched: the strides address at most the spans
-    // checked above; out is a distinct &mut, so it does not alias.
+    if csb == 1 && kernel::product_applies(k) {
+        // The same bits without the packing.
+        return kernel::product(m, k, n, a, (rsa, csa), b, rsb, out);
+    }
+    // SAFETY: the assert above bounds the spans.
+    unsafe { matrixmultiply_sgemm(m, k, n, a, (rsa, csa), b, (rsb, csb), out) };
+}
+
+/// [`sgemm`] on matrixmultiply, whatever the CPU.
+///
+/// # Safety
+/// `m`, `k`, `n` > 0, and `a`, `b`, `out` hold the spans their strides address (as [`sgemm`]
+/// asserts).
+#[allow(clippy::too_many_arguments)]
+unsafe fn matrixmultiply_sgemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    (rsa, csa): (usize, usize),
+    b: &[f32],
+    (rsb, csb): (usize, usize),
+    out: &mut [f32],
+) {
+    // SAFETY: the caller bounds every index touched (above); out is a distinct &mut, so it
+    // does not alias.
     unsafe {
         matrixmultiply::sgemm(
             m,
@@ -557,6 +596,40 @@ fn sgemm(m: usize, k: usize, n: usize, a: &[f32], (rsa, csa): (usize, usize), b:
 #[cfg(test)]
 mod tests {
     use super::LibraryQ;
+
+    #[test]
+    fn the_avx512_product_has_matrixmultiplys_bits() {
+        if !super::kernel::product_applies(1) {
+            return;
+        }
+        let mut r = crate::util::rng(9, 0);
+        // The shapes the fused path and the shortlist's model multiply, and ragged ones.
+        for (m, k, n) in [
+            (64, 41, 64),
+            (128, 18, 64),
+            (64, 64, 64),
+            (64, 64, 18),
+            (64, 18, 214),
+            (1, 41, 64),
+            (3, 256, 5),
+            (17, 7, 33),
+            (2, 1, 16),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|_| r.random_range(-1.0..1.0)).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| r.random_range(-1.0..1.0)).collect();
+            // Row-major operands, then both transposed views (column strides).
+            let at: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
+            let bt: Vec<f32> = (0..n * k).map(|i| b[(i % k) * n + i / k]).collect();
+            for (av, sa, bv, sb) in [(&a, (k, 1), &b, (n, 1)), (&at, (1, m), &bt, (1, k))] {
+                let (mut fast, mut reference) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+                super::sgemm(m, k, n, av, sa, bv, sb, &mut fast);
+                // SAFETY: the operands are the whole [m, k] and [k, n] at these strides.
+                unsafe { super::matrixmultiply_sgemm(m, k, n, av, sa, bv, sb, &mut reference) };
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&reference), "[{m}, {k}] x [{k}, {n}], strides {sa:?} {sb:?}");
+            }
+        }
+    }
     use crate::nn::{Activation, Head, Mlp, MlpConfig};
     use rand::Rng;
 

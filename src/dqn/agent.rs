@@ -199,18 +199,10 @@ impl DqnAgent {
             Some(u) if !target && self.branch.is_some() => Some(u.to_vec()),
             _ => self.advantage_weights(obs, n, target)?,
         };
-        let anchors: Vec<f32> = match &u {
-            Some(u) => u.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect(),
-            None => (0..n).flat_map(|_| lib.actions_flat()[..ad].iter().copied()).collect(),
-        };
         // A critic off the fused path (layer norm, other activations) is scored in full.
-        let Some(mut slopes) = lib.action_slopes(obs, n, &anchors)? else {
+        let Some(model) = model_scores(lib, obs, n, u.as_deref())? else {
             return full_scoring();
         };
-        if let Some(u) = &u {
-            slopes.iter_mut().zip(u).for_each(|(s, u)| *s += 2.0 * u);
-        }
-        let model = lib.linear_scores(&slopes, n)?; // [n * P]
         let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(n * (k + 1));
         for i in 0..n {
             let mut cand = top_k(&model[i * p..(i + 1) * p], k);
@@ -238,6 +230,92 @@ impl DqnAgent {
             }
         }
         Ok(best.into_iter().map(|(a, _)| a).collect())
+    }
+
+    /// The margin loss's candidates under `dqn.margin_shortlist = k > 0`: for each of `n`
+    /// batch states, the first-order model's (see [`Self::greedy`]) `k` best patterns other
+    /// than its label, in index order. `u_known` as in [`Self::greedy`]. None where the update
+    /// finds the margin's maximiser as its other maxima (`margin_shortlist = 0`, or a critic
+    /// off the fused path).
+    fn margin_candidates(&self, obs: &[f32], n: usize, labels: &[usize], u_known: Option<&[f32]>) -> Result<Option<Vec<Vec<u32>>>> {
+        let k = self.cfg.margin_shortlist;
+        if k == 0 {
+            return Ok(None);
+        }
+        let u = match u_known {
+            Some(u) if self.branch.is_some() => Some(u.to_vec()),
+            _ => self.advantage_weights(obs, n, false)?,
+        };
+        let Some(model) = model_scores(&self.lib, obs, n, u.as_deref())? else {
+            return Ok(None);
+        };
+        let p = self.lib.len();
+        Ok(Some(
+            (0..n)
+                .map(|i| {
+                    let mut c = top_k(&model[i * p..(i + 1) * p], (k + 1).min(p));
+                    c.retain(|&a| a as usize != labels[i]);
+                    c.truncate(k);
+                    c.sort_unstable();
+                    c
+                })
+                .collect(),
+        ))
+    }
+
+    /// The margin loss's maximiser `argmax_a [Q(s, a) + margin (a != label)]` of each of `n`
+    /// states as the update finds it (`dqn.shortlist`, `dqn.margin_shortlist`; online
+    /// networks), or scoring every pattern (`exact`): what the update's margin agreement is
+    /// measured on. The label where no candidate beats it by the margin.
+    pub fn margin_maximisers(&self, obs: &[f32], n: usize, labels: &[usize], exact: bool) -> Result<Vec<usize>> {
+        let m = self.cfg.margin as f32;
+        if exact {
+            let p = self.lib.len();
+            let q = self.q_all(obs, n, false)?;
+            return Ok((0..n)
+                .map(|i| {
+                    let row: Vec<f32> = q[i * p..(i + 1) * p]
+                        .iter()
+                        .enumerate()
+                        .map(|(a, &v)| if a == labels[i] { v } else { v + m })
+                        .collect();
+                    argmax(&row)
+                })
+                .collect());
+        }
+        let Some(cands) = self.margin_candidates(obs, n, labels, None)? else {
+            return self.greedy(obs, n, false, Some((labels, m)), None);
+        };
+        let pairs: Vec<(u32, u32)> = (0..n)
+            .flat_map(|i| {
+                cands[i]
+                    .iter()
+                    .copied()
+                    .chain(std::iter::once(labels[i] as u32))
+                    .map(move |a| (i as u32, a))
+            })
+            .collect();
+        let actions: Vec<usize> = pairs.iter().map(|&(_, a)| a as usize).collect();
+        let obs_rows: Vec<f32> = pairs
+            .iter()
+            .flat_map(|&(i, _)| obs[i as usize * self.obs_dim..(i as usize + 1) * self.obs_dim].iter().copied())
+            .collect();
+        let q = self.q_at(&obs_rows, pairs.len(), false, &actions)?;
+        let mut at = 0;
+        Ok((0..n)
+            .map(|i| {
+                let k = cands[i].len();
+                let (vals, label_q) = (&q[at..at + k], q[at + k]);
+                at += k + 1;
+                match vals.iter().enumerate().fold(None, |b: Option<(usize, f32)>, (j, &v)| match b {
+                    Some((_, bv)) if bv >= v => b,
+                    _ => Some((j, v)),
+                }) {
+                    Some((j, v)) if v + m > label_q => cands[i][j] as usize,
+                    _ => labels[i],
+                }
+            })
+            .collect())
     }
 
     /// `u(s)` of the per-muscle advantage for `n` states, `[n, a]` (None without one).
@@ -381,6 +459,24 @@ impl DqnAgent {
 /// counts), in no particular order: one pass keeping a small sorted buffer.
 /// The mean TD loss of errors `err` under a config: Huber (quadratic inside `|e| <
 /// huber_delta`, linear outside) or half the squared error.
+/// The first-order model's score of every action of `lib` for `n` states (`[n * P]`): the
+/// critic's slope at an anchor, plus twice the advantage's `u(s)` (`[n, a]`) where there is
+/// one, times each action (see [`DqnAgent::greedy`]). None for a critic off the fused path.
+fn model_scores(lib: &LibraryQ, obs: &[f32], n: usize, u: Option<&[f32]>) -> Result<Option<Vec<f32>>> {
+    let ad = lib.actions().dim(1)?;
+    let anchors: Vec<f32> = match u {
+        Some(u) => u.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect(),
+        None => (0..n).flat_map(|_| lib.actions_flat()[..ad].iter().copied()).collect(),
+    };
+    let Some(mut slopes) = lib.action_slopes(obs, n, &anchors)? else {
+        return Ok(None);
+    };
+    if let Some(u) = u {
+        slopes.iter_mut().zip(u).for_each(|(s, u)| *s += 2.0 * u);
+    }
+    Ok(Some(lib.linear_scores(&slopes, n)?))
+}
+
 pub(super) fn td_loss(err: &Tensor, cfg: &DqnConfig) -> Result<Tensor> {
     Ok(if cfg.huber {
         let d = cfg.huber_delta;

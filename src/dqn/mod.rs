@@ -133,6 +133,15 @@ pub struct DqnConfig {
     /// exact advantage. 0 (default): every pattern. The acting policy always scores every
     /// pattern.
     pub shortlist: usize,
+    /// How the margin loss finds its maximiser `max_a [Q(s, a) + margin (a != a_E)]`. 0
+    /// (default): as the update's other maxima (`shortlist`: exact scores of the model's best,
+    /// then the best of them). k > 0: the model's k best patterns other than the label go into
+    /// the training pass itself, which computes `Q` there anyway, and the loss is the hinge
+    /// `max(0, max_c Q(s, c) + margin - Q(s, a_E))` over them: no separate exact scoring of the
+    /// batch states. Needs `shortlist > 0` (the model); off the fused path (layer norm, other
+    /// activations) the maximiser is every pattern's, as with 0.
+    #[serde(skip_serializing_if = "crate::util::is_zero")]
+    pub margin_shortlist: usize,
     /// Draw exploratory actions (uniform before `learning_starts`, epsilon's afterwards) in
     /// proportion to each library pattern's harvest count instead of uniformly, so that
     /// exploration executes the patterns the library's agents executed as often as they did
@@ -185,6 +194,7 @@ impl Default for DqnConfig {
             branch_scale: 1.0,
             branch_centered: false,
             shortlist: 0,
+            margin_shortlist: 0,
             huber_delta: 1.0,
             decoupled: false,
             grow_after: 0,
@@ -565,6 +575,12 @@ impl DqnConfig {
         ensure_at_least("dqn.margin", self.margin, 0.0)?;
         ensure_at_least("dqn.margin_weight", self.margin_weight, 0.0)?;
         ensure_setting("dqn.branch_scale", self.branch_scale, "finite", self.branch_scale.is_finite())?;
+        ensure_setting(
+            "dqn.margin_shortlist",
+            self.margin_shortlist,
+            "0, or from 1 with dqn.shortlist above 0 (its first-order model ranks the candidates)",
+            self.margin_shortlist == 0 || self.shortlist > 0,
+        )?;
         ensure_setting(
             "dqn.explore_hold",
             self.explore_hold,

@@ -6,7 +6,8 @@ impl DqnAgent {
     /// One update on a batch whose action rows are `[index, k]`: the action's index in the set
     /// and the number of rewards summed into the transition (n-step). With `labels` (a
     /// demonstrator's action index per batch state), DQfD's large-margin loss is added:
-    /// `max_a [Q(s, a) + margin (a != a_E)] - Q(s, a_E)`, weighted by `margin_weight`.
+    /// `max_a [Q(s, a) + margin (a != a_E)] - Q(s, a_E)`, weighted by `margin_weight` (with
+    /// `dqn.margin_shortlist`, the max over its candidates and the label: a hinge).
     /// Returns the loss.
     ///
     /// With `next_labels` (the demonstrator's choice at each next state), the Bellman target
@@ -66,7 +67,13 @@ impl DqnAgent {
             None => None,
         };
         let u_batch = branch.as_ref().map(|(_, bt)| bt.out.as_slice());
+        // `dqn.margin_shortlist`: the margin's candidates go into the training pass below.
+        let cands = match margin {
+            Some(l) => self.margin_candidates(&b.obs, n, l, u_batch)?,
+            None => None,
+        };
         let (y, star) = match margin {
+            Some(_) if cands.is_some() => (self.targets(b, next_labels)?, None),
             // Double DQN's next actions and the margin's maxima both use the online networks:
             // one pass over the next states and the batch states together.
             Some(l) if next_labels.is_none() && self.cfg.double_dqn => {
@@ -114,6 +121,14 @@ impl DqnAgent {
                 }
             }
         }
+        // (rows of the candidates, row of the label) per state, the maximiser chosen below.
+        let mut on_tape: Vec<(Vec<usize>, usize)> = Vec::new();
+        if let (Some(l), Some(cands)) = (margin, &cands) {
+            for (i, c) in cands.iter().enumerate().filter(|(_, c)| !c.is_empty()) {
+                let his = c.iter().map(|&a| row_of(&mut rows, i, a as usize)).collect();
+                on_tape.push((his, row_of(&mut rows, i, l[i])));
+            }
+        }
         let ad = self.lib.actions().dim(1)?;
         let acts = self.lib.actions_flat();
         let mut x = Vec::with_capacity(rows.len() * (od + ad));
@@ -127,6 +142,13 @@ impl DqnAgent {
         if let (Some(br), Some((_, bt))) = (&self.branch, &branch) {
             for (r, &(i, a)) in rows.iter().enumerate() {
                 q[r] += br.term(&bt.out[i * ad..(i + 1) * ad], a);
+            }
+        }
+        // The hinge over the candidates: live where the best beats the label by less than the margin.
+        for (his, lo) in &on_tape {
+            let hi = his.iter().copied().fold(his[0], |b, r| if q[r] > q[b] { r } else { b });
+            if q[hi] + m > q[*lo] {
+                live.push((hi, *lo));
             }
         }
         // dL/dQ per row: the TD loss's mean, then the margin's, weighted.
@@ -168,17 +190,7 @@ impl DqnAgent {
             branch_grads = with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params;
         }
         if self.cfg.max_grad_norm > 0.0 {
-            let sq: f64 = grads
-                .iter()
-                .chain(&branch_grads)
-                .flatten()
-                .map(|&g| f64::from(g) * f64::from(g))
-                .sum();
-            let norm = sq.sqrt();
-            if norm > self.cfg.max_grad_norm {
-                let s = (self.cfg.max_grad_norm / (norm + 1e-6)) as f32;
-                grads.iter_mut().chain(branch_grads.iter_mut()).flatten().for_each(|g| *g *= s);
-            }
+            crate::nn::clip_in_place(&mut [&mut grads, &mut branch_grads], self.cfg.max_grad_norm);
         }
         self.opt.step_in_place(&self.q.vars(), &grads)?;
         if let Some(br) = &mut self.branch {
@@ -229,13 +241,14 @@ impl DqnAgent {
     }
 
     /// The large-margin loss of a batch's states toward `labels`. The maximising pattern is
-    /// found on the fused path without gradients; the gradient flows through it and the label
+    /// found on the fused path without gradients (as the update finds it,
+    /// [`Self::margin_maximisers`]); the gradient flows through it and the label
     /// (the max's subgradient), so its cost is two critic rows per state, not the library's.
     fn margin_loss(&self, obs_flat: &[f32], obs: &Tensor, labels: &[usize]) -> Result<Tensor> {
         let n = labels.len();
         let m = self.cfg.margin as f32;
         let star: Vec<u32> = self
-            .greedy(obs_flat, n, false, Some((labels, m)), None)?
+            .margin_maximisers(obs_flat, n, labels, false)?
             .into_iter()
             .map(|a| a as u32)
             .collect();
