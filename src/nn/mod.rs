@@ -18,7 +18,7 @@ pub mod io;
 pub mod trio;
 
 pub use adam::{Adam, AdamConfig};
-pub use clip::{clip_grad_norm, clip_in_place};
+pub use clip::clip_grad_norm;
 pub use fused::LN_EPS;
 
 /// Hidden-layer nonlinearity.

@@ -190,7 +190,17 @@ impl DqnAgent {
             branch_grads = with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params;
         }
         if self.cfg.max_grad_norm > 0.0 {
-            crate::nn::clip_in_place(&mut [&mut grads, &mut branch_grads], self.cfg.max_grad_norm);
+            let sq: f64 = grads
+                .iter()
+                .chain(&branch_grads)
+                .flatten()
+                .map(|&g| f64::from(g) * f64::from(g))
+                .sum();
+            let norm = sq.sqrt();
+            if norm > self.cfg.max_grad_norm {
+                let s = (self.cfg.max_grad_norm / (norm + 1e-6)) as f32;
+                grads.iter_mut().chain(branch_grads.iter_mut()).flatten().for_each(|g| *g *= s);
+            }
         }
         self.opt.step_in_place(&self.q.vars(), &grads)?;
         if let Some(br) = &mut self.branch {
