@@ -920,6 +920,22 @@ fn the_margin_on_the_training_pass_is_dqfds_margin_over_its_candidates() {
         shortlist: 8,
         ..Default::default()
     };
+    // Its candidates come from the shortlist's model: refused by name without one.
+    let no_model = DqnConfig {
+        shortlist: 0,
+        margin_shortlist: 1,
+        ..base.clone()
+    };
+    let err = no_model.validate().unwrap_err().to_string();
+    assert!(err.contains("dqn.margin_shortlist") && err.contains("dqn.shortlist"), "{err}");
+    assert!(
+        DqnConfig {
+            margin_shortlist: 1,
+            ..base.clone()
+        }
+        .validate()
+        .is_ok()
+    );
     for margin_shortlist in [1, 3] {
         let cfg = DqnConfig {
             margin_shortlist,

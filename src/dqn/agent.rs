@@ -455,10 +455,6 @@ impl DqnAgent {
     }
 }
 
-/// Indices of the `k` largest values (at least `k`, all of them when `k >= len`; NaN never
-/// counts), in no particular order: one pass keeping a small sorted buffer.
-/// The mean TD loss of errors `err` under a config: Huber (quadratic inside `|e| <
-/// huber_delta`, linear outside) or half the squared error.
 /// The first-order model's score of every action of `lib` for `n` states (`[n * P]`): the
 /// critic's slope at an anchor, plus twice the advantage's `u(s)` (`[n, a]`) where there is
 /// one, times each action (see [`DqnAgent::greedy`]). None for a critic off the fused path.
@@ -477,6 +473,8 @@ fn model_scores(lib: &LibraryQ, obs: &[f32], n: usize, u: Option<&[f32]>) -> Res
     Ok(Some(lib.linear_scores(&slopes, n)?))
 }
 
+/// The mean TD loss of errors `err` under a config: Huber (quadratic inside `|e| <
+/// huber_delta`, linear outside) or half the squared error.
 pub(super) fn td_loss(err: &Tensor, cfg: &DqnConfig) -> Result<Tensor> {
     Ok(if cfg.huber {
         let d = cfg.huber_delta;
