@@ -49,7 +49,7 @@ impl Explorer for LibraryExplorer {
 }
 
 /// Train one agent with its config's exploration: over the library where `explore.library`
-/// is set, else plain DDPG ([`crate::ddpg::train`]).
+/// is set, else plain DDPG ([`crate::ddpg::train()`]).
 pub fn train(cfg: &TrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<TrainSummary> {
     match LibraryExplorer::new(cfg)? {
         Some(mut x) => train_with(cfg, dir, resume, progress, Some(&mut x)),

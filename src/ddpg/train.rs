@@ -1,5 +1,5 @@
-//! DDPG training: what DDPG does inside the shared off-policy loop ([`offpolicy::train`]),
-//! read top to bottom in [`Ddpg`]'s `act`, `observe` and `learn`.
+//! DDPG training: what DDPG does inside the shared off-policy loop ([`crate::run::offpolicy::train`]),
+//! read top to bottom in `Ddpg`'s `act`, `observe` and `learn`.
 
 use super::TrainConfig;
 use super::agent::{Agent, Losses};

@@ -3,7 +3,7 @@
 //!
 //! * [`agent`]: online/target critics, Double-DQN target, Huber loss, n-step returns.
 //! * this file: the configs, building an agent over its action set, loading and evaluating one.
-//! * [`train`]: how DQN acts, stores n-step returns and learns inside the shared
+//! * [`mod@train`]: how DQN acts, stores n-step returns and learns inside the shared
 //!   off-policy loop ([`crate::run::offpolicy`]), the one DDPG runs in too.
 //! * [`decqn`]: DecQN, decoupled per-muscle Q-values over every pattern or a (growing) library (`dqn.decoupled`).
 //! * ACE, inference-time selection among actors' proposals and library patterns, is

@@ -1,4 +1,4 @@
-//! DQN training: what DQN does inside the shared off-policy loop ([`offpolicy::train`]), how
+//! DQN training: what DQN does inside the shared off-policy loop ([`crate::run::offpolicy::train`]), how
 //! it acts (epsilon-greedy over the action set, the demonstrator first), stores n-step returns
 //! and learns. A config with `dqn.decoupled` trains DecQN ([`super::decqn`]) instead.
 

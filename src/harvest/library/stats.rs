@@ -251,7 +251,7 @@ impl PatternLibrary {
         v
     }
 
-    /// Statistics of a sample of `steps` drawn from this library ([`super::rarefaction`]).
+    /// Statistics of a sample of `steps` drawn from this library ([`crate::harvest::rarefaction`]).
     /// In control steps, each decision holds for its sources' action repeat, which must then
     /// be one value; a partial library has no sample to draw from.
     pub fn at_steps(&self, steps: u64, unit: StepUnit) -> Result<AtSteps> {
