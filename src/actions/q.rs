@@ -617,10 +617,11 @@ mod tests {
         ] {
             let a: Vec<f32> = (0..m * k).map(|_| r.random_range(-1.0..1.0)).collect();
             let b: Vec<f32> = (0..k * n).map(|_| r.random_range(-1.0..1.0)).collect();
-            // Row-major operands, then both transposed views (column strides).
+            // Row-major operands, `a` as a transposed view (column strides; the kernel too),
+            // and `b` as one (matrixmultiply's path).
             let at: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
             let bt: Vec<f32> = (0..n * k).map(|i| b[(i % k) * n + i / k]).collect();
-            for (av, sa, bv, sb) in [(&a, (k, 1), &b, (n, 1)), (&at, (1, m), &bt, (1, k))] {
+            for (av, sa, bv, sb) in [(&a, (k, 1), &b, (n, 1)), (&at, (1, m), &b, (n, 1)), (&a, (k, 1), &bt, (1, k))] {
                 let (mut fast, mut reference) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
                 super::sgemm(m, k, n, av, sa, bv, sb, &mut fast);
                 // SAFETY: the operands are the whole [m, k] and [k, n] at these strides.
