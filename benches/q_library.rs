@@ -65,9 +65,10 @@ fn main() {
     let flops_naive = 2.0 * ((od + ad) * 64 + 64 * 64 + 64) as f64;
     let flops_split = 2.0 * (64 * 64 + 64) as f64; // + the per-state s W_s, amortised over P
     let only_update = std::env::args().any(|a| a == "--dqn-update");
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1));
     let list = |flag: &str, default: &[usize]| -> Vec<usize> {
-        let args: Vec<String> = std::env::args().collect();
-        match args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)) {
+        match value(flag) {
             Some(v) => v
                 .split(',')
                 .map(|x| x.trim().parse().unwrap_or_else(|_| panic!("{flag}: {x:?} is not a count")))
@@ -76,21 +77,18 @@ fn main() {
         }
     };
     // `k` or `k:m`: the update's shortlist k, the margin's m (`dqn.margin_shortlist`, 0 if left out).
-    let configs: Vec<(usize, usize)> = {
-        let args: Vec<String> = std::env::args().collect();
-        match args.iter().position(|a| a == "--shortlists").and_then(|i| args.get(i + 1)) {
-            Some(v) => v
-                .split(',')
-                .map(|x| {
-                    let count = |c: &str| c.trim().parse().unwrap_or_else(|_| panic!("--shortlists: {x:?} is not k or k:m"));
-                    match x.split_once(':') {
-                        Some((k, m)) => (count(k), count(m)),
-                        None => (count(x), 0),
-                    }
-                })
-                .collect(),
-            None => vec![(0, 0), (8, 0), (4, 0), (8, 1), (4, 1)],
-        }
+    let configs: Vec<(usize, usize)> = match value("--shortlists") {
+        Some(v) => v
+            .split(',')
+            .map(|x| {
+                let count = |c: &str| c.trim().parse().unwrap_or_else(|_| panic!("--shortlists: {x:?} is not k or k:m"));
+                match x.split_once(':') {
+                    Some((k, m)) => (count(k), count(m)),
+                    None => (count(x), 0),
+                }
+            })
+            .collect(),
+        None => vec![(0, 0), (8, 0), (4, 0), (8, 1), (4, 1)],
     };
     dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &configs);
     if only_update {

@@ -596,6 +596,8 @@ unsafe fn matrixmultiply_sgemm(
 #[cfg(test)]
 mod tests {
     use super::LibraryQ;
+    use crate::nn::{Activation, Head, Mlp, MlpConfig};
+    use rand::Rng;
 
     #[test]
     fn the_avx512_product_has_matrixmultiplys_bits() {
@@ -631,8 +633,6 @@ mod tests {
             }
         }
     }
-    use crate::nn::{Activation, Head, Mlp, MlpConfig};
-    use rand::Rng;
 
     /// A critic over 41 observations and 18 muscles on the fused path, and `p` random patterns.
     fn critic_and_patterns(hidden: &[usize], final_init: f32, p: usize, r: &mut crate::util::Rng) -> (Mlp, Vec<Vec<f32>>) {

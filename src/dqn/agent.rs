@@ -119,18 +119,35 @@ impl DqnAgent {
     /// `Q(s, a)` at one action per state, `actions[i]` for state `i` of `n` (critic plus
     /// advantage; `target` picks the target networks): the same bits as `q_all`'s entries.
     fn q_at(&self, obs: &[f32], n: usize, target: bool, actions: &[usize]) -> Result<Vec<f32>> {
+        let pairs: Vec<(u32, u32)> = actions.iter().enumerate().map(|(i, &a)| (i as u32, a as u32)).collect();
+        self.q_of_pairs(obs, n, target, &pairs, None)
+    }
+
+    /// `Q(s, a)` at chosen `(state, action)` pairs of `n` states (critic plus advantage, the
+    /// same bits as `q_all`'s entries); `u`: the advantage's `u(s)` of these states under the
+    /// same networks where the caller has it (`[n, a]`), else computed.
+    fn q_of_pairs(&self, obs: &[f32], n: usize, target: bool, pairs: &[(u32, u32)], u: Option<&[f32]>) -> Result<Vec<f32>> {
         let (lib, critic) = if target {
             (&self.lib_target, &self.target)
         } else {
             (&self.lib, &self.q)
         };
-        let pairs: Vec<(u32, u32)> = actions.iter().enumerate().map(|(i, &a)| (i as u32, a as u32)).collect();
-        let mut q = lib.q_pairs(critic, obs, n, &pairs)?;
-        if let (Some(u), Some(br)) = (self.advantage_weights(obs, n, target)?, &self.branch) {
-            let ad = u.len() / n.max(1);
-            for (i, (q, &a)) in q.iter_mut().zip(actions).enumerate() {
-                *q += br.term(&u[i * ad..(i + 1) * ad], a);
+        let mut q = lib.q_pairs(critic, obs, n, pairs)?;
+        let Some(br) = &self.branch else {
+            return Ok(q);
+        };
+        let computed;
+        let u = match u {
+            Some(u) => u,
+            None => {
+                computed = self.advantage_weights(obs, n, target)?.expect("a branch");
+                &computed
             }
+        };
+        let ad = u.len() / n.max(1);
+        for (q, &(i, a)) in q.iter_mut().zip(pairs) {
+            let i = i as usize;
+            *q += br.term(&u[i * ad..(i + 1) * ad], a as usize);
         }
         Ok(q)
     }
@@ -170,11 +187,7 @@ impl DqnAgent {
     /// label, are scored exactly and the best of them wins: `n * shortlist` critic rows
     /// instead of `n * P`, and one `[n, a] x [a, P]` product.
     fn greedy(&self, obs: &[f32], n: usize, target: bool, bonus: Option<(&[usize], f32)>, u_known: Option<&[f32]>) -> Result<Vec<usize>> {
-        let (lib, critic) = if target {
-            (&self.lib_target, &self.target)
-        } else {
-            (&self.lib, &self.q)
-        };
+        let lib = if target { &self.lib_target } else { &self.lib };
         let p = lib.len();
         let label = |i: usize| bonus.map(|(l, _)| l[i]).filter(|&l| l != usize::MAX);
         let shift = |i: usize, a: usize, q: f32| match (label(i), bonus) {
@@ -194,11 +207,7 @@ impl DqnAgent {
         if k == 0 || k >= p {
             return full_scoring();
         }
-        let ad = lib.actions().dim(1)?;
-        let u = match u_known {
-            Some(u) if !target && self.branch.is_some() => Some(u.to_vec()),
-            _ => self.advantage_weights(obs, n, target)?,
-        };
+        let u = self.advantage_weights_or(obs, n, target, u_known)?;
         // A critic off the fused path (layer norm, other activations) is scored in full.
         let Some(model) = model_scores(lib, obs, n, u.as_deref())? else {
             return full_scoring();
@@ -214,13 +223,7 @@ impl DqnAgent {
             cand.dedup();
             pairs.extend(cand.into_iter().map(|a| (i as u32, a)));
         }
-        let mut q = lib.q_pairs(critic, obs, n, &pairs)?;
-        if let (Some(u), Some(br)) = (&u, &self.branch) {
-            for (q, &(i, a)) in q.iter_mut().zip(&pairs) {
-                let i = i as usize;
-                *q += br.term(&u[i * ad..(i + 1) * ad], a as usize);
-            }
-        }
+        let q = self.q_of_pairs(obs, n, target, &pairs, u.as_deref())?;
         let mut best: Vec<(usize, f32)> = vec![(usize::MAX, f32::NEG_INFINITY); n];
         for (&(i, a), &c) in pairs.iter().zip(&q) {
             let (i, a) = (i as usize, a as usize);
@@ -242,10 +245,7 @@ impl DqnAgent {
         if k == 0 {
             return Ok(None);
         }
-        let u = match u_known {
-            Some(u) if self.branch.is_some() => Some(u.to_vec()),
-            _ => self.advantage_weights(obs, n, false)?,
-        };
+        let u = self.advantage_weights_or(obs, n, false, u_known)?;
         let Some(model) = model_scores(&self.lib, obs, n, u.as_deref())? else {
             return Ok(None);
         };
@@ -295,12 +295,7 @@ impl DqnAgent {
                     .map(move |a| (i as u32, a))
             })
             .collect();
-        let actions: Vec<usize> = pairs.iter().map(|&(_, a)| a as usize).collect();
-        let obs_rows: Vec<f32> = pairs
-            .iter()
-            .flat_map(|&(i, _)| obs[i as usize * self.obs_dim..(i as usize + 1) * self.obs_dim].iter().copied())
-            .collect();
-        let q = self.q_at(&obs_rows, pairs.len(), false, &actions)?;
+        let q = self.q_of_pairs(obs, n, false, &pairs, None)?;
         let mut at = 0;
         Ok((0..n)
             .map(|i| {
@@ -316,6 +311,15 @@ impl DqnAgent {
                 }
             })
             .collect())
+    }
+
+    /// [`Self::advantage_weights`], or the caller's `u_known` (the online networks' values) where
+    /// it has them.
+    fn advantage_weights_or(&self, obs: &[f32], n: usize, target: bool, u_known: Option<&[f32]>) -> Result<Option<Vec<f32>>> {
+        match u_known {
+            Some(u) if !target && self.branch.is_some() => Ok(Some(u.to_vec())),
+            _ => self.advantage_weights(obs, n, target),
+        }
     }
 
     /// `u(s)` of the per-muscle advantage for `n` states, `[n, a]` (None without one).
