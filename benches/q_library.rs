@@ -11,10 +11,11 @@
 //! First, the pattern agent's update from `agents/paper/seed_0` over 214, 1,000 and 2,000
 //! harvested patterns, scoring the whole library and shortlists of 8 and 4, each also with the
 //! margin's maximiser from one candidate on the training pass (`8:1`, `4:1`:
-//! `dqn.margin_shortlist`), beside the DDPG update at the same widths and batch (`dqn_update`
-//! objects; `--dqn-update` runs only these).
+//! `dqn.margin_shortlist`), each on one thread and on two (`dqn.update_threads`), beside the
+//! DDPG update (one thread) at the same widths and batch (`dqn_update` objects;
+//! `--dqn-update` runs only these).
 //!
-//! `cargo bench --bench q_library [-- --json] [--dqn-update] [--patterns 214,1000,2000] [--shortlists 0,8,4,8:1,4:1]`
+//! `cargo bench --bench q_library [-- --json] [--dqn-update] [--patterns 214,1000,2000] [--shortlists 0,8,4,8:1,4:1] [--threads 1,2]`
 use candle_core::{Device, Tensor};
 use musclepat::actions::LibraryQ;
 use musclepat::nn::{Activation, Head, Mlp, MlpConfig};
@@ -90,7 +91,7 @@ fn main() {
             .collect(),
         None => vec![(0, 0), (8, 0), (4, 0), (8, 1), (4, 1)],
     };
-    dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &configs);
+    dqn_update_vs_ddpg(json, &list("--patterns", &[214, 1000, 2000]), &configs, &list("--threads", &[1, 2]));
     if only_update {
         return;
     }
@@ -153,6 +154,7 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
         for pattern_agent in [false, true] {
             let cfg = DqnConfig {
                 branch_advantage: pattern_agent,
+                update_threads: 1,
                 ..Default::default()
             };
             let mut agent = DqnAgent::new(od, &pats, &cfg, &mut rng(2, 0)).unwrap();
@@ -191,7 +193,7 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
 /// maximiser at the batch states, against full scoring's), after 2,000 updates of a shortlist moved
 /// the weights (a count, so it does not depend on the machine's speed). The DDPG update is timed in slices
 /// alternating with each configuration's, so each ratio compares adjacent timings.
-fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]) {
+fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)], threads: &[usize]) {
     use musclepat::ddpg::{Agent, train::load_agent};
     use musclepat::dqn::{DqnAgent, DqnConfig};
     use musclepat::env::Env;
@@ -281,7 +283,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]
             })
             .collect();
         let mut out = Vec::new();
-        for &(k, km) in shortlists {
+        for (&(k, km), &t) in shortlists.iter().flat_map(|c| threads.iter().map(move |t| (c, t))) {
             let dcfg = DqnConfig {
                 branch_advantage: true,
                 batch_size: n,
@@ -291,6 +293,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]
                 margin_weight: 10.0,
                 shortlist: k,
                 margin_shortlist: km,
+                update_threads: t,
                 ..Default::default()
             };
             let mut agent = DqnAgent::new(od, &pats, &dcfg, &mut rng(2, 0)).unwrap();
@@ -326,20 +329,29 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]
                 },
                 &mut ddpg_update,
             );
-            out.push((k, km, ups, ddpg_rate, same as f64 / total as f64, same_margin as f64 / total as f64));
+            out.push((
+                k,
+                km,
+                t,
+                ups,
+                ddpg_rate,
+                same as f64 / total as f64,
+                same_margin as f64 / total as f64,
+            ));
         }
-        for (k, km, ups, ddpg_rate, agree, agree_margin) in out {
+        for (k, km, t, ups, ddpg_rate, agree, agree_margin) in out {
             if json {
                 println!(
                     "{}",
                     serde_json::json!({"name": "dqn_update", "value": ups, "unit": "updates/s", "patterns": p, "shortlist": k,
-                        "margin_shortlist": km, "harvested_patterns": harvested, "batch": n, "updates_per_s": ups,
+                        "margin_shortlist": km, "update_threads": t, "harvested_patterns": harvested, "batch": n, "updates_per_s": ups,
                         "ddpg_updates_per_s": ddpg_rate, "ratio_vs_ddpg": ups / ddpg_rate, "argmax_agreement": agree,
                         "margin_agreement": agree_margin})
                 );
             } else {
                 println!(
-                    "DQN update from agents/paper/seed_0, P = {p:>4} ({harvested} harvested), shortlist {k:>3}, margin's {km}: {ups:>6.0} updates/s, DDPG {ddpg_rate:.0} ({:.2}x), argmax agreement {:.4}, margin's {:.4}",
+                    "DQN update from agents/paper/seed_0, P = {p:>4} ({harvested} harvested), shortlist {k:>3}, margin's {km}, {t} thread{}: {ups:>6.0} updates/s, DDPG {ddpg_rate:.0} ({:.2}x), argmax agreement {:.4}, margin's {:.4}",
+                    if t == 1 { "" } else { "s" },
                     ups / ddpg_rate,
                     agree,
                     agree_margin

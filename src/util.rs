@@ -156,15 +156,42 @@ pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &
     v.try_into().with_context(|| "overrides give an invalid config")
 }
 
+fn machine_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()).max(1)
+}
+
+thread_local! {
+    static CORES_HERE: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// The cores the work on this thread may use: inside a [`per_core`] job its share of the
+/// machine, elsewhere the machine's cores.
+pub fn cores_here() -> usize {
+    match CORES_HERE.get() {
+        0 => machine_cores(),
+        n => n,
+    }
+}
+
 /// Run `job` on every item, at most one per core at a time (independent agents: one thread
 /// each, candle single-threaded inside), returning the results in item order; the first error
 /// (or a panicked thread) is returned after its batch finishes.
+/// Each job's thread gets `cores / jobs at once` as its [`cores_here`].
 pub fn per_core<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> Result<R> + Sync) -> Result<Vec<R>> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
+    let cores = machine_cores();
     let mut results = Vec::with_capacity(items.len());
     for chunk in items.chunks(cores) {
+        let share = (cores / chunk.len()).max(1);
         let outs: Vec<Result<R>> = std::thread::scope(|s| {
-            let handles: Vec<_> = chunk.iter().map(|item| s.spawn(|| job(item))).collect();
+            let handles: Vec<_> = chunk
+                .iter()
+                .map(|item| {
+                    s.spawn(|| {
+                        CORES_HERE.set(share);
+                        job(item)
+                    })
+                })
+                .collect();
             handles
                 .into_iter()
                 .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker thread panicked"))))
@@ -222,4 +249,16 @@ pub fn ensure_widths(field: &str, widths: &[usize]) -> Result<()> {
         "widths from 1 to 4096",
         widths.iter().all(|&w| (1..=4096).contains(&w)),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_per_core_job_gets_its_share_of_the_cores() {
+        let cores = super::machine_cores();
+        assert_eq!(super::cores_here(), cores);
+        let jobs: Vec<usize> = (0..cores.min(2)).collect();
+        let seen = super::per_core(&jobs, |_| Ok(super::cores_here())).unwrap();
+        assert!(seen.iter().all(|&c| c == (cores / jobs.len()).max(1)), "{seen:?} of {cores} cores");
+    }
 }

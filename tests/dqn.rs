@@ -976,3 +976,68 @@ fn the_margin_on_the_training_pass_is_dqfds_margin_over_its_candidates() {
         assert!((la - le).abs() < 1e-5 * (1.0 + le.abs()), "step {step}: loss {la} vs {le}");
     }
 }
+
+#[test]
+fn an_update_on_two_threads_has_one_threads_bits() {
+    // dqn.update_threads = 2: the same losses every update and the same saved weights as one
+    // thread, for the plain critic, the pattern agent's margin (exact and on the training
+    // pass) and the demonstrator's next actions; the split of the targets moves meanwhile.
+    let (pats, b, labels) = pattern_batch(60, 17);
+    let next: Vec<usize> = labels.iter().map(|&l| (l + 3) % 60).collect();
+    let pattern = DqnConfig {
+        branch_advantage: true,
+        lr: 1e-3,
+        margin_weight: 2.0,
+        shortlist: 8,
+        tau: 0.05,
+        ..Default::default()
+    };
+    let cases = [
+        (
+            DqnConfig {
+                lr: 1e-3,
+                ..Default::default()
+            },
+            false,
+            false,
+        ),
+        (pattern.clone(), true, false),
+        (
+            DqnConfig {
+                margin_shortlist: 2,
+                ..pattern.clone()
+            },
+            true,
+            false,
+        ),
+        (DqnConfig { shortlist: 0, ..pattern }, true, true),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (case, (cfg, with_labels, with_next)) in cases.into_iter().enumerate() {
+        let mut saved = Vec::new();
+        let mut losses = Vec::new();
+        for threads in [1, 2] {
+            let cfg = DqnConfig {
+                update_threads: threads,
+                ..cfg.clone()
+            };
+            let mut agent = DqnAgent::new(41, &pats, &cfg, &mut rng(9, 0)).unwrap();
+            let mut l = Vec::new();
+            for _ in 0..40 {
+                l.push(
+                    agent
+                        .update(&b, with_labels.then_some(&labels[..]), with_next.then_some(&next[..]))
+                        .unwrap()
+                        .to_bits(),
+                );
+                agent.sync_target().unwrap();
+            }
+            let path = dir.path().join(format!("case{case}_t{threads}.safetensors"));
+            agent.save(&path).unwrap();
+            saved.push(std::fs::read(&path).unwrap());
+            losses.push(l);
+        }
+        assert_eq!(losses[0], losses[1], "case {case}: losses");
+        assert!(saved[0] == saved[1], "case {case}: weights differ");
+    }
+}

@@ -47,6 +47,14 @@ pub struct DqnAgent {
     lib_target: LibraryQ,
     updates: u64,
     branch: Option<Branch>,
+    // `dqn.update_threads`, resolved.
+    update_threads: usize,
+    // The threads beside the caller's that run the dense update's second halves (always the
+    // same ones, so their caches stay warm), made at the first update.
+    pool: Option<rayon::ThreadPool>,
+    // Next states whose targets the calling thread computes after its training pass, moved
+    // each update toward the split where both halves take as long (any split: the same bits).
+    caller_targets: usize,
 }
 
 impl DqnAgent {
@@ -88,6 +96,10 @@ impl DqnAgent {
         } else {
             None
         };
+        let update_threads = match cfg.update_threads {
+            0 => crate::util::cores_here().min(2),
+            t => t,
+        };
         Ok(Self {
             lib: LibraryQ::new(&q, obs_dim, actions)?,
             lib_target: LibraryQ::new(&target, obs_dim, actions)?,
@@ -98,6 +110,9 @@ impl DqnAgent {
             obs_dim,
             updates: 0,
             branch,
+            update_threads,
+            pool: None,
+            caller_targets: 0,
         })
     }
 

@@ -142,6 +142,15 @@ pub struct DqnConfig {
     /// activations) the maximiser is every pattern's, as with 0.
     #[serde(skip_serializing_if = "crate::util::is_zero")]
     pub margin_shortlist: usize,
+    /// Threads one update runs on: 2 computes the Bellman targets (the next states' maxima
+    /// and target values) beside the batch states' passes (the advantage, the margin's
+    /// maximisers, the critic's training pass), then the critic's and the advantage's
+    /// backward passes side by side; more adds nothing. The same results, bit for bit, at
+    /// any count. 0 (default): the cores left to this agent (the machine's cores over the
+    /// agents training at once, see [`crate::util::per_core`]), at most 2. Dense path only
+    /// (ReLU, no layer norm); candle's stays on one thread.
+    #[serde(skip_serializing_if = "crate::util::is_zero")]
+    pub update_threads: usize,
     /// Draw exploratory actions (uniform before `learning_starts`, epsilon's afterwards) in
     /// proportion to each library pattern's harvest count instead of uniformly, so that
     /// exploration executes the patterns the library's agents executed as often as they did
@@ -195,6 +204,7 @@ impl Default for DqnConfig {
             branch_centered: false,
             shortlist: 0,
             margin_shortlist: 0,
+            update_threads: 0,
             huber_delta: 1.0,
             decoupled: false,
             grow_after: 0,

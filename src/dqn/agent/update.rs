@@ -29,21 +29,27 @@ impl DqnAgent {
     /// The Bellman targets of a batch: `r + gamma^k (1 - done) Q'(s', a')`, `a'` the online
     /// greedy choice (Double DQN), the target's, or the demonstrator's (`next_labels`).
     fn targets(&self, b: &Batch, next_labels: Option<&[usize]>) -> Result<Vec<f32>> {
-        let a_next = match next_labels {
-            Some(l) => l.to_vec(),
-            None => self.greedy(&b.next_obs, b.n, !self.cfg.double_dqn, None, None)?,
-        };
-        self.targets_at(b, &a_next)
+        self.targets_of(b, 0..b.n, next_labels)
     }
 
-    /// The Bellman targets with the next actions `a_next` given.
-    fn targets_at(&self, b: &Batch, a_next: &[usize]) -> Result<Vec<f32>> {
-        let n = b.n;
-        let q_next = self.q_at(&b.next_obs, n, true, a_next)?;
-        Ok((0..n)
-            .map(|i| {
+    /// [`Self::targets`] of the batch's transitions `states` only: each state's target is
+    /// computed alone, so any split of a batch gives its values bit for bit.
+    fn targets_of(&self, b: &Batch, states: std::ops::Range<usize>, next_labels: Option<&[usize]>) -> Result<Vec<f32>> {
+        let od = self.obs_dim;
+        let (m, next) = (states.len(), &b.next_obs[states.start * od..states.end * od]);
+        if m == 0 {
+            return Ok(Vec::new());
+        }
+        let a_next = match next_labels {
+            Some(l) => l[states.clone()].to_vec(),
+            None => self.greedy(next, m, !self.cfg.double_dqn, None, None)?,
+        };
+        let q_next = self.q_at(next, m, true, &a_next)?;
+        Ok(states
+            .zip(q_next)
+            .map(|(i, q)| {
                 let disc = (1.0 - b.done[i]) * (self.cfg.gamma as f32).powi(b.act[2 * i + 1] as i32);
-                b.rew[i] + disc * q_next[i]
+                b.rew[i] + disc * q
             })
             .collect())
     }
@@ -51,93 +57,51 @@ impl DqnAgent {
     /// The update of [`Self::update_candle`] on plain arrays ([`crate::nn::dense`]): one
     /// critic pass over the TD rows and, with labels, the margin loss's two rows per state, one
     /// pass of the advantage network, gradients by hand, global-norm clipping, Adam in place.
-    /// The same loss and gradients up to float rounding (not candle's bits).
+    /// The same loss and gradients up to float rounding (not candle's bits). With
+    /// `dqn.update_threads = 2` its independent halves run side by side.
     fn update_dense(&mut self, b: &Batch, labels: Option<&[usize]>, next_labels: Option<&[usize]>) -> Result<f32> {
-        let (n, od) = (b.n, self.obs_dim);
+        let n = b.n;
+        if self.update_threads > 1 && self.pool.is_none() {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(self.update_threads - 1)
+                .thread_name(|i| format!("dqn-update-{i}"))
+                .build()
+                .map_err(|e| anyhow::anyhow!("dqn.update_threads = {}: no threads for the update: {e}", self.update_threads))?;
+            self.pool = Some(pool);
+        }
+        let pool = self.pool.as_ref();
         let margin = labels.filter(|_| self.cfg.margin_weight > 0.0);
         let m = self.cfg.margin as f32;
-        // The advantage network's pass over the batch states, kept for its backward: its
-        // outputs are also the margin's u(s) there.
-        let branch = match &self.branch {
-            Some(br) => {
-                let bs = Shape::of(&br.u)?;
-                let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
-                Some((bs, bt))
-            }
-            None => None,
-        };
-        let u_batch = branch.as_ref().map(|(_, bt)| bt.out.as_slice());
-        // `dqn.margin_shortlist`: the margin's candidates go into the training pass below.
-        let cands = match margin {
-            Some(l) => self.margin_candidates(&b.obs, n, l, u_batch)?,
-            None => None,
-        };
-        let (y, star) = match margin {
-            Some(_) if cands.is_some() => (self.targets(b, next_labels)?, None),
-            // Double DQN's next actions and the margin's maxima both use the online networks:
-            // one pass over the next states and the batch states together.
-            Some(l) if next_labels.is_none() && self.cfg.double_dqn => {
-                let both = [b.next_obs.as_slice(), &b.obs].concat();
-                let tags: Vec<usize> = std::iter::repeat_n(usize::MAX, n).chain(l.iter().copied()).collect();
-                let u = match (self.advantage_weights(&b.next_obs, n, false)?, u_batch) {
-                    (Some(next), Some(batch)) => Some([next.as_slice(), batch].concat()),
-                    _ => None,
-                };
-                let picks = self.greedy(&both, 2 * n, false, Some((&tags, m)), u.as_deref())?;
-                (self.targets_at(b, &picks[..n])?, Some(picks[n..].to_vec()))
-            }
-            Some(l) => (
-                self.targets(b, next_labels)?,
-                Some(self.greedy(&b.obs, n, false, Some((l, m)), u_batch)?),
-            ),
-            None => (self.targets(b, next_labels)?, None),
-        };
-        let taken: Vec<usize> = (0..n).map(|i| b.act[2 * i] as usize).collect();
-        // The critic's rows: each distinct (state, action) the loss reads once. TD reads
-        // (s, a taken); the margin (s, its maximiser) and (s, label) where they differ (where
-        // they agree its term is 0 with zero gradient). A demonstrator's own transitions share
-        // the taken and label rows.
-        let mut rows: Vec<(usize, usize)> = taken.iter().copied().enumerate().collect();
-        let row_of = |rows: &mut Vec<(usize, usize)>, i: usize, a: usize| {
-            if taken[i] == a {
-                return i;
-            }
-            match rows[n..].iter().position(|&r| r == (i, a)) {
-                Some(j) => n + j,
-                None => {
-                    rows.push((i, a));
-                    rows.len() - 1
-                }
-            }
-        };
-        // (row of the maximiser, row of the label) per state whose margin term is live.
-        let mut live: Vec<(usize, usize)> = Vec::new();
-        if let (Some(l), Some(star)) = (margin, &star) {
-            for i in 0..n {
-                if star[i] != l[i] {
-                    let hi = row_of(&mut rows, i, star[i]);
-                    let lo = row_of(&mut rows, i, l[i]);
-                    live.push((hi, lo));
-                }
-            }
+        // The batch states' passes do not read the next states', nor these theirs. The calling
+        // thread also targets the first `split` next states, so both halves take as long.
+        let split = self.caller_targets.min(n);
+        let ((pass, y_first, t_caller), (y_rest, t_pool)) = both(
+            pool,
+            || {
+                let t = std::time::Instant::now();
+                let pass = self.training_pass(b, margin);
+                (pass, self.targets_of(b, 0..split, next_labels), t.elapsed().as_secs_f64())
+            },
+            || {
+                let t = std::time::Instant::now();
+                (self.targets_of(b, split..n, next_labels), t.elapsed().as_secs_f64())
+            },
+        );
+        if pool.is_some() {
+            self.caller_targets = rebalanced(split, n, t_caller, t_pool);
         }
-        // (rows of the candidates, row of the label) per state, the maximiser chosen below.
-        let mut on_tape: Vec<(Vec<usize>, usize)> = Vec::new();
-        if let (Some(l), Some(cands)) = (margin, &cands) {
-            for (i, c) in cands.iter().enumerate().filter(|(_, c)| !c.is_empty()) {
-                let his = c.iter().map(|&a| row_of(&mut rows, i, a as usize)).collect();
-                on_tape.push((his, row_of(&mut rows, i, l[i])));
-            }
-        }
+        let (
+            TrainingPass {
+                rows,
+                mut live,
+                on_tape,
+                tape,
+                branch,
+            },
+            mut y,
+        ) = (pass?, y_first?);
+        y.extend(y_rest?);
         let ad = self.lib.actions().dim(1)?;
-        let acts = self.lib.actions_flat();
-        let mut x = Vec::with_capacity(rows.len() * (od + ad));
-        for &(i, a) in &rows {
-            x.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
-            x.extend_from_slice(&acts[a * ad..(a + 1) * ad]);
-        }
-        let shape = Shape::of(&self.q)?;
-        let tape = with_params(&self.q, |p| shape.forward(p, &x, rows.len()))?;
         let mut q = tape.out.clone();
         if let (Some(br), Some((_, bt))) = (&self.branch, &branch) {
             for (r, &(i, a)) in rows.iter().enumerate() {
@@ -176,9 +140,12 @@ impl DqnAgent {
             grad_q[hi] += w * inv_n;
             grad_q[lo] -= w * inv_n;
         }
-        let mut grads = with_params(&self.q, |p| shape.backward(p, &tape, &grad_q, None, true, None))?.params;
-        let mut branch_grads = Vec::new();
-        if let (Some(br), Some((bs, bt))) = (&self.branch, &branch) {
+        let shape = Shape::of(&self.q)?;
+        let critic_backward = || with_params(&self.q, |p| shape.backward(p, &tape, &grad_q, None, true, None)).map(|g| g.params);
+        let branch_backward = || -> Result<Vec<Vec<f32>>> {
+            let (Some(br), Some((bs, bt))) = (&self.branch, &branch) else {
+                return Ok(Vec::new());
+            };
             // dL/du(s_i) = sum over state i's rows of dL/dQ * code(a).
             let mut gu = vec![0.0f32; n * ad];
             for (r, &(i, a)) in rows.iter().enumerate() {
@@ -187,8 +154,10 @@ impl DqnAgent {
                     *g += grad_q[r] * br.grad(u, *c);
                 }
             }
-            branch_grads = with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params;
-        }
+            Ok(with_params(&br.u, |p| bs.backward(p, bt, &gu, None, true, None))?.params)
+        };
+        let (grads, branch_grads) = both(pool, critic_backward, branch_backward);
+        let (mut grads, mut branch_grads) = (grads?, branch_grads?);
         if self.cfg.max_grad_norm > 0.0 {
             let sq: f64 = grads
                 .iter()
@@ -202,13 +171,103 @@ impl DqnAgent {
                 grads.iter_mut().chain(branch_grads.iter_mut()).flatten().for_each(|g| *g *= s);
             }
         }
-        self.opt.step_in_place(&self.q.vars(), &grads)?;
-        if let Some(br) = &mut self.branch {
-            br.opt.step_in_place(&br.u.vars(), &branch_grads)?;
-        }
-        self.lib.refresh(&self.q)?;
+        let (opt, critic, lib, adv) = (&mut self.opt, &self.q, &mut self.lib, &mut self.branch);
+        let (stepped, adv_stepped) = both(
+            pool,
+            || -> Result<()> {
+                opt.step_in_place(&critic.vars(), &grads)?;
+                lib.refresh(critic)
+            },
+            || match adv {
+                Some(br) => br.opt.step_in_place(&br.u.vars(), &branch_grads),
+                None => Ok(()),
+            },
+        );
+        stepped?;
+        adv_stepped?;
         self.updates += 1;
         Ok(loss as f32)
+    }
+
+    /// The batch states' half of [`Self::update_dense`]: the advantage network's pass, the
+    /// margin's maximisers (or its candidates, `dqn.margin_shortlist`), the critic's training
+    /// pass over every row the loss reads.
+    fn training_pass(&self, b: &Batch, margin: Option<&[usize]>) -> Result<TrainingPass> {
+        let (n, od) = (b.n, self.obs_dim);
+        let m = self.cfg.margin as f32;
+        // The advantage network's pass over the batch states, kept for its backward: its
+        // outputs are also the margin's u(s) there.
+        let branch = match &self.branch {
+            Some(br) => {
+                let bs = Shape::of(&br.u)?;
+                let bt = with_params(&br.u, |p| bs.forward(p, &b.obs, n))?;
+                Some((bs, bt))
+            }
+            None => None,
+        };
+        let u_batch = branch.as_ref().map(|(_, bt)| bt.out.as_slice());
+        // `dqn.margin_shortlist`: the margin's candidates go into the training pass below.
+        let cands = match margin {
+            Some(l) => self.margin_candidates(&b.obs, n, l, u_batch)?,
+            None => None,
+        };
+        let star = match margin {
+            Some(l) if cands.is_none() => Some(self.greedy(&b.obs, n, false, Some((l, m)), u_batch)?),
+            _ => None,
+        };
+        let taken: Vec<usize> = (0..n).map(|i| b.act[2 * i] as usize).collect();
+        // The critic's rows: each distinct (state, action) the loss reads once. TD reads
+        // (s, a taken); the margin (s, its maximiser) and (s, label) where they differ (where
+        // they agree its term is 0 with zero gradient). A demonstrator's own transitions share
+        // the taken and label rows.
+        let mut rows: Vec<(usize, usize)> = taken.iter().copied().enumerate().collect();
+        let row_of = |rows: &mut Vec<(usize, usize)>, i: usize, a: usize| {
+            if taken[i] == a {
+                return i;
+            }
+            match rows[n..].iter().position(|&r| r == (i, a)) {
+                Some(j) => n + j,
+                None => {
+                    rows.push((i, a));
+                    rows.len() - 1
+                }
+            }
+        };
+        // (row of the maximiser, row of the label) per state whose margin term is live.
+        let mut live: Vec<(usize, usize)> = Vec::new();
+        if let (Some(l), Some(star)) = (margin, &star) {
+            for i in 0..n {
+                if star[i] != l[i] {
+                    let hi = row_of(&mut rows, i, star[i]);
+                    let lo = row_of(&mut rows, i, l[i]);
+                    live.push((hi, lo));
+                }
+            }
+        }
+        // (rows of the candidates, row of the label) per state, the maximiser chosen later.
+        let mut on_tape: Vec<(Vec<usize>, usize)> = Vec::new();
+        if let (Some(l), Some(cands)) = (margin, &cands) {
+            for (i, c) in cands.iter().enumerate().filter(|(_, c)| !c.is_empty()) {
+                let his = c.iter().map(|&a| row_of(&mut rows, i, a as usize)).collect();
+                on_tape.push((his, row_of(&mut rows, i, l[i])));
+            }
+        }
+        let ad = self.lib.actions().dim(1)?;
+        let acts = self.lib.actions_flat();
+        let mut x = Vec::with_capacity(rows.len() * (od + ad));
+        for &(i, a) in &rows {
+            x.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            x.extend_from_slice(&acts[a * ad..(a + 1) * ad]);
+        }
+        let shape = Shape::of(&self.q)?;
+        let tape = with_params(&self.q, |p| shape.forward(p, &x, rows.len()))?;
+        Ok(TrainingPass {
+            rows,
+            live,
+            on_tape,
+            tape,
+            branch,
+        })
     }
 
     /// [`Self::update`] through candle's autograd whatever the networks: the reference the
@@ -270,5 +329,98 @@ impl DqnAgent {
         let q_e = self.q_train(obs, &self.lib.actions().index_select(&lab, 0)?, &lab)?;
         let margins = Tensor::from_vec(margins, (n, 1), dev)?;
         Ok(((q_star + margins)? - q_e)?.mean_all()?)
+    }
+}
+
+/// The critic's training pass of [`DqnAgent::update_dense`] and what its loss reads.
+struct TrainingPass {
+    /// (batch state, action) of each row; the first `n` are the taken actions.
+    rows: Vec<(usize, usize)>,
+    /// (maximiser's row, label's row) of each state whose margin term is live.
+    live: Vec<(usize, usize)>,
+    /// (candidates' rows, label's row) per state under `dqn.margin_shortlist`.
+    on_tape: Vec<(Vec<usize>, usize)>,
+    tape: dense::Tape,
+    /// The advantage network's shape and pass over the batch states.
+    branch: Option<(Shape, dense::Tape)>,
+}
+
+/// `a` on this thread and `b` on `pool`'s, side by side, where there is a pool, else one
+/// after the other: the same results either way.
+fn both<A: Send, B: Send>(pool: Option<&rayon::ThreadPool>, a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    let Some(pool) = pool else {
+        return (a(), b());
+    };
+    let mut done_b = None;
+    let done_a = pool.in_place_scope(|s| {
+        s.spawn(|_| done_b = Some(b()));
+        a()
+    });
+    (done_a, done_b.expect("the scope ends after its spawned job"))
+}
+
+/// The next split of a batch's `n` targets between the calling thread (the first `split`,
+/// after its training pass, taking `t_caller` seconds in all) and the pool (the rest, in
+/// `t_pool`): one state toward the side that finished first where the gap is more than a
+/// state's worth.
+fn rebalanced(split: usize, n: usize, t_caller: f64, t_pool: f64) -> usize {
+    let per_state = t_pool / (n - split).max(1) as f64;
+    if t_pool - t_caller > per_state && split < n {
+        split + 1
+    } else if t_caller - t_pool > per_state && split > 0 {
+        split - 1
+    } else {
+        split
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn targets_of_any_split_are_the_batchs_targets() {
+        let mut r = crate::util::rng(4, 0);
+        let pats: Vec<Vec<f32>> = (0..30).map(|_| (0..18).map(|_| f32::from(r.random::<bool>())).collect()).collect();
+        let n = 20;
+        let b = Batch {
+            obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
+            act: (0..n)
+                .flat_map(|_| [r.random_range(0..30) as f32, r.random_range(1..4) as f32])
+                .collect(),
+            rew: (0..n).map(|_| r.random_range(-3.0..3.0)).collect(),
+            next_obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
+            done: (0..n).map(|i| f32::from(i % 4 == 0)).collect(),
+            n,
+        };
+        let cfg = DqnConfig {
+            branch_advantage: true,
+            shortlist: 5,
+            ..Default::default()
+        };
+        let agent = DqnAgent::new(41, &pats, &cfg, &mut r).unwrap();
+        let whole = agent.targets(&b, None).unwrap();
+        for split in [0, 1, 7, 19, 20] {
+            let mut y = agent.targets_of(&b, 0..split, None).unwrap();
+            y.extend(agent.targets_of(&b, split..n, None).unwrap());
+            assert_eq!(
+                y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                whole.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "split {split}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_split_moves_a_state_toward_the_side_that_finished_first() {
+        // The pool took 4 ms for 40 states (0.1 ms each): the caller, 1 ms faster, takes one more.
+        assert_eq!(rebalanced(24, 64, 3.0e-3, 4.0e-3), 25);
+        assert_eq!(rebalanced(24, 64, 5.0e-3, 4.0e-3), 23);
+        // Within a state's worth: kept.
+        assert_eq!(rebalanced(24, 64, 3.95e-3, 4.0e-3), 24);
+        // At the ends.
+        assert_eq!(rebalanced(0, 64, 9.0e-3, 1.0e-3), 0);
+        assert_eq!(rebalanced(64, 64, 0.0, 1.0e-3), 64);
     }
 }
