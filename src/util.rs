@@ -175,8 +175,9 @@ pub fn cores_here() -> usize {
 
 /// Run `job` on every item, at most one per core at a time (independent agents: one thread
 /// each, candle single-threaded inside), returning the results in item order; the first error
-/// (or a panicked thread) is returned after its batch finishes.
-/// Each job's thread gets `cores / jobs at once` as its [`cores_here`].
+/// (or a panicked thread) is returned after its batch finishes. Each job's [`cores_here`] is
+/// the machine's cores over the jobs running at once (a DQN agent's `dqn.update_threads = 0`
+/// reads it).
 pub fn per_core<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> Result<R> + Sync) -> Result<Vec<R>> {
     let cores = machine_cores();
     let mut results = Vec::with_capacity(items.len());
