@@ -982,6 +982,14 @@ fn an_update_on_two_threads_has_one_threads_bits() {
     // dqn.update_threads = 2: the same losses every update and the same saved weights as one
     // thread, for the plain critic, the pattern agent's margin (exact and on the training
     // pass) and the demonstrator's next actions; the split of the targets moves meanwhile.
+    let err = DqnConfig {
+        update_threads: 65,
+        ..Default::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("dqn.update_threads = 65"), "{err}");
     let (pats, b, labels) = pattern_batch(60, 17);
     let next: Vec<usize> = labels.iter().map(|&l| (l + 3) % 60).collect();
     let pattern = DqnConfig {

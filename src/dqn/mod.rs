@@ -592,6 +592,12 @@ impl DqnConfig {
             self.margin_shortlist == 0 || self.shortlist > 0,
         )?;
         ensure_setting(
+            "dqn.update_threads",
+            self.update_threads,
+            "from 0 (the cores left to the agent, at most 2) to 64",
+            self.update_threads <= 64,
+        )?;
+        ensure_setting(
             "dqn.explore_hold",
             self.explore_hold,
             "0 (off) or a finite exponent above 1",
