@@ -234,11 +234,13 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
     musclepat::dqn::train(&cfg, a.path(), false, false).unwrap();
     // b: stopped at its first checkpoint after 1500 steps (epsilon decays over the whole run,
     // so the run is cut short rather than shortened), then resumed.
-    // Cut without a TensorBoard log: a resume may turn it on (it is rebuilt from the CSVs).
-    let quiet = musclepat::dqn::DqnTrainConfig {
+    // Cut without a TensorBoard log: a resume may turn it on (it is rebuilt from the CSVs);
+    // and on one update thread: a resume may change that too (the same bits).
+    let mut quiet = musclepat::dqn::DqnTrainConfig {
         tensorboard: false,
         ..cfg.clone()
     };
+    quiet.dqn.update_threads = 1;
     let cut = musclepat::dqn::train_until(&quiet, b.path(), false, false, Some(1500)).unwrap();
     assert!(cut.steps >= 1500 && cut.steps < 3000, "stopped at {}", cut.steps);
     assert!(!b.path().join(musclepat::run::tensorboard::EVENT_FILE).exists());

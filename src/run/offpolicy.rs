@@ -144,16 +144,22 @@ macro_rules! loop_config {
     };
 }
 
-/// Config fields that only choose what a run logs, so a resume may change them.
-const LOGGING_FIELDS: [&str; 1] = ["tensorboard"];
+/// Config fields that do not change what a run computes (what it logs, the threads an update
+/// uses), so a resume may change them: a top-level name or a `table.name` path.
+const FREE_FIELDS: [&str; 2] = ["tensorboard", "dqn.update_threads"];
 
-/// Whether two configs are the same but for [`LOGGING_FIELDS`].
-fn differs_only_in_logging<C: Serialize>(a: &C, b: &C) -> Result<bool> {
+/// Whether two configs are the same but for [`FREE_FIELDS`].
+fn differs_only_in_free_fields<C: Serialize>(a: &C, b: &C) -> Result<bool> {
     let strip = |c: &C| -> Result<toml::Value> {
         let mut v = toml::Value::try_from(c)?;
-        if let Some(t) = v.as_table_mut() {
-            for f in LOGGING_FIELDS {
-                t.remove(f);
+        for f in FREE_FIELDS {
+            let (table, name) = f.split_once('.').map_or((None, f), |(t, n)| (Some(t), n));
+            let t = match table {
+                Some(t) => v.get_mut(t).and_then(toml::Value::as_table_mut),
+                None => v.as_table_mut(),
+            };
+            if let Some(t) = t {
+                t.remove(name);
             }
         }
         Ok(v)
@@ -230,7 +236,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let log = if resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
-            if !differs_only_in_logging(&saved, c.config)? {
+            if !differs_only_in_free_fields(&saved, c.config)? {
                 bail!(
                     "{}: config differs from the run being resumed (use the saved config, or a new --out)",
                     dir.join("config.toml").display()
@@ -424,4 +430,38 @@ fn truncate_restarts(dir: &Path, rows: u64) -> Result<()> {
     let text = read_to_string(&path)?;
     let kept: Vec<&str> = text.lines().take(1 + rows as usize).collect();
     write_atomic(&path, (kept.join("\n") + "\n").as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::differs_only_in_free_fields;
+
+    #[derive(serde::Serialize)]
+    struct Inner {
+        lr: f64,
+        update_threads: usize,
+    }
+
+    #[derive(serde::Serialize)]
+    struct Config {
+        tensorboard: bool,
+        seed: u64,
+        dqn: Inner,
+    }
+
+    fn config(tensorboard: bool, seed: u64, lr: f64, update_threads: usize) -> Config {
+        Config {
+            tensorboard,
+            seed,
+            dqn: Inner { lr, update_threads },
+        }
+    }
+
+    #[test]
+    fn a_resume_may_change_the_logging_and_the_threads_only() {
+        let saved = config(true, 0, 1e-3, 0);
+        assert!(differs_only_in_free_fields(&saved, &config(false, 0, 1e-3, 1)).unwrap());
+        assert!(!differs_only_in_free_fields(&saved, &config(true, 1, 1e-3, 0)).unwrap());
+        assert!(!differs_only_in_free_fields(&saved, &config(true, 0, 3e-4, 2)).unwrap());
+    }
 }
