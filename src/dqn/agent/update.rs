@@ -95,6 +95,7 @@ impl DqnAgent {
                 rows,
                 mut live,
                 on_tape,
+                shape,
                 tape,
                 branch,
             },
@@ -140,7 +141,6 @@ impl DqnAgent {
             grad_q[hi] += w * inv_n;
             grad_q[lo] -= w * inv_n;
         }
-        let shape = Shape::of(&self.q)?;
         let critic_backward = || with_params(&self.q, |p| shape.backward(p, &tape, &grad_q, None, true, None)).map(|g| g.params);
         let branch_backward = || -> Result<Vec<Vec<f32>>> {
             let (Some(br), Some((bs, bt))) = (&self.branch, &branch) else {
@@ -265,6 +265,7 @@ impl DqnAgent {
             rows,
             live,
             on_tape,
+            shape,
             tape,
             branch,
         })
@@ -340,6 +341,8 @@ struct TrainingPass {
     live: Vec<(usize, usize)>,
     /// (candidates' rows, label's row) per state under `dqn.margin_shortlist`.
     on_tape: Vec<(Vec<usize>, usize)>,
+    /// The critic's shape and training pass.
+    shape: Shape,
     tape: dense::Tape,
     /// The advantage network's shape and pass over the batch states.
     branch: Option<(Shape, dense::Tape)>,
