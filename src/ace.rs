@@ -153,9 +153,12 @@ pub struct AceConfig {
     pub expansion: Expansion,
     /// Test episodes.
     pub episodes: usize,
+    /// A 2017 round's conditions in place of the first agent's own runner settings.
+    pub conditions: Option<crate::env::Conditions>,
 }
 
-/// Evaluate `A{actors}C{critics}` (optionally with a library) on the env of the first agent.
+/// Evaluate `A{actors}C{critics}` (optionally with a library) on the env of the first agent
+/// (under `conditions` when set).
 pub fn evaluate_ace(runs: &[PathBuf], cfg: &AceConfig) -> Result<(EvalStats, ChoiceCounts)> {
     let mut agents = Vec::new();
     for r in runs {
@@ -173,7 +176,10 @@ pub fn evaluate_ace(runs: &[PathBuf], cfg: &AceConfig) -> Result<(EvalStats, Cho
         &agents[..cfg.critics],
         lib.as_ref().map(|l| (l, cfg.top, cfg.expansion)),
     )?;
-    let (_, tcfg) = load_agent(first(&agents))?;
+    let (_, mut tcfg) = load_agent(first(&agents))?;
+    if let Some(c) = cfg.conditions {
+        tcfg.runner = c.apply(&tcfg.runner);
+    }
     let mut env = build_env(&tcfg)?;
     let mut counts = ChoiceCounts::default();
     let stats = evaluate_policy(&mut env, cfg.episodes, |o| {

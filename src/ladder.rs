@@ -1,5 +1,5 @@
-//! The ladder: one DDPG agent's policy evaluated rung by rung from continuous to discrete,
-//! so a user sees where a gait is lost on the way to a pattern policy.
+//! The ladder: one agent's policy evaluated rung by rung from continuous to discrete, so a
+//! user sees where a gait is lost on the way to a pattern policy. A DDPG agent's rungs:
 //!
 //! 1. `continuous`: the actor's raw outputs.
 //! 2. `binarized`: each output binarized at the library's threshold (the pattern the
@@ -9,14 +9,20 @@
 //! 5. `dqn` / `dqn-best`: DQN agents over a library (final and validation-kept weights);
 //!    `decqn` / `decqn-best`: DecQN agents (every pattern theirs to choose).
 //!
+//! A PPO agent's (a Bernoulli policy is a pattern policy already): `sampled` (the policy's
+//! draws, as in training; sampling seed 0), `greedy` (each muscle on where its logit is
+//! positive: what `eval` and `harvest` run), `nearest` (the library pattern nearest the
+//! greedy one), then the DQN rungs. It has no Q(s, a) critic, so no `critic` rung.
+//!
 //! Every rung runs the same protocol ([`crate::run::evaluate_policy`]: deterministic,
 //! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
 //! its executed pattern equals the actor's binarized one.
 
 use crate::actions::{LibraryQ, library_actions};
-use crate::ddpg::train::{build_env, load_agent};
+use crate::ddpg::train::load_agent;
 use crate::dqn;
-use crate::env::Env;
+use crate::env::wrappers::ActionRepeat;
+use crate::env::{ActionSpace, Env};
 use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
 use crate::run::{EvalEnv, EvalStats, evaluate_policy};
 use anyhow::{Context, Result, bail};
@@ -75,10 +81,12 @@ impl Default for LadderConfig {
 /// Rungs run in parallel, one per core.
 pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig) -> Result<Vec<Rung>> {
     let lib = PatternLibrary::load(library)?;
-    let mut jobs: Vec<(&str, PathBuf)> = ["continuous", "binarized", "nearest", "critic"]
-        .into_iter()
-        .map(|r| (r, agent.to_path_buf()))
-        .collect();
+    let own: &[&str] = if crate::ppo::is_ppo_run(agent)? {
+        &["sampled", "greedy", "nearest"]
+    } else {
+        &["continuous", "binarized", "nearest", "critic"]
+    };
+    let mut jobs: Vec<(&str, PathBuf)> = own.iter().copied().map(|r| (r, agent.to_path_buf())).collect();
     for d in dqns {
         if !dqn::is_dqn_run(d)? {
             bail!("{}: not a DQN agent folder (its config has no [dqn] table)", d.display());
@@ -98,17 +106,50 @@ pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig
     })
 }
 
+/// The agent a ladder starts from: its env, and its policy's action and pattern per observation.
+struct Source {
+    env: String,
+    runner: crate::env::RunnerConfig,
+    action_repeat: usize,
+    /// The action the `continuous` (DDPG) or `greedy` (PPO) rung executes.
+    act: Policy,
+}
+
+fn source_of(agent_dir: &Path, conditions: &EvalEnv) -> Result<Source> {
+    if crate::ppo::is_ppo_run(agent_dir)? {
+        let (agent, pcfg) = crate::ppo::load_agent(agent_dir, false)?;
+        return Ok(Source {
+            env: pcfg.env.clone(),
+            runner: conditions.apply(&pcfg.runner)?,
+            action_repeat: pcfg.action_repeat,
+            act: Box::new(move |o| agent.act(o)),
+        });
+    }
+    let (agent, tcfg) = load_agent(agent_dir)?;
+    Ok(Source {
+        env: tcfg.env.clone(),
+        runner: conditions.apply(&tcfg.runner)?,
+        action_repeat: tcfg.ddpg.action_repeat,
+        act: Box::new(move |o| agent.act_continuous(o)),
+    })
+}
+
+impl Source {
+    /// A fresh env as the agent's, under the ladder's conditions.
+    fn env(&self) -> Result<ActionRepeat> {
+        Ok(ActionRepeat::new(crate::env::make(&self.env, &self.runner)?, self.action_repeat))
+    }
+}
+
 fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: &LadderConfig) -> Result<Rung> {
-    let (agent, mut tcfg) = load_agent(agent_dir)?;
     let conditions = EvalEnv {
         conditions: cfg.conditions,
         reset_noise_scale: cfg.reset_noise_scale,
         difficulty: cfg.difficulty,
         ..Default::default()
     };
-    tcfg.runner = conditions.apply(&tcfg.runner)?;
+    let src = source_of(agent_dir, &conditions)?;
     let threshold = lib.threshold();
-    let set = library_actions(lib, agent.low.len(), cfg.top, Expansion::None)?;
     let patterns: Vec<Pattern> = lib.action_set(cfg.top, Expansion::None)?;
     let (mut same, mut decisions) = (0u64, 0u64);
     let mut count = |executed: &[f32], actor: Pattern| -> Result<()> {
@@ -117,19 +158,44 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
         Ok(())
     };
     let stats = match rung {
-        "continuous" => evaluate_policy(&mut build_env(&tcfg)?, cfg.episodes, |o| agent.act_continuous(o))?,
-        "binarized" | "nearest" | "critic" => {
-            let mut env = build_env(&tcfg)?;
-            let lq = LibraryQ::new(&agent.critic, env.observation_size(), &set.critic_inputs)?;
+        "continuous" | "greedy" => {
+            let mut env = src.env()?;
+            evaluate_policy(&mut env, cfg.episodes, |o| (src.act)(o))?
+        }
+        "sampled" => {
+            let (agent, _) = crate::ppo::load_agent(agent_dir, false)?;
+            let mut env = src.env()?;
+            let mut rng = crate::util::rng(0, 0);
             evaluate_policy(&mut env, cfg.episodes, |o| {
-                let bin = binarize(&agent.act_continuous(o)?, threshold)?;
-                let a = match rung {
-                    "binarized" => bin.excitations(),
-                    "nearest" => {
+                let a = agent.act_sampled(o, &mut rng)?;
+                count(&a, binarize(&(src.act)(o)?, threshold)?)?;
+                Ok(a)
+            })?
+        }
+        "binarized" | "nearest" | "critic" => {
+            let mut env = src.env()?;
+            let width = match env.action_space() {
+                ActionSpace::Box { low, .. } => low.len(),
+                ActionSpace::Discrete(_) => bail!("{}: a ladder needs a box of excitations", agent_dir.display()),
+            };
+            let set = library_actions(lib, width, cfg.top, Expansion::None)?;
+            let critic = if rung == "critic" {
+                let (agent, _) = load_agent(agent_dir)?;
+                let lq = LibraryQ::new(&agent.critic, env.observation_size(), &set.critic_inputs)?;
+                Some((agent, lq))
+            } else {
+                None
+            };
+            evaluate_policy(&mut env, cfg.episodes, |o| {
+                let bin = binarize(&(src.act)(o)?, threshold)?;
+                let a = match (&critic, rung) {
+                    (_, "binarized") => bin.excitations(),
+                    (_, "nearest") => {
                         let (i, _) = nearest(&patterns, bin).context("empty library")?;
                         set.env_actions[i].clone()
                     }
-                    _ => set.env_actions[lq.best(&agent.critic, o)?.0].clone(),
+                    (Some((agent, lq)), _) => set.env_actions[lq.best(&agent.critic, o)?.0].clone(),
+                    (None, _) => unreachable!("the critic rung loads its critic"),
                 };
                 count(&a, bin)?;
                 Ok(a)
@@ -137,7 +203,7 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
         }
         "dqn" | "dqn-best" | "decqn" | "decqn-best" => {
             let qcfg = dqn::DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
-            if qcfg.runner.observation != tcfg.runner.observation || qcfg.dqn.action_repeat != tcfg.ddpg.action_repeat {
+            if qcfg.runner.observation != src.runner.observation || qcfg.dqn.action_repeat != src.action_repeat {
                 bail!(
                     "{}: its observation or action repeat differs from {}'s",
                     dir.join("config.toml").display(),
@@ -160,7 +226,7 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
                 Box::new(move |o| Ok(qset.env_actions[q.act(o)?].clone()))
             };
             evaluate_policy(&mut env, cfg.episodes, |o| {
-                let bin = binarize(&agent.act_continuous(o)?, threshold)?;
+                let bin = binarize(&(src.act)(o)?, threshold)?;
                 let a = policy(o)?;
                 count(&a, bin)?;
                 Ok(a)

@@ -234,3 +234,62 @@ fn another_action_repeat_is_the_agent_with_that_repeat() {
     let repeats: Vec<Option<usize>> = la.sources().values().map(|s| s.action_repeat).collect();
     assert_eq!(repeats, vec![Some(2)]);
 }
+
+/// Replays the first 10 episodes of an agent's committed 100-episode round-2 `eval.json`
+/// (final weights) or `best/eval.json` (kept weights), and finds that file's mean and falls in
+/// agents/README.md.
+fn reproduces_round2_eval_json(root: &Path, name: &str, readme: &str) {
+    let dir = root.join("agents").join(name);
+    for best in [false, true] {
+        let file = if best { dir.join("best/eval.json") } else { dir.join("eval.json") };
+        let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        assert_eq!(saved["conditions"], "round2", "{}", file.display());
+        let scores: Vec<f64> = saved["episode_scores"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!((scores.len(), saved["episodes"].as_u64()), (100, Some(100)), "{}", file.display());
+        let opts = musclepat::evaluate::EvalOptions {
+            episodes: 10,
+            best,
+            env: musclepat::run::EvalEnv {
+                conditions: Some(musclepat::env::Conditions::Round2),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (_, s) = musclepat::evaluate::evaluate(&dir, &opts).unwrap();
+        for (i, (got, want)) in s.episode_scores.iter().zip(&scores).enumerate() {
+            assert!(
+                (got - want).abs() < 1e-4,
+                "{name} (best: {best}) episode {i}: {got} m, eval.json {want} m"
+            );
+        }
+        let row = format!(
+            "{:.2} m, {} falls",
+            saved["mean_distance"].as_f64().unwrap(),
+            saved["falls"].as_u64().unwrap()
+        );
+        assert!(readme.contains(&row), "agents/README.md lacks {name}'s {row} (best: {best})");
+    }
+}
+
+/// The shipped sprinters (`agents/sprint/seed_S`): the `sprint` preset's own runs (its config,
+/// with the seed), and their round-2 figures.
+#[test]
+fn shipped_sprinters_reproduce_their_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let preset = musclepat::presets::train("sprint").unwrap();
+    for seed in 0..4 {
+        let name = format!("sprint/seed_{seed}");
+        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+            let saved = musclepat::ddpg::TrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+            assert_eq!(saved, musclepat::ddpg::TrainConfig { seed, ..preset.clone() }, "{file}");
+        }
+        reproduces_round2_eval_json(root, &name, &readme);
+    }
+}

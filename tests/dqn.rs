@@ -410,6 +410,7 @@ fn runner_library_stages_at_toy_scale() {
         top: None,
         expansion: musclepat::harvest::Expansion::None,
         episodes: 2,
+        conditions: None,
     };
     let (a1c0, counts) = musclepat::ace::evaluate_ace(std::slice::from_ref(&run), &cfg(1, 0, None)).unwrap();
     assert_eq!(a1c0.mean_return, plain.mean_return);

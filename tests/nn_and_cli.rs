@@ -365,6 +365,40 @@ fn dqn_plot_and_pipeline_commands() {
     assert!(err.contains("MUSCLEPAT_PRESETS") && err.contains("pipeline-nope.toml"), "{err}");
 }
 
+/// `--resume` alone continues on the config the run saved; a different preset is refused.
+#[test]
+fn a_bare_resume_continues_on_the_saved_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("cp");
+    let first = bin()
+        .args([
+            "ppo",
+            "--env",
+            "cartpole",
+            "--steps",
+            "4096",
+            "--set",
+            "checkpoint_every=2048",
+            "--out",
+        ])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let csv = std::fs::read(run.join("seed_0/train.csv")).unwrap();
+    let again = bin().args(["ppo", "--resume", "--out"]).arg(&run).output().unwrap();
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(String::from_utf8_lossy(&again.stdout).contains("seed 0: 4096 env steps"));
+    assert_eq!(std::fs::read(run.join("seed_0/train.csv")).unwrap(), csv);
+    let other = bin()
+        .args(["ppo", "--resume", "--preset", "ppo-pendulum", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && err.contains("config differs"), "{err}");
+}
+
 #[test]
 fn a_closed_stdout_ends_quietly_instead_of_panicking() {
     // `musclepat env info | head -1`: the reader goes away after one line.

@@ -31,7 +31,8 @@ fn bytes(dir: &Path, file: &str) -> Vec<u8> {
 fn cartpole_learns_and_writes_its_run_folder_deterministically() {
     musclepat::init_threads();
     let root = tempfile::tempdir().unwrap();
-    let c = small("cartpole", "categorical", 20_480);
+    let mut c = small("cartpole", "categorical", 20_480);
+    (c.eval_every, c.eval_episodes) = (10_240, 2);
     let (a, b) = (root.path().join("a"), root.path().join("b"));
     let s = train(&c, &a, false, false).unwrap();
     train(&c, &b, false, false).unwrap();
@@ -74,6 +75,24 @@ fn cartpole_learns_and_writes_its_run_folder_deterministically() {
     .unwrap();
     assert_eq!(kind, "ppo");
     assert!(e.mean_return > 100.0, "greedy return {}", e.mean_return);
+    // The validation-kept weights: `best/` is an agent folder `eval --best` takes.
+    assert_eq!(
+        bytes(&a, "best/checkpoint/model.safetensors"),
+        bytes(&b, "best/checkpoint/model.safetensors")
+    );
+    let (kind, kept) = musclepat::evaluate::evaluate(
+        &a,
+        &musclepat::evaluate::EvalOptions {
+            episodes: 3,
+            best: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (direct, _) = musclepat::ppo::load_agent(&a.join("best"), false).unwrap();
+    let mut env = musclepat::ppo::train::build_env(&c).unwrap();
+    let direct = musclepat::run::evaluate_policy(&mut env, 3, |o| direct.act(o)).unwrap();
+    assert_eq!((kind, &kept.episode_scores), ("ppo-best", &direct.episode_scores));
 }
 
 /// Stopped at a checkpoint and resumed, a run ends with the bytes of an uninterrupted one: the
@@ -138,8 +157,24 @@ fn every_box_head_trains_on_pendulum() {
     assert!(err.contains("ppo.num_minibatches"), "{err}");
 }
 
+/// A policy that diverges (here a learning rate of 100 on Pendulum) stops the run with an
+/// error naming the update, before a non-finite weight reaches the env.
+#[test]
+fn a_diverging_policy_stops_with_an_error_naming_its_update() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let mut cfg = small("pendulum", "gaussian", 4096);
+    (cfg.ppo.learning_rate, cfg.ppo.max_grad_norm) = (100.0, 1000.0);
+    let err = format!("{:#}", train(&cfg, &root.path().join("div"), false, false).unwrap_err());
+    assert!(
+        err.contains(": update ") && err.contains("the loss is not finite") && err.contains("diverged"),
+        "{err}"
+    );
+}
+
 /// Bernoulli muscles on the runner, two envs stepped on two threads, with mirrored data: the
-/// greedy policy is a pattern policy (every excitation 0 or 1), and `eval` takes the agent.
+/// greedy policy is a pattern policy (every excitation 0 or 1), and `eval`, `harvest` and the
+/// ladder take the agent.
 #[test]
 fn bernoulli_muscles_on_the_runner_give_a_pattern_policy() {
     musclepat::init_threads();
@@ -170,4 +205,28 @@ fn bernoulli_muscles_on_the_runner_give_a_pattern_policy() {
     )
     .unwrap();
     assert!(kind == "ppo" && e.mean_distance.is_some());
+    // Its ladder: the greedy rung is `eval`'s policy, the nearest pattern of its own harvest is
+    // its own greedy pattern, and sampling executes other patterns some of the time.
+    let h = musclepat::harvest::harvest_runs_with(
+        std::slice::from_ref(&dir),
+        &musclepat::harvest::HarvestConfig {
+            episodes: 2,
+            threads: Some(1),
+            ..Default::default()
+        },
+        &musclepat::dqn::harvest::harvest_subject,
+    )
+    .unwrap();
+    let lib = root.path().join("lib.json");
+    h.library.save(&lib).unwrap();
+    let cfg = musclepat::ladder::LadderConfig {
+        episodes: 2,
+        ..Default::default()
+    };
+    let rungs = musclepat::ladder::ladder(&dir, &lib, &[], &cfg).unwrap();
+    let names: Vec<&str> = rungs.iter().map(|r| r.rung.as_str()).collect();
+    assert_eq!(names, ["sampled", "greedy", "nearest"]);
+    assert_eq!(rungs[1].stats.episode_scores, e.episode_scores);
+    assert_eq!((rungs[2].agreement, &rungs[2].stats.episode_scores), (Some(1.0), &e.episode_scores));
+    assert!(rungs[0].agreement.unwrap() < 1.0, "{:?}", rungs[0].agreement);
 }

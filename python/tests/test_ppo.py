@@ -6,12 +6,14 @@ import musclepat
 
 def test_train_then_load_a_ppo_agent(tmp_path):
     out = tmp_path / "ppo"
-    res = musclepat.train_ppo(str(out), preset="ppo-cartpole", seeds=[0], sets=["total_steps=2048", "checkpoint_every=1024"])
+    sets = ["total_steps=2048", "checkpoint_every=1024", "eval_every=1024", "eval_episodes=1"]
+    res = musclepat.train_ppo(str(out), preset="ppo-cartpole", seeds=[0], sets=sets)
     assert res[0]["steps"] == 2048 and res[0]["updates"] == 8
-    policy = musclepat.PpoPolicy(str(out / "seed_0"))
-    a = policy.act(np.zeros(4, dtype=np.float32))
-    assert a.shape == (1,) and a[0] in (0.0, 1.0)
-    assert '"env":"cartpole"' in policy.config_json()
+    for best in (False, True):
+        policy = musclepat.PpoPolicy(str(out / "seed_0"), best=best)
+        a = policy.act(np.zeros(4, dtype=np.float32))
+        assert a.shape == (1,) and a[0] in (0.0, 1.0)
+        assert '"env":"cartpole"' in policy.config_json()
 
 
 def test_a_bad_setting_is_named(tmp_path):

@@ -22,6 +22,10 @@ pub(super) struct AceArgs {
     /// Test episodes.
     #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
+    /// A 2017 round's conditions in place of the first agent's own (`round2`: difficulty 2, 10
+    /// obstacles).
+    #[arg(long, value_enum)]
+    conditions: Option<musclepat::env::Conditions>,
     /// One JSON object.
     #[arg(long)]
     json: bool,
@@ -35,6 +39,7 @@ pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
         top: a.top,
         expansion: harvest::Expansion::None,
         episodes: a.episodes,
+        conditions: a.conditions,
     };
     let (s, counts) = musclepat::ace::evaluate_ace(&a.runs, &cfg)?;
     let name = format!("A{}C{}{}", a.actors, a.critics, if a.library.is_some() { "+library" } else { "" });
@@ -44,6 +49,9 @@ pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
         v["value"] = s.mean_distance.unwrap_or(s.mean_return).into();
         v["unit"] = if s.mean_distance.is_some() { "m" } else { "return" }.into();
         v["choices"] = serde_json::to_value(&counts)?;
+        if let Some(c) = a.conditions {
+            v["conditions"] = c.name().into();
+        }
         println!("{v}");
     } else {
         println!(

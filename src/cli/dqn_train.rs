@@ -34,6 +34,7 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
         .clone()
         .or_else(|| (a.env.as_deref() == Some("cartpole") && a.run.config.is_none()).then(|| "dqn-cartpole".to_string()));
     let mut cfg = match (&a.run.config, &preset) {
+        _ if let Some(saved) = a.run.saved_config() => DqnTrainConfig::load_saved(&saved)?,
         (Some(p), _) => DqnTrainConfig::load(p)?,
         (None, Some(name)) => musclepat::presets::dqn(name)?,
         (None, None) => DqnTrainConfig::default(),

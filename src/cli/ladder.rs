@@ -4,7 +4,8 @@ use super::*;
 
 #[derive(Args)]
 pub(super) struct LadderArgs {
-    /// DDPG agent folder (e.g. `runs/quick/seed_0/best`), or a run folder: a ladder per agent.
+    /// DDPG or PPO agent folder (e.g. `runs/quick/seed_0/best`), or a run folder: a ladder per
+    /// agent. A PPO agent's rungs are sampled, greedy and nearest.
     #[arg(long)]
     run: PathBuf,
     /// Pattern library (its threshold binarizes; its patterns are the discrete rungs' actions).

@@ -101,16 +101,18 @@ pub(super) struct RunArgs {
     /// `PpoTrainConfig`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Named preset, compiled in from `presets/` (pendulum, quick, quick-binary, paper,
-    /// dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms, dqn-scratch, dqn-scratch-paper, dqn-decqn,
-    /// ppo-cartpole, ppo-pendulum; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
+    /// Named preset, compiled in from `presets/` (`train`: pendulum, quick, quick-binary, paper,
+    /// sprint; `dqn`: dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms,
+    /// dqn-scratch, dqn-scratch-paper, dqn-decqn; `ppo`: ppo-cartpole, ppo-pendulum, ppo-runner;
+    /// `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
     /// `dqn --env cartpole` defaults to dqn-cartpole, `ppo --env cartpole` to ppo-cartpole.
     #[arg(long)]
     preset: Option<String>,
     /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` or `--set dqn.lr=1e-3` (repeatable).
     #[arg(long = "set")]
     sets: Vec<String>,
-    /// Continue from the last checkpoint of each agent.
+    /// Continue from the last checkpoint of each agent; with no `--config` or `--preset`, on
+    /// the config the run saved.
     #[arg(long)]
     resume: bool,
     /// Runner difficulty (0, 1, 2).
@@ -123,6 +125,15 @@ pub(super) struct RunArgs {
     /// No TensorBoard event file beside `train.csv` (as `--set tensorboard=false`).
     #[arg(long)]
     no_tensorboard: bool,
+}
+
+impl RunArgs {
+    /// The config a bare `--resume` continues: the first seed's saved `config.toml` under
+    /// `--out`, when neither `--config` nor `--preset` names another (`--set` still applies).
+    fn saved_config(&self) -> Option<PathBuf> {
+        let path = self.out.join(format!("seed_{}", self.seeds.first()?)).join("config.toml");
+        (self.resume && self.config.is_none() && self.preset.is_none() && path.exists()).then_some(path)
+    }
 }
 
 pub(super) fn first_agent(run: &std::path::Path) -> Result<PathBuf> {

@@ -19,6 +19,7 @@ pub(super) fn cmd_ppo(a: PpoArgs) -> Result<()> {
         _ => None,
     });
     let mut cfg = match (&a.run.config, &preset) {
+        _ if let Some(saved) = a.run.saved_config() => musclepat::ppo::PpoTrainConfig::load_saved(&saved)?,
         (Some(p), _) => musclepat::ppo::PpoTrainConfig::load(p)?,
         (None, Some(name)) => musclepat::presets::ppo(name)?,
         (None, None) => musclepat::ppo::PpoTrainConfig::default(),

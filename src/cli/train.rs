@@ -17,6 +17,7 @@ pub(super) struct TrainArgs {
 
 pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
     let mut cfg = match (&a.run.config, &a.run.preset) {
+        _ if let Some(saved) = a.run.saved_config() => TrainConfig::load_saved(&saved)?,
         (Some(p), _) => TrainConfig::load(p)?,
         (None, Some(name)) => musclepat::presets::train(name)?,
         (None, None) => TrainConfig::default(),

@@ -247,6 +247,7 @@ impl<'a> Study<'a> {
                 top: None,
                 expansion: crate::harvest::Expansion::None,
                 episodes: cfg.eval_episodes,
+                conditions: None, // the agents' configs hold the pipeline's conditions
             };
             let (stats, _) = crate::ace::evaluate_ace(std::slice::from_ref(ddpg_dir), &ace)?;
             rows.push(AgentRow {

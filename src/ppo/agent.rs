@@ -194,6 +194,15 @@ impl PpoAgent {
         Ok(self.head.env_action(&self.head.greedy(&out), &self.space))
     }
 
+    /// An env action drawn from the policy for one raw observation (normalised here): a
+    /// Bernoulli head's muscles each on with probability `sigmoid(logit)`.
+    pub fn act_sampled(&self, obs: &[f32], rng: &mut Rng) -> Result<Vec<f32>> {
+        let x = self.normalise(obs);
+        let out = self.actor.forward_row(&x)?;
+        let a = self.head.sample(&out, &self.log_std()?, rng);
+        Ok(self.head.env_action(&a, &self.space))
+    }
+
     /// `(log_prob [n], entropy [n], value [n])` of stored actions `act` at normalised `obs`,
     /// on the autograd tape.
     pub fn evaluate(&self, obs: &Tensor, act: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {

@@ -25,8 +25,8 @@ use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, MirrorMap, make};
 use crate::run::tensorboard::EventLog;
 use crate::run::{
-    EvalEnv, EvalStats, VALIDATION_SEED_BASE, best_weights, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from,
-    record_validation, validation_row,
+    EvalEnv, EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, kept_agent, record_validation,
+    validation_row,
 };
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
@@ -120,7 +120,7 @@ pub fn build_env(cfg: &PpoTrainConfig) -> Result<ActionRepeat> {
 /// Load a trained PPO agent (final weights, or `best/`'s with `best`) and its config.
 pub fn load_agent(dir: &Path, best: bool) -> Result<(PpoAgent, PpoTrainConfig)> {
     let dir = if best {
-        best_weights(dir).with_context(|| format!("{}: no best/ weights (train with eval_every > 0)", dir.display()))?
+        kept_agent(dir).with_context(|| format!("{}: no best/ agent (train with eval_every > 0)", dir.display()))?
     } else {
         dir.to_path_buf()
     };
@@ -484,6 +484,16 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
                 let mut total = results.next().expect("a minibatch has a part");
                 for r in results {
                     total.add(r)?;
+                }
+                if !(total.v_loss.is_finite() && total.pg_loss.is_finite() && total.entropy.is_finite()) {
+                    bail!(
+                        "{}: update {}: the loss is not finite (approx_kl {:.3e}): the policy diverged \
+                         (a lower ppo.learning_rate, a ppo.target_kl or another ppo.head may hold it); \
+                         the last checkpoint and best/ are kept",
+                        dir.display(),
+                        st.update + 1,
+                        total.kl
+                    );
                 }
                 agent.apply_gradients(&mut total.grads, p.max_grad_norm)?;
                 v_losses.push(total.v_loss);
