@@ -1,4 +1,4 @@
-//! Crash-anywhere resume: runs DDPG training, DQN training, a harvest and a whole (toy)
+//! Crash-anywhere resume: runs DDPG, DQN and PPO training, a harvest and a whole (toy)
 //! pipeline as child processes, kills them with SIGKILL at random instants, resumes, and
 //! compares every file with an uninterrupted run of the same seed. Then a full disk and a
 //! read-only run folder (tmpfs mounts; needs root, else reported as skipped).
@@ -41,7 +41,7 @@ struct Args {
     child: Option<Vec<String>>,
 }
 
-const SCENARIOS: [&str; 4] = ["ddpg", "dqn", "harvest", "pipeline"];
+const SCENARIOS: [&str; 5] = ["ddpg", "dqn", "ppo", "harvest", "pipeline"];
 
 /// `quick` on the runner, cut to a few seconds, checkpointing and validating often.
 fn ddpg_config() -> Result<TrainConfig> {
@@ -63,6 +63,17 @@ fn dqn_config() -> Result<DqnTrainConfig> {
     c.eval_episodes = 2;
     c.dqn.learning_starts = 500;
     c.dqn.hidden = vec![64, 64];
+    Ok(c)
+}
+
+/// `ppo-runner` cut to a few updates: a resume replays each env's episode so far.
+fn ppo_config() -> Result<musclepat::ppo::PpoTrainConfig> {
+    let mut c = musclepat::presets::ppo("ppo-runner")?;
+    c.total_steps = 6144;
+    c.checkpoint_every = 1024;
+    c.eval_every = 2048;
+    c.eval_episodes = 1;
+    (c.ppo.num_envs, c.ppo.num_steps, c.ppo.num_minibatches, c.ppo.update_epochs) = (4, 128, 4, 2);
     Ok(c)
 }
 
@@ -92,6 +103,7 @@ fn child(scenario: &str, dir: &Path) -> Result<()> {
     match scenario {
         "ddpg" => musclepat::ddpg::train(&ddpg_config()?, dir, true, false).map(|_| ()),
         "dqn" => musclepat::dqn::train(&dqn_config()?, dir, true, false).map(|_| ()),
+        "ppo" => musclepat::ppo::train(&ppo_config()?, dir, true, false).map(|_| ()),
         "harvest" => {
             // The agent is trained once (resumably), then harvested: the kill may land in either.
             let agent = dir.join("agent");

@@ -293,3 +293,23 @@ fn shipped_sprinters_reproduce_their_round2_eval_json() {
         reproduces_round2_eval_json(root, &name, &readme);
     }
 }
+
+/// The shipped Bernoulli PPO agents (`agents/ppo-bernoulli/seed_S`): the `ppo-runner` preset's
+/// own runs (its config with the seed, trained on one thread each), and their round-2 figures.
+#[test]
+fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let preset = musclepat::presets::ppo("ppo-runner").unwrap();
+    for seed in 0..4 {
+        let name = format!("ppo-bernoulli/seed_{seed}");
+        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+            let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+            let mut want = musclepat::ppo::PpoTrainConfig { seed, ..preset.clone() };
+            want.ppo.threads = 1;
+            assert_eq!(saved, want, "{file}");
+        }
+        reproduces_round2_eval_json(root, &name, &readme);
+    }
+}

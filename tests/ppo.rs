@@ -96,7 +96,8 @@ fn cartpole_learns_and_writes_its_run_folder_deterministically() {
 }
 
 /// Stopped at a checkpoint and resumed, a run ends with the bytes of an uninterrupted one: the
-/// envs replayed to where they were, the normalisations and the RNG restored.
+/// envs replayed to where they were, the normalisations and the RNG restored, the TensorBoard
+/// file's updates in their place among the episodes.
 #[test]
 fn a_resumed_run_has_the_uninterrupted_runs_bytes() {
     musclepat::init_threads();
@@ -122,6 +123,16 @@ fn a_resumed_run_has_the_uninterrupted_runs_bytes() {
         ] {
             assert_eq!(bytes(&whole, f), bytes(&cut, f), "{env}: {f}");
         }
+        // TensorBoard's file, rebuilt on resume: the same scalars in the same order.
+        let scalars = |dir: &Path| -> Vec<String> {
+            musclepat::run::tensorboard::read_scalars(&dir.join(musclepat::run::tensorboard::EVENT_FILE))
+                .unwrap()
+                .into_iter()
+                .filter(|s| s.tag != "charts/SPS")
+                .map(|s| format!("{} {} {}", s.tag, s.step, s.value))
+                .collect()
+        };
+        assert_eq!(scalars(&whole), scalars(&cut), "{env}: the event file");
     }
 }
 

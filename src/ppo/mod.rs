@@ -14,6 +14,7 @@
 //!   clipping; checkpoints with exact resume, validation and `best/` as every learner's.
 
 pub mod agent;
+mod loss;
 pub mod policy;
 pub mod train;
 

@@ -78,27 +78,26 @@ impl EventLog {
             String::new()
         };
         let step_of = |row: &str| row.split(',').next().and_then(|s| s.parse::<u64>().ok());
-        let (mut train, mut eval) = (train_csv.lines(), validation.lines());
-        let (train_header, eval_header) = (train.next().unwrap_or(""), eval.next().unwrap_or(""));
-        let mut eval = eval.filter(|r| step_of(r).is_some_and(|s| s <= step)).peekable();
-        // In the order the run wrote them: a validation after the episode that ended at its step.
-        for row in train {
-            while let Some(e) = eval.next_if(|e| step_of(e) < step_of(row)) {
-                log.eval_row(eval_header, e)?;
-            }
-            log.train_row(train_header, row)?;
-        }
-        for e in eval {
-            log.eval_row(eval_header, e)?;
-        }
-        // A PPO run's update rows, up to the same step.
         let updates = dir.join("updates.csv");
-        if updates.exists() {
-            let text = read_to_string(&updates)?;
-            let mut lines = text.lines();
-            let header = lines.next().unwrap_or("");
-            for row in lines.filter(|r| step_of(r).is_some_and(|s| s <= step)) {
-                log.update_row(header, row)?;
+        let updates = if updates.exists() {
+            read_to_string(&updates)?
+        } else {
+            String::new()
+        };
+        let (mut train, mut eval, mut upd) = (train_csv.lines(), validation.lines(), updates.lines());
+        let headers = [train.next().unwrap_or(""), upd.next().unwrap_or(""), eval.next().unwrap_or("")];
+        // In the order the run wrote them: at one step, its episodes, then the update (PPO),
+        // then the validation; the sort is stable, so rows of one kind keep their order.
+        let mut rows: Vec<(u64, usize, &str)> = train.map(|r| (step_of(r).unwrap_or(0), 0, r)).collect();
+        for (kind, lines) in [(1, upd), (2, eval)] {
+            rows.extend(lines.filter_map(|r| step_of(r).filter(|&s| s <= step).map(|s| (s, kind, r))));
+        }
+        rows.sort_by_key(|&(s, kind, _)| (s, kind));
+        for (_, kind, row) in rows {
+            match kind {
+                0 => log.train_row(headers[0], row)?,
+                1 => log.update_row(headers[1], row)?,
+                _ => log.eval_row(headers[2], row)?,
             }
         }
         std::fs::rename(&tmp, &path).with_context(|| format!("renaming {} -> {}", tmp.display(), path.display()))?;

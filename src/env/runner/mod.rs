@@ -35,6 +35,7 @@ use contact::CONTACT_PGS_ITERATIONS;
 mod coupling;
 pub mod features;
 pub mod model;
+pub mod muscle_path;
 pub mod muscles;
 mod observation;
 pub mod reference;
