@@ -150,6 +150,7 @@ fn dqn_update_cost(json: bool, od: usize, ad: usize) {
             next_obs: (0..n * od).map(|_| r.random_range(-1.0..1.0)).collect(),
             done: vec![0.0; n],
             n,
+            ..Default::default()
         };
         let labels: Vec<usize> = (0..n).map(|i| (7 * i) % p).collect();
         let mut rates = Vec::new();
@@ -289,6 +290,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]
                     next_obs: idx.iter().flat_map(|&i| states[i + 1].clone()).collect(),
                     done: vec![0.0; n],
                     n,
+                    ..Default::default()
                 };
                 let labels = idx
                     .iter()

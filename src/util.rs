@@ -252,6 +252,17 @@ pub fn ensure_widths(field: &str, widths: &[usize]) -> Result<()> {
     )
 }
 
+/// Index of the largest value (the first of equals); NaN never wins.
+pub fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] || v[best].is_nan() {
+            best = i;
+        }
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

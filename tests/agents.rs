@@ -150,37 +150,9 @@ fn shipped_pattern_agents_reproduce_their_eval_json() {
         "dqn-merged",
     ];
     for name in names {
-        for best in [false, true] {
-            let dir = root.join("agents").join(name);
-            let file = if best { dir.join("best/eval.json") } else { dir.join("eval.json") };
-            let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-            let scores: Vec<f64> = saved["episode_scores"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
-            assert_eq!((scores.len(), saved["episodes"].as_u64()), (100, Some(100)), "{}", file.display());
-            // The config names its library relative to the repository root, where the README's
-            // commands run and cargo runs its tests.
-            let s = if best {
-                musclepat::dqn::evaluate_best(&dir, 10).unwrap()
-            } else {
-                musclepat::dqn::evaluate(&dir, 10).unwrap()
-            };
-            for (i, (got, want)) in s.episode_scores.iter().zip(&scores).enumerate() {
-                assert!(
-                    (got - want).abs() < 1e-4,
-                    "{name} (best: {best}) episode {i}: {got} m, eval.json {want} m"
-                );
-            }
-            let row = format!(
-                "{:.2} m, {} falls",
-                saved["mean_distance"].as_f64().unwrap(),
-                saved["falls"].as_u64().unwrap()
-            );
-            assert!(readme.contains(&row), "agents/README.md lacks {name}'s {row} (best: {best})");
-        }
+        // The config names its library relative to the repository root, where the README's
+        // commands run and cargo runs its tests.
+        reproduces_eval_json(root, name, &readme, None);
     }
 }
 
@@ -235,15 +207,15 @@ fn another_action_repeat_is_the_agent_with_that_repeat() {
     assert_eq!(repeats, vec![Some(2)]);
 }
 
-/// Replays the first 10 episodes of an agent's committed 100-episode round-2 `eval.json`
-/// (final weights) or `best/eval.json` (kept weights), and finds that file's mean and falls in
-/// agents/README.md.
-fn reproduces_round2_eval_json(root: &Path, name: &str, readme: &str) {
+/// Replays the first 10 episodes of an agent's committed 100-episode `eval.json` (final
+/// weights) and `best/eval.json` (kept weights), under `conditions` when the files were
+/// evaluated under them, and finds each file's mean and falls in agents/README.md.
+fn reproduces_eval_json(root: &Path, name: &str, readme: &str, conditions: Option<musclepat::env::Conditions>) {
     let dir = root.join("agents").join(name);
     for best in [false, true] {
         let file = if best { dir.join("best/eval.json") } else { dir.join("eval.json") };
         let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-        assert_eq!(saved["conditions"], "round2", "{}", file.display());
+        assert_eq!(saved["conditions"].as_str(), conditions.map(|c| c.name()), "{}", file.display());
         let scores: Vec<f64> = saved["episode_scores"]
             .as_array()
             .unwrap()
@@ -255,7 +227,7 @@ fn reproduces_round2_eval_json(root: &Path, name: &str, readme: &str) {
             episodes: 10,
             best,
             env: musclepat::run::EvalEnv {
-                conditions: Some(musclepat::env::Conditions::Round2),
+                conditions,
                 ..Default::default()
             },
             ..Default::default()
@@ -290,7 +262,7 @@ fn shipped_sprinters_reproduce_their_round2_eval_json() {
             let saved = musclepat::ddpg::TrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
             assert_eq!(saved, musclepat::ddpg::TrainConfig { seed, ..preset.clone() }, "{file}");
         }
-        reproduces_round2_eval_json(root, &name, &readme);
+        reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
     }
 }
 
@@ -310,6 +282,6 @@ fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
             want.ppo.threads = 1;
             assert_eq!(saved, want, "{file}");
         }
-        reproduces_round2_eval_json(root, &name, &readme);
+        reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
     }
 }

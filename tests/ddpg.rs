@@ -264,6 +264,39 @@ fn n_step_returns_learn_pendulum_and_resume_bit_for_bit() {
     assert!(err.contains("ddpg.n_step"), "{err}");
 }
 
+/// Prioritized replay (`ddpg.per_alpha`) learns the swing-up on both update paths (the dense
+/// one and candle's autograd), saves its priorities with the replay and resumes bit for bit,
+/// and a bad exponent is refused by name.
+#[test]
+fn prioritized_replay_learns_pendulum_and_resumes_bit_for_bit() {
+    musclepat::init_threads();
+    let per = |mut c: TrainConfig| {
+        c.ddpg.per_alpha = 0.6;
+        c
+    };
+    for candle in [false, true] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = per(small(1, 8000));
+        cfg.ddpg.candle_autograd = candle;
+        ddpg::train(&cfg, dir.path(), false, false).unwrap();
+        let s = ddpg::evaluate(dir.path(), 5).unwrap();
+        assert!(
+            s.mean_return > -400.0,
+            "prioritized (candle: {candle}) eval mean return {} after 8k steps",
+            s.mean_return
+        );
+        let replay = musclepat::run::ReplayBuffer::load(&dir.path().join("checkpoint/replay.safetensors"), 3, 1).unwrap();
+        assert_eq!(replay.priority_alpha(), Some(0.6));
+    }
+    resume_is_bit_for_bit(per(small(3, 2400)));
+    let mut bad = small(0, 300);
+    bad.ddpg.per_alpha = 1.5;
+    let err = ddpg::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ddpg.per_alpha"), "{err}");
+}
+
 fn resume_is_bit_for_bit(cfg: TrainConfig) {
     musclepat::init_threads();
     let a = tempfile::tempdir().unwrap();

@@ -106,6 +106,7 @@ fn double_dqn_target_learns_a_two_armed_bandit() {
         next_obs: vec![1.0; 32],
         done: vec![1.0; 32],
         n: 32,
+        ..Default::default()
     };
     for _ in 0..300 {
         agent.update(&b, None, None).unwrap();
@@ -134,6 +135,7 @@ fn large_margin_loss_puts_the_demonstrators_choice_on_top() {
         next_obs: vec![0.0; 64],
         done: vec![1.0; 32],
         n: 32,
+        ..Default::default()
     };
     let labels = vec![2usize; 32];
     for _ in 0..400 {
@@ -496,6 +498,7 @@ fn pattern_batch(p: usize, seed: u64) -> (Vec<Vec<f32>>, musclepat::run::Batch, 
         next_obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
         done: (0..n).map(|i| (i % 5 == 0) as u8 as f32).collect(),
         n,
+        ..Default::default()
     };
     let labels = (0..n).map(|_| r.random_range(0..p)).collect();
     (pats, b, labels)

@@ -7,8 +7,9 @@ mod fused;
 mod kernel;
 pub mod q;
 
+pub use crate::util::argmax;
 pub(crate) use fused::product;
-pub use q::{LibraryQ, argmax, range};
+pub use q::{LibraryQ, range};
 
 use crate::harvest::{Expansion, PatternLibrary};
 use anyhow::{Result, bail};

@@ -10,6 +10,7 @@
 use super::fused::{Fused, SCRATCH, sgemm};
 use super::kernel;
 use crate::nn::{Activation, Head, Mlp};
+use crate::util::argmax;
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
 use std::sync::OnceLock;
@@ -375,17 +376,6 @@ impl LibraryQ {
 pub fn range(v: &[f32]) -> (f32, f32) {
     v.iter()
         .fold((f32::NEG_INFINITY, f32::INFINITY), |(hi, lo), &x| (hi.max(x), lo.min(x)))
-}
-
-/// Index of the largest value (the first of equals); NaN never wins.
-pub fn argmax(v: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, &x) in v.iter().enumerate() {
-        if x > v[best] || v[best].is_nan() {
-            best = i;
-        }
-    }
-    best
 }
 
 #[cfg(test)]

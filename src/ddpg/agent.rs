@@ -15,12 +15,15 @@ use std::collections::HashMap;
 use std::path::Path;
 
 /// Losses of one update.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct Losses {
-    /// Critic mean-squared TD error.
+    /// Critic mean-squared TD error (importance-weighted for a prioritized batch).
     pub qf_loss: f32,
     /// Actor loss (-Q); NaN when the actor was not updated this step.
     pub actor_loss: f32,
+    /// A prioritized batch's TD errors `Q(s, a) - target`, one per sampled row (before any
+    /// mirror rows); empty for a uniform batch.
+    pub td: Vec<f32>,
 }
 
 /// Actor, critic, targets and optimizers.
@@ -219,6 +222,7 @@ impl Agent {
             }
             b.rew.extend_from_slice(&batch.rew);
             b.done.extend_from_slice(&batch.done);
+            b.weights.extend_from_slice(&batch.weights);
             b.n *= 2;
         }
         if self.dense_path() {
@@ -268,12 +272,25 @@ impl Agent {
         let target = (rew + (q_next * notdone)?.affine(self.discount(), 0.0)?)?.detach();
         let input = Tensor::cat(&[&obs, &act], 1)?;
         let q = self.critic.forward(&input)?;
-        let qf_loss = (q - &target)?.sqr()?.mean_all()?;
+        // A prioritized batch's importance weights scale each row's squared error.
+        let weights = (!b.weights.is_empty()).then(|| t2(&b.weights, n, 1)).transpose()?;
+        let weigh = |sq: Tensor| -> Result<Tensor> {
+            Ok(match &weights {
+                Some(w) => (sq * w)?,
+                None => sq,
+            })
+        };
+        let td = if weights.is_some() {
+            (&q - &target)?.detach().flatten_all()?.to_vec1::<f32>()?[..b.indices.len().min(n)].to_vec()
+        } else {
+            Vec::new()
+        };
+        let qf_loss = weigh((q - &target)?.sqr()?)?.mean_all()?;
         let grads = qf_loss.backward()?;
         self.critic_opt.step(&self.critic.vars(), &grads)?;
         let mut qf = qf_loss.to_scalar::<f32>()?;
         if let Some((c2, _, opt)) = &mut self.twin {
-            let loss2 = (c2.forward(&input)? - &target)?.sqr()?.mean_all()?;
+            let loss2 = weigh((c2.forward(&input)? - &target)?.sqr()?)?.mean_all()?;
             opt.step(&c2.vars(), &loss2.backward()?)?;
             // Logged as CleanRL's TD3 does: the mean of the two critics' losses.
             qf = 0.5 * (qf + loss2.to_scalar::<f32>()?);
@@ -282,6 +299,7 @@ impl Agent {
         let mut losses = Losses {
             qf_loss: qf,
             actor_loss: f32::NAN,
+            td,
         };
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {
@@ -327,16 +345,32 @@ impl Agent {
         let target: Vec<f32> = (0..n).map(|i| b.rew[i] + ((q_next[i] * (1.0 - b.done[i])) * gamma + 0.0)).collect();
         let tape = forward(&self.critic, &critic_shape, &cat_columns(&b.obs, od, &b.act, ad, n))?;
         let diff: Vec<f32> = tape.out.iter().zip(&target).map(|(q, t)| q - t).collect();
-        // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2.
-        let grad_q: Vec<f32> = diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect();
+        // d mean((q - t)^2) / dq, in candle's order: (d * (1/n)) * 2; a prioritized batch
+        // weighs each row's square, (w d^2)' = (d * w) * 2.
+        let (grad_q, squares): (Vec<f32>, Vec<f32>) = if b.weights.is_empty() {
+            (
+                diff.iter().map(|d| (d * inv_n) * 2.0 + 0.0).collect(),
+                diff.iter().map(|d| d * d).collect(),
+            )
+        } else {
+            diff.iter()
+                .zip(&b.weights)
+                .map(|(d, w)| (((d * w) * inv_n) * 2.0 + 0.0, d * d * w))
+                .unzip()
+        };
         let grads = with_params(&self.critic, |p| critic_shape.backward(p, &tape, &grad_q, None, true, None))?;
         self.critic_opt.step_in_place(&self.critic.vars(), &grads.params)?;
-        let squares: Vec<f32> = diff.iter().map(|d| d * d).collect();
         let qf_loss = Tensor::from_vec(squares, (n, 1), &Device::Cpu)?.mean_all()?.to_scalar::<f32>()?;
         self.updates += 1;
+        let td = if b.weights.is_empty() {
+            Vec::new()
+        } else {
+            diff[..b.indices.len().min(n)].to_vec()
+        };
         let mut losses = Losses {
             qf_loss,
             actor_loss: f32::NAN,
+            td,
         };
 
         if self.updates.is_multiple_of(self.cfg.policy_delay.max(1) as u64) {

@@ -103,6 +103,23 @@ pub struct DdpgConfig {
     /// Also store each transition's left/right mirror image in the replay (envs with mirror
     /// maps): reflection's extra data at one batch's cost, as a sampled batch mixes both.
     pub mirror_replay: bool,
+    /// Prioritized replay's exponent (Schaul et al. 2016; IMCL's 2017 agent): a transition is
+    /// drawn in proportion to `(|TD error| + 1e-6)^per_alpha` (new ones at the largest priority
+    /// yet) and its critic loss weighted by `(N P(i))^-beta` over the batch's largest, `beta`
+    /// rising linearly from `per_beta` to 1 over `per_beta_steps` decisions. 0 (default):
+    /// uniform replay. Range: 0-1. Saved only when on. The dense update weighs the rows in
+    /// its own order, not candle's bit for bit.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub per_alpha: f64,
+    /// Prioritized replay's importance-sampling exponent at step 0 (default 0.4, Schaul et
+    /// al.'s). Range: 0-1. Saved only when not the default.
+    #[serde(skip_serializing_if = "is_default_per_beta")]
+    pub per_beta: f64,
+    /// Decisions over which prioritized replay's `beta` rises from `per_beta` to 1 (default
+    /// 1,000,000; its own schedule, so a run extended on resume keeps its bits). Range: >= 1.
+    /// Saved only when not the default.
+    #[serde(skip_serializing_if = "is_default_per_beta_steps")]
+    pub per_beta_steps: u64,
     /// Execute binary actions (muscle patterns): each action entry becomes its bound nearer
     /// to the actor's noisy output (0 or 1 on the runner: the harvester's threshold 0.5), the
     /// replay stores what was executed, the critic's targets use the binarized target actor,
@@ -119,6 +136,24 @@ pub struct DdpgConfig {
     /// the slow reference of the fused op (benchmarks time the two). Saved only when on.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub layer_norm_primitives: bool,
+}
+
+/// [`DdpgConfig::per_beta`]'s default.
+const DEFAULT_PER_BETA: f64 = 0.4;
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+fn is_default_per_beta(x: &f64) -> bool {
+    *x == DEFAULT_PER_BETA
+}
+
+/// [`DdpgConfig::per_beta_steps`]'s default.
+const DEFAULT_PER_BETA_STEPS: u64 = 1_000_000;
+
+fn is_default_per_beta_steps(x: &u64) -> bool {
+    *x == DEFAULT_PER_BETA_STEPS
 }
 
 impl Default for DdpgConfig {
@@ -150,6 +185,9 @@ impl Default for DdpgConfig {
             reward_scale: 1.0,
             reflection: false,
             mirror_replay: false,
+            per_alpha: 0.0,
+            per_beta: DEFAULT_PER_BETA,
+            per_beta_steps: DEFAULT_PER_BETA_STEPS,
             binary_actions: false,
             candle_autograd: false,
             layer_norm_primitives: false,
@@ -335,6 +373,9 @@ impl DdpgConfig {
             (1..=1000).contains(&self.action_repeat),
         )?;
         ensure_positive("ddpg.reward_scale", self.reward_scale)?;
+        ensure_in("ddpg.per_alpha", self.per_alpha, 0.0, 1.0)?;
+        ensure_in("ddpg.per_beta", self.per_beta, 0.0, 1.0)?;
+        ensure_min("ddpg.per_beta_steps", self.per_beta_steps, 1)?;
         self.noise.validate()
     }
 }

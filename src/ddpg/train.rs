@@ -135,7 +135,7 @@ pub fn train_with(
         high,
         // A warm-started agent acts with its policy from the first step.
         random_until: if cfg.init_from.is_some() { 0 } else { d.learning_starts },
-        replay: ReplayBuffer::new(obs_dim, act_dim, d.buffer_size),
+        replay: new_replay(d, obs_dim, act_dim),
         n_step: NStep::new(d.n_step, d.gamma),
         mirrored: mirrored.map(|m| (m, NStep::new(d.n_step, d.gamma))),
         noise: ActionNoise::new(act_dim),
@@ -150,6 +150,7 @@ pub fn train_with(
         losses: Losses {
             qf_loss: f32::NAN,
             actor_loss: f32::NAN,
+            td: Vec::new(),
         },
         ep_shaped: 0.0,
         origin: 0,
@@ -181,6 +182,19 @@ pub fn train_with(
 
 /// RNG streams of restarted attempts' initial weights: `RESTART_STREAM + attempt`.
 const RESTART_STREAM: u64 = 1000;
+
+/// Prioritized replay's floor on a priority (`|TD error| + PER_FLOOR`): no transition's chance
+/// falls to zero.
+const PER_FLOOR: f64 = 1e-6;
+
+/// The replay `d` asks for: prioritized with `per_alpha > 0`, else uniform.
+fn new_replay(d: &super::DdpgConfig, obs_dim: usize, act_dim: usize) -> ReplayBuffer {
+    if d.per_alpha > 0.0 {
+        ReplayBuffer::prioritized(obs_dim, act_dim, d.buffer_size, d.per_alpha)
+    } else {
+        ReplayBuffer::new(obs_dim, act_dim, d.buffer_size)
+    }
+}
 
 /// DDPG's part of the off-policy loop: the agent, its replay and its exploration.
 struct Ddpg<'a, 'x> {
@@ -296,8 +310,16 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         let d = &self.cfg.ddpg;
         if step - self.origin > d.learning_starts && step.is_multiple_of(d.train_freq as u64) && self.replay.len() >= d.batch_size {
             for _ in 0..d.updates_per_step {
-                let batch = self.replay.sample(d.batch_size, rng);
+                let batch = if d.per_alpha > 0.0 {
+                    // beta from per_beta to 1 (Schaul et al.'s annealing).
+                    let progress = (step as f64 / d.per_beta_steps as f64).min(1.0);
+                    self.replay
+                        .sample_prioritized(d.batch_size, d.per_beta + (1.0 - d.per_beta) * progress, rng)
+                } else {
+                    self.replay.sample(d.batch_size, rng)
+                };
                 self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
+                self.replay.update_priorities(&batch.indices, &self.losses.td, PER_FLOOR);
                 if !self.losses.qf_loss.is_finite() {
                     bail!(
                         "step {step}: the critic's loss is {} (training diverged; lower ddpg.critic_lr = {} or ddpg.reward_scale = {})",
@@ -397,7 +419,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
                 .load(&ckpt_dir(src).join("model.safetensors"), true)
                 .with_context(|| format!("restart attempt {attempt} from init_from {}", src.display()))?;
         }
-        self.replay = ReplayBuffer::new(self.obs_dim, self.low.len(), d.buffer_size);
+        self.replay = new_replay(d, self.obs_dim, self.low.len());
         self.noise = ActionNoise::new(self.low.len());
         self.param_noise = ParamNoise {
             std: d.noise.param_noise_std,

@@ -114,7 +114,7 @@ impl PolicyHead {
     /// The greedy action of row `out`.
     pub fn greedy(self, out: &[f32]) -> Vec<f32> {
         match self {
-            Self::Categorical | Self::Auto => vec![crate::actions::argmax(out) as f32],
+            Self::Categorical | Self::Auto => vec![crate::util::argmax(out) as f32],
             Self::Bernoulli => out.iter().map(|&l| f32::from(l > 0.0)).collect(),
             Self::Gaussian => out.to_vec(),
             Self::Beta => {

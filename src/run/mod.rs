@@ -11,6 +11,7 @@ pub mod replay;
 pub mod restart;
 pub mod stall;
 pub mod stats;
+pub mod sum_tree;
 pub mod tensorboard;
 
 pub use eval::{

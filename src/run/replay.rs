@@ -1,6 +1,8 @@
 //! Replay buffer in contiguous f32 storage (one allocation per field, not one tensor per
-//! transition), saved and restored with safetensors: the off-policy learners' memory.
+//! transition), saved and restored with safetensors: the off-policy learners' memory. Uniform
+//! sampling, or proportional prioritized sampling (Schaul et al. 2016) over a [`SumTree`].
 
+use super::sum_tree::SumTree;
 use crate::nn::io::{load_tensors, save_tensors};
 use crate::util::Rng;
 use anyhow::{Context, Result, bail};
@@ -24,6 +26,11 @@ pub struct Batch {
     pub done: Vec<f32>,
     /// Rows.
     pub n: usize,
+    /// Prioritized sampling: each row's importance weight `(N P(i))^-beta`, divided by the
+    /// batch's largest (empty for a uniform sample).
+    pub weights: Vec<f32>,
+    /// Prioritized sampling: each row's index in the buffer, for its priority's update.
+    pub indices: Vec<usize>,
 }
 
 /// A hint that `x`'s cache line is read soon (no effect on values).
@@ -50,6 +57,16 @@ pub struct ReplayBuffer {
     pub(crate) rew: Vec<f32>,
     pub(crate) next_obs: Vec<f32>,
     pub(crate) done: Vec<f32>,
+    prioritized: Option<Priorities>,
+}
+
+/// Proportional priorities: `p_i^alpha` in a sum tree, new transitions at the largest
+/// priority yet.
+#[derive(Debug, Clone, PartialEq)]
+struct Priorities {
+    alpha: f64,
+    tree: SumTree,
+    max: f64,
 }
 
 impl ReplayBuffer {
@@ -66,7 +83,20 @@ impl ReplayBuffer {
             rew: vec![],
             next_obs: vec![],
             done: vec![],
+            prioritized: None,
         }
+    }
+
+    /// An empty buffer sampled in proportion to priority `p_i^alpha` (`alpha` > 0), `p_i` a
+    /// transition's last |TD error| plus a floor ([`Self::update_priorities`]).
+    pub fn prioritized(obs_dim: usize, act_dim: usize, cap: usize, alpha: f64) -> Self {
+        let mut b = Self::new(obs_dim, act_dim, cap);
+        b.prioritized = Some(Priorities {
+            alpha,
+            tree: SumTree::new(b.cap),
+            max: 1.0,
+        });
+        b
     }
     /// Stored transitions.
     pub fn len(&self) -> usize {
@@ -96,18 +126,54 @@ impl ReplayBuffer {
             self.next_obs[o..o + self.obs_dim].copy_from_slice(next_obs);
             self.done[self.pos] = d;
         }
+        if let Some(p) = &mut self.prioritized {
+            p.tree.set(self.pos, p.max.powf(p.alpha));
+        }
         self.pos = (self.pos + 1) % self.cap;
     }
     /// Uniform sample of `n` transitions (with replacement).
     pub fn sample(&self, n: usize, rng: &mut Rng) -> Batch {
+        let rows: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
+        self.gather(&rows)
+    }
+
+    /// A prioritized sample of `n` transitions (stratified: one draw from each of `n` equal
+    /// slices of the priority mass) with importance weights for `beta`; a buffer built by
+    /// [`Self::new`] samples uniformly.
+    pub fn sample_prioritized(&self, n: usize, beta: f64, rng: &mut Rng) -> Batch {
+        let Some(p) = &self.prioritized else { return self.sample(n, rng) };
+        let (total, len) = (p.tree.total(), self.len);
+        let slice = total / n as f64;
+        let rows: Vec<usize> = (0..n).map(|j| p.tree.find(slice * (j as f64 + rng.random::<f64>()), len)).collect();
+        let w: Vec<f64> = rows.iter().map(|&i| (len as f64 * p.tree.get(i) / total).powf(-beta)).collect();
+        let top = w.iter().copied().fold(0.0, f64::max);
+        let mut b = self.gather(&rows);
+        b.weights = w.iter().map(|x| (x / top) as f32).collect();
+        b.indices = rows;
+        b
+    }
+
+    /// Set each sampled row's priority to its |TD error| `td` plus `floor` (a prioritized
+    /// buffer; nothing otherwise).
+    pub fn update_priorities(&mut self, indices: &[usize], td: &[f32], floor: f64) {
+        let Some(p) = &mut self.prioritized else { return };
+        for (&i, &e) in indices.iter().zip(td) {
+            let priority = f64::from(e.abs()) + floor;
+            p.max = p.max.max(priority);
+            p.tree.set(i, priority.powf(p.alpha));
+        }
+    }
+
+    /// The rows `rows`, in that order.
+    fn gather(&self, rows: &[usize]) -> Batch {
+        let n = rows.len();
         let mut b = Batch { n, ..Default::default() };
         b.obs.reserve(n * self.obs_dim);
         b.next_obs.reserve(n * self.obs_dim);
         b.act.reserve(n * self.act_dim);
-        let rows: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
         // Every row is a cache miss in a full buffer: asking for all rows' lines first lets
         // those misses overlap instead of each copy waiting for its own.
-        for &i in &rows {
+        for &i in rows {
             let o = i * self.obs_dim;
             for line in (0..self.obs_dim).step_by(16) {
                 prefetch(&self.obs[o + line]);
@@ -117,7 +183,7 @@ impl ReplayBuffer {
             prefetch(&self.rew[i]);
             prefetch(&self.done[i]);
         }
-        for &i in &rows {
+        for &i in rows {
             let (o, a) = (i * self.obs_dim, i * self.act_dim);
             b.obs.extend_from_slice(&self.obs[o..o + self.obs_dim]);
             b.next_obs.extend_from_slice(&self.next_obs[o..o + self.obs_dim]);
@@ -142,6 +208,12 @@ impl ReplayBuffer {
         m.insert("done".into(), Tensor::from_slice(&self.done, self.len, &dev)?);
         let meta = [self.cap as f64, self.pos as f64];
         m.insert("meta".into(), Tensor::from_slice(&meta, 2, &dev)?);
+        if let Some(p) = &self.prioritized {
+            // The leaves and the largest priority: the tree is rebuilt from them bit for bit.
+            let leaves: Vec<f64> = (0..self.len).map(|i| p.tree.get(i)).collect();
+            m.insert("priorities".into(), Tensor::from_slice(&leaves, self.len, &dev)?);
+            m.insert("priority_max".into(), Tensor::from_slice(&[p.max, p.alpha], 2, &dev)?);
+        }
         save_tensors(&m, path)
     }
 
@@ -181,6 +253,34 @@ impl ReplayBuffer {
                 path.display()
             );
         }
+        let prioritized = match (m.contains_key("priorities"), m.contains_key("priority_max")) {
+            (false, false) => None,
+            (true, true) => {
+                let leaves: Vec<f64> = read(&m, path, "priorities")?;
+                let (max, alpha) = match read::<f64>(&m, path, "priority_max")?.as_slice() {
+                    [max, alpha] if max.is_finite() && *max > 0.0 && alpha.is_finite() && *alpha > 0.0 => (*max, *alpha),
+                    other => bail!(
+                        "{}: replay tensor \"priority_max\" must be [max > 0, alpha > 0], got {other:?}",
+                        path.display()
+                    ),
+                };
+                if leaves.len() != len || leaves.iter().any(|w| !w.is_finite() || *w < 0.0) {
+                    bail!(
+                        "{}: replay tensor \"priorities\" must hold {len} finite priorities >= 0",
+                        path.display()
+                    );
+                }
+                let mut tree = SumTree::new(cap);
+                for (i, w) in leaves.into_iter().enumerate() {
+                    tree.set(i, w);
+                }
+                Some(Priorities { alpha, tree, max })
+            }
+            _ => bail!(
+                "{}: replay tensors \"priorities\" and \"priority_max\" come together",
+                path.display()
+            ),
+        };
         Ok(Self {
             obs_dim,
             act_dim,
@@ -192,6 +292,60 @@ impl ReplayBuffer {
             rew,
             next_obs,
             done,
+            prioritized,
         })
+    }
+
+    /// Whether this buffer samples by priority, and with which `alpha`.
+    pub fn priority_alpha(&self) -> Option<f64> {
+        self.prioritized.as_ref().map(|p| p.alpha)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ReplayBuffer;
+    use crate::util::rng;
+
+    /// Draws follow the priorities, the largest-weight row gets weight 1 and rarer rows more,
+    /// and a saved buffer loads with the same tree.
+    #[test]
+    fn prioritized_sampling_follows_the_priorities_and_survives_a_save() {
+        let mut b = ReplayBuffer::prioritized(1, 1, 8, 1.0);
+        for i in 0..4 {
+            b.push(&[i as f32], &[0.0], 0.0, &[0.0], false);
+        }
+        // Priorities 1, 1, 1, 1 -> |td| + floor: 0.1, 0.1, 0.1, 2.7 (about 90% of the mass on row 3).
+        b.update_priorities(&[0, 1, 2, 3], &[0.1, -0.1, 0.1, 2.7], 0.0);
+        let mut r = rng(0, 0);
+        let (mut on3, mut draws) = (0, 0);
+        for _ in 0..200 {
+            let s = b.sample_prioritized(10, 0.5, &mut r);
+            assert_eq!((s.indices.len(), s.weights.len()), (10, 10));
+            for (&i, &w) in s.indices.iter().zip(&s.weights) {
+                assert_eq!(s.obs[s.indices.iter().position(|&j| j == i).unwrap()], i as f32);
+                assert!(w > 0.0 && w <= 1.0);
+                if i == 3 {
+                    assert_eq!(
+                        w,
+                        s.weights.iter().cloned().fold(f32::INFINITY, f32::min),
+                        "the likeliest row weighs least"
+                    );
+                }
+            }
+            on3 += s.indices.iter().filter(|&&i| i == 3).count();
+            draws += 10;
+        }
+        let share = on3 as f64 / draws as f64;
+        assert!(
+            (share - 0.9).abs() < 0.03,
+            "row 3 drawn {share:.3} of the time, its share of the mass 0.9"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.safetensors");
+        b.save(&path).unwrap();
+        let back = ReplayBuffer::load(&path, 1, 1).unwrap();
+        assert_eq!(back.prioritized, b.prioritized);
+        assert_eq!(ReplayBuffer::load(&path, 1, 1).unwrap().priority_alpha(), Some(1.0));
     }
 }

@@ -396,6 +396,7 @@ mod tests {
             next_obs: (0..n * 41).map(|_| r.random_range(-1.0..1.0)).collect(),
             done: (0..n).map(|i| f32::from(i % 4 == 0)).collect(),
             n,
+            ..Default::default()
         };
         let cfg = DqnConfig {
             branch_advantage: true,
