@@ -3,7 +3,8 @@
 //! the score is the mean of one or more critics; the best candidate is executed.
 //!
 //! `A{k}C{m}` in the paper's table: `k` actors, `m` critics. With no critic the actors'
-//! proposals are averaged (A1C0 is the plain actor).
+//! proposals are averaged (A1C0 is the plain actor). An actor may be a PPO agent (its greedy
+//! action proposes); critics are DDPG agents', PPO having no Q(s, a).
 
 use crate::actions::{LibraryQ, argmax, library_actions};
 use crate::ddpg::train::{build_env, load_agent};
@@ -15,9 +16,26 @@ use candle_core::{Device, Tensor};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+/// An actor whose proposal joins the candidates.
+enum Proposer {
+    /// A DDPG actor's output.
+    Ddpg(Mlp),
+    /// A PPO agent's greedy action (observations normalised inside).
+    Ppo(Box<crate::ppo::PpoAgent>),
+}
+
+impl Proposer {
+    fn propose(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        match self {
+            Proposer::Ddpg(m) => m.forward_row(obs),
+            Proposer::Ppo(a) => a.act(obs),
+        }
+    }
+}
+
 /// Candidates and critics for inference-time selection.
 pub struct AceSelector {
-    actors: Vec<Mlp>,
+    actors: Vec<Proposer>,
     critics: Vec<(Mlp, Option<LibraryQ>)>,
     patterns: Vec<Vec<f32>>,
     obs_dim: usize,
@@ -46,8 +64,8 @@ pub struct ChoiceCounts {
 }
 
 impl AceSelector {
-    /// `actors` and `critics` from DDPG agent folders (any order; the same folder may give
-    /// both), and the library's action set when given.
+    /// `actors` from DDPG or PPO agent folders and `critics` from DDPG ones (any order; the
+    /// same folder may give both), and the library's action set when given.
     pub fn from_agents(
         actors: &[PathBuf],
         critics: &[PathBuf],
@@ -63,10 +81,29 @@ impl AceSelector {
         let mut obs_dim = 0;
         let mut act_dim = 0;
         for d in actors {
-            let (a, _) = load_agent(d)?;
-            obs_dim = a.critic.in_dim() - a.actor.out_dim();
-            act_dim = a.actor.out_dim();
-            act.push(a.actor);
+            let (proposer, (o, w)) = if crate::ppo::is_ppo_run(d)? {
+                let (a, _) = crate::ppo::load_agent(d, false)?;
+                let crate::env::ActionSpace::Box { low, .. } = &a.space else {
+                    bail!(
+                        "{}: an ACE actor proposes excitations; this PPO agent's actions are discrete",
+                        d.display()
+                    );
+                };
+                let dims = (a.obs_dim(), low.len());
+                (Proposer::Ppo(Box::new(a)), dims)
+            } else {
+                let (a, _) = load_agent(d)?;
+                let dims = (a.critic.in_dim() - a.actor.out_dim(), a.actor.out_dim());
+                (Proposer::Ddpg(a.actor), dims)
+            };
+            if !act.is_empty() && (o, w) != (obs_dim, act_dim) {
+                bail!(
+                    "{}: observes {o} and acts on {w}, the first actor {obs_dim} and {act_dim}",
+                    d.display()
+                );
+            }
+            (obs_dim, act_dim) = (o, w);
+            act.push(proposer);
         }
         let patterns = match library {
             Some((lib, top, exp)) => library_actions(lib, act_dim, top, exp)?.critic_inputs,
@@ -74,6 +111,12 @@ impl AceSelector {
         };
         let mut crit = Vec::new();
         for d in critics {
+            if crate::ppo::is_ppo_run(d)? {
+                bail!(
+                    "{}: a PPO agent has no Q(s, a) critic; ACE's critics are DDPG agents (--critics counts the first)",
+                    d.display()
+                );
+            }
             let (a, _) = load_agent(d)?;
             if a.critic.in_dim() != obs_dim + act_dim {
                 bail!(
@@ -100,7 +143,7 @@ impl AceSelector {
 
     /// The action for one observation and which candidate it was.
     pub fn select(&self, obs: &[f32]) -> Result<(Vec<f32>, Choice)> {
-        let proposals: Vec<Vec<f32>> = self.actors.iter().map(|a| a.forward_row(obs)).collect::<Result<_>>()?;
+        let proposals: Vec<Vec<f32>> = self.actors.iter().map(|a| a.propose(obs)).collect::<Result<_>>()?;
         if self.critics.is_empty() {
             if proposals.len() == 1 {
                 return Ok((proposals[0].clone(), Choice::Actor(0)));
@@ -176,11 +219,20 @@ pub fn evaluate_ace(runs: &[PathBuf], cfg: &AceConfig) -> Result<(EvalStats, Cho
         &agents[..cfg.critics],
         lib.as_ref().map(|l| (l, cfg.top, cfg.expansion)),
     )?;
-    let (_, mut tcfg) = load_agent(first(&agents))?;
-    if let Some(c) = cfg.conditions {
-        tcfg.runner = c.apply(&tcfg.runner);
-    }
-    let mut env = build_env(&tcfg)?;
+    let first = first(&agents);
+    let mut env = if crate::ppo::is_ppo_run(first)? {
+        let (_, mut pcfg) = crate::ppo::load_agent(first, false)?;
+        if let Some(c) = cfg.conditions {
+            pcfg.runner = c.apply(&pcfg.runner);
+        }
+        crate::ppo::train::build_env(&pcfg)?
+    } else {
+        let (_, mut tcfg) = load_agent(first)?;
+        if let Some(c) = cfg.conditions {
+            tcfg.runner = c.apply(&tcfg.runner);
+        }
+        build_env(&tcfg)?
+    };
     let mut counts = ChoiceCounts::default();
     let stats = evaluate_policy(&mut env, cfg.episodes, |o| {
         let (a, c) = sel.select(o)?;

@@ -184,8 +184,8 @@ fn a_diverging_policy_stops_with_an_error_naming_its_update() {
 }
 
 /// Bernoulli muscles on the runner, two envs stepped on two threads, with mirrored data: the
-/// greedy policy is a pattern policy (every excitation 0 or 1), and `eval`, `harvest` and the
-/// ladder take the agent.
+/// greedy policy is a pattern policy (every excitation 0 or 1), and `eval`, `harvest`, the
+/// ladder and ACE (as an actor) take the agent.
 #[test]
 fn bernoulli_muscles_on_the_runner_give_a_pattern_policy() {
     musclepat::init_threads();
@@ -240,4 +240,21 @@ fn bernoulli_muscles_on_the_runner_give_a_pattern_policy() {
     assert_eq!(rungs[1].stats.episode_scores, e.episode_scores);
     assert_eq!((rungs[2].agreement, &rungs[2].stats.episode_scores), (Some(1.0), &e.episode_scores));
     assert!(rungs[0].agreement.unwrap() < 1.0, "{:?}", rungs[0].agreement);
+    // ACE takes it as an actor (its greedy action proposes), not as a critic.
+    let ace = |critics| musclepat::ace::AceConfig {
+        actors: 1,
+        critics,
+        library: None,
+        top: None,
+        expansion: musclepat::harvest::Expansion::None,
+        episodes: 2,
+        conditions: None,
+    };
+    let (a1c0, _) = musclepat::ace::evaluate_ace(std::slice::from_ref(&dir), &ace(0)).unwrap();
+    assert_eq!(a1c0.episode_scores, e.episode_scores);
+    let err = format!(
+        "{:#}",
+        musclepat::ace::evaluate_ace(std::slice::from_ref(&dir), &ace(1)).err().unwrap()
+    );
+    assert!(err.contains("no Q(s, a) critic"), "{err}");
 }

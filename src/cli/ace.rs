@@ -4,7 +4,8 @@ use super::*;
 
 #[derive(Args)]
 pub(super) struct AceArgs {
-    /// Run folders holding trained DDPG agents (taken in order).
+    /// Run or agent folders of trained DDPG agents, or PPO agents as actors (taken in order:
+    /// the first K are the actors, the first M the critics).
     #[arg(required = true)]
     runs: Vec<PathBuf>,
     /// Number of actors (the first K agents).
