@@ -119,6 +119,26 @@ pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
     Ok(rows)
 }
 
+/// Read a TOML config file as `T` and check it with `validate`, naming the file on error
+/// (`what` names the kind in a parse error: "invalid PPO config").
+pub fn load_config<T: serde::de::DeserializeOwned>(path: &Path, what: &str, validate: impl Fn(&T) -> Result<()>) -> Result<T> {
+    let text = read_to_string(path)?;
+    let cfg: T = toml::from_str(&text).with_context(|| format!("{}: invalid {what}", path.display()))?;
+    validate(&cfg).with_context(|| format!("{}", path.display()))?;
+    Ok(cfg)
+}
+
+/// [`apply_overrides`], then `validate` on the result (every learner's `with_overrides`).
+pub fn apply_overrides_checked<T: serde::Serialize + serde::de::DeserializeOwned>(
+    cfg: &T,
+    sets: &[String],
+    validate: impl Fn(&T) -> Result<()>,
+) -> Result<T> {
+    let cfg = apply_overrides(cfg, sets)?;
+    validate(&cfg)?;
+    Ok(cfg)
+}
+
 /// Apply `key.path=value` overrides to any config (TOML values; bare words are strings);
 /// an unknown key or a value of the wrong kind is an error naming the override.
 pub fn apply_overrides<T: serde::Serialize + serde::de::DeserializeOwned>(cfg: &T, sets: &[String]) -> Result<T> {

@@ -58,16 +58,7 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
     if let Some(d) = a.demo {
         cfg.demo = Some(d);
     }
-    if let Some(s) = a.run.steps {
-        cfg.total_steps = s;
-    }
-    if let Some(d) = a.run.difficulty {
-        cfg.runner.difficulty = d;
-    }
-    if let Some(c) = a.run.conditions {
-        cfg.runner = c.apply(&cfg.runner);
-    }
-    cfg.tensorboard &= !a.run.no_tensorboard;
+    a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(

@@ -128,6 +128,21 @@ pub(super) struct RunArgs {
 }
 
 impl RunArgs {
+    /// The flags every training command shares (`--steps`, `--difficulty`, `--conditions`,
+    /// `--no-tensorboard`), written into a config's fields before its `--set` overrides.
+    fn apply_to(&self, total_steps: &mut u64, runner: &mut RunnerConfig, tensorboard: &mut bool) {
+        if let Some(s) = self.steps {
+            *total_steps = s;
+        }
+        if let Some(d) = self.difficulty {
+            runner.difficulty = d;
+        }
+        if let Some(c) = self.conditions {
+            *runner = c.apply(runner);
+        }
+        *tensorboard &= !self.no_tensorboard;
+    }
+
     /// The config a bare `--resume` continues: the first seed's saved `config.toml` under
     /// `--out`, when neither `--config` nor `--preset` names another (`--set` still applies).
     fn saved_config(&self) -> Option<PathBuf> {

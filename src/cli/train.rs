@@ -26,19 +26,10 @@ pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
         env::make(&e, &RunnerConfig::default())?; // validate the name early
         cfg.env = e;
     }
-    if let Some(s) = a.run.steps {
-        cfg.total_steps = s;
-    }
-    if let Some(d) = a.run.difficulty {
-        cfg.runner.difficulty = d;
-    }
-    if let Some(c) = a.run.conditions {
-        cfg.runner = c.apply(&cfg.runner);
-    }
+    a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
     if let Some(p) = a.init_from {
         cfg.init_from = Some(p);
     }
-    cfg.tensorboard &= !a.run.no_tensorboard;
     let cfg = cfg.with_overrides(&a.run.sets)?;
     // Plain DDPG; a config with `explore.library` explores over it (scenario A) from the start.
     let res = if cfg.explore.library.is_some() {

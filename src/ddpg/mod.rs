@@ -17,7 +17,7 @@ pub use train::{EvalActor, evaluate, evaluate_best, evaluate_best_in, evaluate_i
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -320,10 +320,7 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Read a TOML config, naming the file on error.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = crate::util::read_to_string(path)?;
-        let cfg: Self = toml::from_str(&text).with_context(|| format!("{}: invalid training config", path.display()))?;
-        cfg.validate().with_context(|| format!("{}", path.display()))?;
-        Ok(cfg)
+        crate::util::load_config(path, "training config", Self::validate)
     }
 
     /// Read the config a run folder saved, with the physics of its version
@@ -334,9 +331,7 @@ impl TrainConfig {
 
     /// Apply `key.path=value` overrides (see [`crate::util::apply_overrides`]).
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        let cfg = crate::util::apply_overrides(self, sets)?;
-        cfg.validate()?;
-        Ok(cfg)
+        crate::util::apply_overrides_checked(self, sets, Self::validate)
     }
 }
 

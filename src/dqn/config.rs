@@ -4,8 +4,7 @@
 use crate::env::RunnerConfig;
 use crate::harvest::Expansion;
 use crate::nn::Activation;
-use crate::util::read_to_string;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -271,10 +270,7 @@ impl Default for DqnTrainConfig {
 impl DqnTrainConfig {
     /// Read a TOML config, naming the file on error.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = read_to_string(path)?;
-        let cfg: Self = toml::from_str(&text).with_context(|| format!("{}: invalid DQN config", path.display()))?;
-        cfg.validate().with_context(|| format!("{}", path.display()))?;
-        Ok(cfg)
+        crate::util::load_config(path, "DQN config", Self::validate)
     }
     /// Read the config a run folder saved, with the physics of its version
     /// ([`crate::run::load_saved_config`]).
@@ -283,9 +279,7 @@ impl DqnTrainConfig {
     }
     /// Apply `--set key=value` overrides.
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        let cfg = crate::util::apply_overrides(self, sets)?;
-        cfg.validate()?;
-        Ok(cfg)
+        crate::util::apply_overrides_checked(self, sets, Self::validate)
     }
 }
 
@@ -296,9 +290,7 @@ pub fn is_decoupled(dir: &Path) -> Result<bool> {
 
 /// Whether a run folder's `config.toml` is a DQN run (it has a `[dqn]` table).
 pub fn is_dqn_run(dir: &Path) -> Result<bool> {
-    let text = read_to_string(&dir.join("config.toml"))?;
-    let v: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", dir.join("config.toml").display()))?;
-    Ok(v.contains_key("dqn"))
+    crate::run::config_has_table(dir, "dqn")
 }
 
 impl DqnConfig {

@@ -24,8 +24,7 @@ pub use train::{PpoSummary, evaluate_in, load_agent, train, train_many, train_un
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
-use crate::util::read_to_string;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -253,10 +252,7 @@ impl PpoTrainConfig {
 
     /// Read a TOML config, naming the file on error.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = read_to_string(path)?;
-        let cfg: Self = toml::from_str(&text).with_context(|| format!("{}: invalid PPO config", path.display()))?;
-        cfg.validate().with_context(|| format!("{}", path.display()))?;
-        Ok(cfg)
+        crate::util::load_config(path, "PPO config", Self::validate)
     }
 
     /// Read the config a run folder saved, with the physics of its version.
@@ -266,16 +262,11 @@ impl PpoTrainConfig {
 
     /// Apply `--set key=value` overrides.
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
-        let cfg = crate::util::apply_overrides(self, sets)?;
-        cfg.validate()?;
-        Ok(cfg)
+        crate::util::apply_overrides_checked(self, sets, Self::validate)
     }
 }
 
 /// Whether a run folder's `config.toml` is a PPO run (it has a `[ppo]` table).
 pub fn is_ppo_run(dir: &Path) -> Result<bool> {
-    let path = dir.join("config.toml");
-    let text = read_to_string(&path)?;
-    let v: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", path.display()))?;
-    Ok(v.contains_key("ppo"))
+    crate::run::config_has_table(dir, "ppo")
 }

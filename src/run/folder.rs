@@ -62,6 +62,15 @@ pub fn seed_path(path: &Path, seed: u64) -> PathBuf {
     PathBuf::from(path.display().to_string().replace("{seed}", &seed.to_string()))
 }
 
+/// Whether agent folder `dir`'s `config.toml` has a top-level `[table]` (which learner wrote
+/// it: `ppo`, `dqn`).
+pub fn config_has_table(dir: &Path, table: &str) -> Result<bool> {
+    let path = dir.join("config.toml");
+    let text = crate::util::read_to_string(&path)?;
+    let v: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", path.display()))?;
+    Ok(v.contains_key(table))
+}
+
 /// Read a config that a run saved (a run folder's `config.toml`, a pipeline's
 /// `pipeline.toml`). Every `runner` table in it passes through
 /// [`crate::env::runner::fill_legacy_physics`] first, so a run saved before a physics setting
