@@ -297,6 +297,42 @@ fn prioritized_replay_learns_pendulum_and_resumes_bit_for_bit() {
     assert!(err.contains("ddpg.per_alpha"), "{err}");
 }
 
+/// Bootstrapped heads (`ddpg.heads`, THU-JGeek's DB-DDPG) learn the swing-up, save every
+/// head with the agent and resume bit for bit; a file of three heads does not load into a
+/// one-head agent, and the combination with prioritized replay is refused by name.
+#[test]
+fn bootstrapped_heads_learn_pendulum_and_resume_bit_for_bit() {
+    musclepat::init_threads();
+    let heads = |mut c: TrainConfig| {
+        c.ddpg.heads = 3;
+        c
+    };
+    let dir = tempfile::tempdir().unwrap();
+    ddpg::train(&heads(small(1, 8000)), dir.path(), false, false).unwrap();
+    let s = ddpg::evaluate(dir.path(), 5).unwrap();
+    assert!(
+        s.mean_return > -400.0,
+        "three heads: eval mean return {} after 8k steps",
+        s.mean_return
+    );
+    let saved = std::fs::read_to_string(dir.path().join("config.toml")).unwrap();
+    assert!(saved.contains("heads = 3"), "{saved}");
+    let model = dir.path().join("checkpoint/model.safetensors");
+    let (mut agent, _) = ddpg::train::agent_for(&heads(small(1, 8000))).unwrap();
+    agent.load(&model, true).unwrap();
+    assert_eq!(agent.head_count(), 3);
+    let (mut single, _) = ddpg::train::agent_for(&small(1, 8000)).unwrap();
+    let err = single.load(&model, false).unwrap_err().to_string();
+    assert!(err.contains("bootstrapped heads"), "{err}");
+    resume_is_bit_for_bit(heads(small(3, 2400)));
+    let mut bad = heads(small(0, 300));
+    bad.ddpg.per_alpha = 0.6;
+    let err = ddpg::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ddpg.heads") && err.contains("ddpg.per_alpha"), "{err}");
+}
+
 fn resume_is_bit_for_bit(cfg: TrainConfig) {
     musclepat::init_threads();
     let a = tempfile::tempdir().unwrap();

@@ -17,7 +17,7 @@ pub use train::{EvalActor, evaluate, evaluate_best, evaluate_best_in, evaluate_i
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;
-use anyhow::Result;
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -120,6 +120,23 @@ pub struct DdpgConfig {
     /// Saved only when not the default.
     #[serde(skip_serializing_if = "is_default_per_beta_steps")]
     pub per_beta_steps: u64,
+    /// Bootstrapped heads (THU-JGeek's double bootstrapped DDPG, after Osband et al.'s
+    /// bootstrapped DQN): `heads` actor-critic pairs, each with its own random initial
+    /// weights, targets and optimizers (no shared body). Every update trains each head on the
+    /// same minibatch, each row's critic loss kept with probability `head_mask_prob` (the
+    /// bootstrap mask, fixed per replay slot and head); the executed action is the heads'
+    /// proposal with the largest sum of the heads' Q (`argmax_k sum_i Q_i(s, mu_k(s))`), plus
+    /// the exploration noise; a parameter-noise episode perturbs one head drawn per episode.
+    /// Tools that read one critic (the ladder's critic rung, the Q-range figure, exploration
+    /// over a library, a DQN's `init_critic`) read head 0's. 1 (default): DDPG. Range: 1-16.
+    /// Saved only when above 1. Each head's update costs one DDPG update.
+    #[serde(skip_serializing_if = "is_one")]
+    pub heads: usize,
+    /// With `heads > 1`: the chance that a replay row counts in a head's critic loss
+    /// (default 0.5, Osband et al.'s; 1 trains every head on every row). Range: (0, 1].
+    /// Saved only when not the default.
+    #[serde(skip_serializing_if = "is_default_head_mask_prob")]
+    pub head_mask_prob: f64,
     /// Execute binary actions (muscle patterns): each action entry becomes its bound nearer
     /// to the actor's noisy output (0 or 1 on the runner: the harvester's threshold 0.5), the
     /// replay stores what was executed, the critic's targets use the binarized target actor,
@@ -156,6 +173,17 @@ fn is_default_per_beta_steps(x: &u64) -> bool {
     *x == DEFAULT_PER_BETA_STEPS
 }
 
+fn is_one(x: &usize) -> bool {
+    *x == 1
+}
+
+/// [`DdpgConfig::head_mask_prob`]'s default.
+const DEFAULT_HEAD_MASK_PROB: f64 = 0.5;
+
+fn is_default_head_mask_prob(x: &f64) -> bool {
+    *x == DEFAULT_HEAD_MASK_PROB
+}
+
 impl Default for DdpgConfig {
     fn default() -> Self {
         Self {
@@ -188,6 +216,8 @@ impl Default for DdpgConfig {
             per_alpha: 0.0,
             per_beta: DEFAULT_PER_BETA,
             per_beta_steps: DEFAULT_PER_BETA_STEPS,
+            heads: 1,
+            head_mask_prob: DEFAULT_HEAD_MASK_PROB,
             binary_actions: false,
             candle_autograd: false,
             layer_norm_primitives: false,
@@ -371,6 +401,20 @@ impl DdpgConfig {
         ensure_in("ddpg.per_alpha", self.per_alpha, 0.0, 1.0)?;
         ensure_in("ddpg.per_beta", self.per_beta, 0.0, 1.0)?;
         ensure_min("ddpg.per_beta_steps", self.per_beta_steps, 1)?;
+        ensure_setting("ddpg.heads", self.heads, "from 1 to 16", (1..=16).contains(&self.heads))?;
+        ensure_setting(
+            "ddpg.head_mask_prob",
+            self.head_mask_prob,
+            "in (0, 1]",
+            self.head_mask_prob > 0.0 && self.head_mask_prob <= 1.0,
+        )?;
+        if self.heads > 1 && self.per_alpha > 0.0 {
+            bail!(
+                "ddpg.heads = {} with ddpg.per_alpha = {}: bootstrapped heads and prioritized replay do not combine (each head's TD errors would set one priority); turn one off",
+                self.heads,
+                self.per_alpha
+            );
+        }
         self.noise.validate()
     }
 }

@@ -154,6 +154,7 @@ pub fn train_with(
         },
         ep_shaped: 0.0,
         origin: 0,
+        active_head: 0,
         agent,
     };
     let validation = TrainConfig {
@@ -226,6 +227,53 @@ struct Ddpg<'a, 'x> {
     /// The agent step this attempt started at (0 unless restarted): warm-up and the noise
     /// schedule count from it.
     origin: u64,
+    /// The bootstrapped head this episode's parameter noise perturbs (`heads`; drawn per
+    /// episode, 0 for DDPG).
+    active_head: usize,
+}
+
+/// Whether replay slot `slot` counts in head `head`'s critic loss: a fixed Bernoulli(`p`)
+/// draw per (seed, slot, head), so the masks need no storage and resume as they were.
+fn bootstrap_mask(seed: u64, slot: usize, head: usize, p: f64) -> f32 {
+    let mut z = seed ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (head as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    // splitmix64's finaliser.
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    if ((z >> 11) as f64) * (1.0 / (1u64 << 53) as f64) < p {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+impl Ddpg<'_, '_> {
+    /// One update of every bootstrapped head on one minibatch, each row weighted by its
+    /// mask for that head; the losses logged are the heads' means.
+    fn learn_heads(&mut self, rng: &mut Rng) -> Result<Losses> {
+        let d = &self.cfg.ddpg;
+        let batch = self.replay.sample_indexed(d.batch_size, rng);
+        let (mut qf, mut actor) = (0.0f32, 0.0f32);
+        let k = self.agent.head_count();
+        for h in 0..k {
+            let masked = crate::run::Batch {
+                weights: batch
+                    .indices
+                    .iter()
+                    .map(|&slot| bootstrap_mask(self.cfg.seed, slot, h, d.head_mask_prob))
+                    .collect(),
+                ..batch.clone()
+            };
+            let l = self.agent.update_head(h, &masked, self.mirror.as_ref(), rng)?;
+            qf += l.qf_loss;
+            actor += l.actor_loss;
+        }
+        Ok(Losses {
+            qf_loss: qf / k as f32,
+            actor_loss: actor / k as f32,
+            td: Vec::new(),
+        })
+    }
 }
 
 /// DDPG's part of `state.json`.
@@ -249,8 +297,11 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
 
     fn begin_episode(&mut self, _step: u64, rng: &mut Rng) -> Result<()> {
         self.noise.reset();
+        if self.agent.head_count() > 1 {
+            self.active_head = rng.random_range(0..self.agent.head_count());
+        }
         self.perturbed = if ParamNoise::choose(&self.cfg.ddpg.noise, rng) {
-            Some(self.agent.perturbed_actor(self.param_noise.std, rng)?)
+            Some(self.agent.head(self.active_head).perturbed_actor(self.param_noise.std, rng)?)
         } else {
             None
         };
@@ -310,6 +361,10 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
         let d = &self.cfg.ddpg;
         if step - self.origin > d.learning_starts && step.is_multiple_of(d.train_freq as u64) && self.replay.len() >= d.batch_size {
             for _ in 0..d.updates_per_step {
+                if d.heads > 1 {
+                    self.losses = self.learn_heads(rng)?;
+                    continue;
+                }
                 let batch = if d.per_alpha > 0.0 {
                     // beta from per_beta to 1 (Schaul et al.'s annealing).
                     let progress = (step as f64 / d.per_beta_steps as f64).min(1.0);
@@ -340,12 +395,12 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             let fresh;
             let probe = match d.noise.param_noise_probe {
                 ParamNoiseProbe::Fresh => {
-                    fresh = self.agent.perturbed_actor(self.param_noise.std, rng)?;
+                    fresh = self.agent.head(self.active_head).perturbed_actor(self.param_noise.std, rng)?;
                     &fresh
                 }
                 ParamNoiseProbe::Episode => p,
             };
-            let diff = (self.agent.actor.forward(&x)? - probe.forward(&x)?)?
+            let diff = (self.agent.head(self.active_head).actor.forward(&x)? - probe.forward(&x)?)?
                 .sqr()?
                 .mean_all()?
                 .to_scalar::<f32>()?;
@@ -425,6 +480,7 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             std: d.noise.param_noise_std,
         };
         self.perturbed = None;
+        self.active_head = 0;
         self.origin = step;
         // A warm start acts with its policy from the first step (as in `train_with`).
         self.random_until = if self.cfg.init_from.is_some() {

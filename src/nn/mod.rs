@@ -267,15 +267,25 @@ impl Mlp {
 
     /// Convenience: forward one input row, return the output row.
     pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>> {
-        if x.len() != self.in_dim {
-            bail!("network input has {} values, expected {}", x.len(), self.in_dim);
+        self.forward_rows(x, 1)
+    }
+
+    /// Forward `n` input rows (row-major), return the `n` output rows.
+    pub fn forward_rows(&self, x: &[f32], n: usize) -> Result<Vec<f32>> {
+        if x.len() != n * self.in_dim {
+            bail!(
+                "network input has {} values, expected {} ({n} rows of {})",
+                x.len(),
+                n * self.in_dim,
+                self.in_dim
+            );
         }
         if dense::supports(self) {
-            // The same bits as the tensor path below, without a graph for one row.
+            // The same bits as the tensor path below, without a graph.
             let shape = dense::Shape::of(self)?;
-            return dense::with_params(self, |p| shape.forward(p, x, 1).out);
+            return dense::with_params(self, |p| shape.forward(p, x, n).out);
         }
-        let t = Tensor::from_slice(x, (1, x.len()), &Device::Cpu)?;
+        let t = Tensor::from_slice(x, (n, self.in_dim), &Device::Cpu)?;
         Ok(self.forward(&t)?.flatten_all()?.to_vec1()?)
     }
 

@@ -29,7 +29,8 @@ pub struct Batch {
     /// Prioritized sampling: each row's importance weight `(N P(i))^-beta`, divided by the
     /// batch's largest (empty for a uniform sample).
     pub weights: Vec<f32>,
-    /// Prioritized sampling: each row's index in the buffer, for its priority's update.
+    /// Each row's slot in the buffer (prioritized sampling, for its priority's update, and
+    /// [`ReplayBuffer::sample_indexed`]); empty otherwise.
     pub indices: Vec<usize>,
 }
 
@@ -135,6 +136,14 @@ impl ReplayBuffer {
     pub fn sample(&self, n: usize, rng: &mut Rng) -> Batch {
         let rows: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
         self.gather(&rows)
+    }
+
+    /// [`Self::sample`] (the same draws) with each row's slot in the buffer in `indices`.
+    pub fn sample_indexed(&self, n: usize, rng: &mut Rng) -> Batch {
+        let rows: Vec<usize> = (0..n).map(|_| rng.random_range(0..self.len)).collect();
+        let mut b = self.gather(&rows);
+        b.indices = rows;
+        b
     }
 
     /// A prioritized sample of `n` transitions (stratified: one draw from each of `n` equal
