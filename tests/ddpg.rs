@@ -333,6 +333,32 @@ fn bootstrapped_heads_learn_pendulum_and_resume_bit_for_bit() {
     assert!(err.contains("ddpg.heads") && err.contains("ddpg.per_alpha"), "{err}");
 }
 
+/// A finished run trains on when resumed with a larger `total_steps` (SB3's `learn(...,
+/// reset_num_timesteps=False)`); its first steps keep their bytes, and a total below the
+/// checkpoint is refused by name.
+#[test]
+fn a_resume_with_more_total_steps_extends_a_finished_run() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let short = small(2, 1200);
+    ddpg::train(&short, dir.path(), false, false).unwrap();
+    let first = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+    let longer = TrainConfig {
+        total_steps: 2400,
+        ..short.clone()
+    };
+    let s = ddpg::train(&longer, dir.path(), true, false).unwrap();
+    assert_eq!(s.steps, 2400);
+    let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 12, "pendulum's 200-step episodes to 2400 steps");
+    let key = |l: &str| l.split(',').take(7).collect::<Vec<_>>().join(",");
+    assert!(first.lines().map(key).eq(log.lines().take(first.lines().count()).map(key)));
+    let saved = std::fs::read_to_string(dir.path().join("config.toml")).unwrap();
+    assert!(saved.contains("total_steps = 2400"), "{saved}");
+    let err = ddpg::train(&short, dir.path(), true, false).unwrap_err().to_string();
+    assert!(err.contains("total_steps = 1200") && err.contains("2400"), "{err}");
+}
+
 fn resume_is_bit_for_bit(cfg: TrainConfig) {
     musclepat::init_threads();
     let a = tempfile::tempdir().unwrap();

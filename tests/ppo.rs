@@ -1,6 +1,6 @@
 //! PPO: the loop on CartPole and Pendulum (every head), its run folder, bit-for-bit resume,
 //! the runner with mirrored data, and errors that name the field.
-use musclepat::ppo::{PpoTrainConfig, train, train_until};
+use musclepat::ppo::{PpoTrainConfig, evaluate_in, train, train_until};
 use std::path::Path;
 
 fn small(env: &str, head: &str, steps: u64) -> PpoTrainConfig {
@@ -134,6 +134,106 @@ fn a_resumed_run_has_the_uninterrupted_runs_bytes() {
         };
         assert_eq!(scalars(&whole), scalars(&cut), "{env}: the event file");
     }
+}
+
+/// A finished run trains on when resumed with a larger `total_steps`: the learning rate then
+/// anneals over the new total (as SB3's `learn(..., reset_num_timesteps=False)`), and a total
+/// below the checkpoint is refused by name.
+#[test]
+fn a_resume_with_more_total_steps_extends_a_finished_run() {
+    musclepat::init_threads();
+    let dir = tempfile::tempdir().unwrap();
+    let short = small("cartpole", "categorical", 2048);
+    train(&short, dir.path(), false, false).unwrap();
+    let rows = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap().lines().count();
+    let before = rows("updates.csv");
+    let longer = PpoTrainConfig {
+        total_steps: 4096,
+        ..short.clone()
+    };
+    train(&longer, dir.path(), true, false).unwrap();
+    assert_eq!(rows("updates.csv"), 2 * (before - 1) + 1, "twice the updates");
+    let updates = std::fs::read_to_string(dir.path().join("updates.csv")).unwrap();
+    let lr: Vec<f64> = updates
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    // The first update after the resume anneals over the new total: halfway, half the rate.
+    let half = lr[before - 1];
+    assert!((half / lr[0] - 0.5).abs() < 1e-6, "learning rates {lr:?}");
+    let err = train(&short, dir.path(), true, false).unwrap_err().to_string();
+    assert!(err.contains("total_steps = 2048") && err.contains("4096"), "{err}");
+}
+
+/// `init_from` starts a new run (a later stage) from a trained agent's networks and
+/// observation normalisation: with a learning rate too small to move them, the new run's
+/// greedy policy is the source's; a source of other networks is an error naming it.
+#[test]
+fn init_from_starts_a_stage_from_a_trained_agent() {
+    musclepat::init_threads();
+    let root = tempfile::tempdir().unwrap();
+    let (src, stage) = (root.path().join("src"), root.path().join("stage"));
+    let mut c = small("cartpole", "categorical", 4096);
+    c.ppo.norm_obs = true;
+    train(&c, &src, false, false).unwrap();
+    let next = PpoTrainConfig {
+        init_from: Some(src.clone()),
+        total_steps: 1024,
+        seed: 5,
+        ppo: musclepat::ppo::PpoConfig {
+            learning_rate: 1e-30,
+            ..c.ppo.clone()
+        },
+        ..c.clone()
+    };
+    train(&next, &stage, false, false).unwrap();
+    let saved = std::fs::read_to_string(stage.join("config.toml")).unwrap();
+    assert!(saved.contains("init_from"), "{saved}");
+    // The networks carried over (the observation normalisation goes on learning).
+    let weights = |dir: &Path| -> Vec<(String, Vec<f32>)> {
+        let file = dir.join("checkpoint/model.safetensors");
+        let mut m: Vec<_> = candle_core::safetensors::load(&file, &candle_core::Device::Cpu)
+            .unwrap()
+            .into_iter()
+            .collect();
+        m.sort_by(|a, b| a.0.cmp(&b.0));
+        let nets = m.into_iter().filter(|(k, _)| k.starts_with("actor.") || k.starts_with("critic."));
+        nets.map(|(k, t)| (k, t.flatten_all().unwrap().to_vec1().unwrap())).collect()
+    };
+    assert!(weights(&src) == weights(&stage), "the stage starts from its source's networks");
+    let fresh = root.path().join("fresh");
+    train(
+        &PpoTrainConfig {
+            init_from: None,
+            ..next.clone()
+        },
+        &fresh,
+        false,
+        false,
+    )
+    .unwrap();
+    assert!(weights(&fresh) != weights(&src));
+    let env = musclepat::run::EvalEnv::default();
+    let (a, f) = (
+        evaluate_in(&src, 5, &env, false).unwrap(),
+        evaluate_in(&fresh, 5, &env, false).unwrap(),
+    );
+    assert!(
+        a.mean_return > 2.0 * f.mean_return,
+        "source {} against a fresh agent {}",
+        a.mean_return,
+        f.mean_return
+    );
+    let wider = PpoTrainConfig {
+        ppo: musclepat::ppo::PpoConfig {
+            hidden: vec![8],
+            ..next.ppo.clone()
+        },
+        ..next.clone()
+    };
+    let err = format!("{:#}", train(&wider, &root.path().join("wider"), false, false).unwrap_err());
+    assert!(err.contains("init_from") && err.contains("src"), "{err}");
 }
 
 /// Every head runs on Pendulum (a box of one torque): finite losses, greedy actions inside

@@ -7,6 +7,10 @@ pub(super) struct PpoArgs {
     /// Environment: cartpole, pendulum or runner.
     #[arg(long)]
     env: Option<String>,
+    /// Start from this PPO agent folder's networks and observation normalisation
+    /// (`init_from`; `{seed}` stands for each seed), e.g. `runs/ppo/seed_{seed}/best`.
+    #[arg(long)]
+    init_from: Option<PathBuf>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -29,6 +33,9 @@ pub(super) fn cmd_ppo(a: PpoArgs) -> Result<()> {
         cfg.env = e;
     }
     a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
+    if let Some(p) = a.init_from {
+        cfg.init_from = Some(p);
+    }
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in musclepat::ppo::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(

@@ -206,6 +206,14 @@ pub struct PpoTrainConfig {
     pub tensorboard: bool,
     /// PPO settings.
     pub ppo: PpoConfig,
+    /// Start from this PPO agent folder's networks (and log-std) and observation
+    /// normalisation (`checkpoint/model.safetensors`, e.g. a run's `best/`) instead of fresh
+    /// ones: a later training stage, as the 2017 winner trained in stages. The optimizer and
+    /// the return normalisation start fresh; the source must have the same networks and the
+    /// runner the same physics. With several seeds, `{seed}` in the path stands for each seed.
+    /// None (default): a fresh agent. Saved only when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 impl Default for PpoTrainConfig {
@@ -223,6 +231,7 @@ impl Default for PpoTrainConfig {
             eval_unperturbed_episodes: 0,
             tensorboard: true,
             ppo: PpoConfig::default(),
+            init_from: None,
         }
     }
 }

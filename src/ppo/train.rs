@@ -148,7 +148,14 @@ pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -
 
 /// Train one seed per entry of `seeds`, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &PpoTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, PpoSummary)>> {
-    let configs: Vec<PpoTrainConfig> = seeds.iter().map(|&seed| PpoTrainConfig { seed, ..cfg.clone() }).collect();
+    let configs: Vec<PpoTrainConfig> = seeds
+        .iter()
+        .map(|&seed| PpoTrainConfig {
+            seed,
+            init_from: cfg.init_from.as_ref().map(|p| crate::run::seed_path(p, seed)),
+            ..cfg.clone()
+        })
+        .collect();
     crate::util::per_core(&configs, |c| {
         train(c, &out.join(format!("seed_{}", c.seed)), resume, progress).map(|r| (c.seed, r))
     })
@@ -177,6 +184,19 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
         (true, None) => bail!("ppo.mirror: env {} has no mirror maps", cfg.env),
     };
     let mut agent = PpoAgent::new(obs_dim, &space, p, &mut rng(cfg.seed, 0))?;
+    // A resumed run has its own checkpoint: the source need not be there any more.
+    if let Some(src) = &cfg.init_from
+        && !(resume && ckpt_dir(dir).join("state.json").exists())
+    {
+        let file = src.join("config.toml");
+        let from = PpoTrainConfig::load_saved(&file).with_context(|| format!("init_from {}", src.display()))?;
+        if cfg.env == "runner" {
+            cfg.runner.check_same_physics(&from.runner, &file)?;
+        }
+        agent
+            .load(&ckpt_dir(src).join("model.safetensors"), false)
+            .with_context(|| format!("init_from {}", src.display()))?;
+    }
     if mirror.is_some() && agent.head == PolicyHead::Categorical {
         bail!("ppo.mirror needs a box of actions (a categorical action has no mirror image)");
     }
@@ -216,8 +236,10 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
     };
     let log = if resuming {
         let saved = PpoTrainConfig::load_saved(&dir.join("config.toml"))?;
+        // Logging, threads and the length of the run may change on resume.
         let free = |c: &PpoTrainConfig| PpoTrainConfig {
             tensorboard: true,
+            total_steps: 0,
             ppo: super::PpoConfig {
                 threads: 0,
                 ..c.ppo.clone()
@@ -234,6 +256,14 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
         agent.load(&ck.join("model.safetensors"), true)?;
         let text = read_to_string(&ck.join("state.json"))?;
         st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
+        if cfg.total_steps < st.step {
+            bail!(
+                "{}: total_steps = {} is below the checkpoint's step {} (a resume may extend a run, not undo it)",
+                dir.join("config.toml").display(),
+                cfg.total_steps,
+                st.step
+            );
+        }
         // Rows written after the checkpoint will be written again.
         let log = keep(&csv_path, st.csv_rows)?;
         write_atomic(&csv_path, log.as_bytes())?;

@@ -144,9 +144,10 @@ macro_rules! loop_config {
     };
 }
 
-/// Config fields that do not change what a run computes (what it logs, the threads an update
-/// uses), so a resume may change them: a top-level name or a `table.name` path.
-const FREE_FIELDS: [&str; 2] = ["tensorboard", "dqn.update_threads"];
+/// Config fields a resume may change: those that do not change what a run computes (what it
+/// logs, the threads an update uses), and `total_steps`, which extends (or ends sooner) a run
+/// from its checkpoint on; a top-level name or a `table.name` path.
+const FREE_FIELDS: [&str; 3] = ["tensorboard", "dqn.update_threads", "total_steps"];
 
 /// Whether two configs are the same but for [`FREE_FIELDS`].
 fn differs_only_in_free_fields<C: Serialize>(a: &C, b: &C) -> Result<bool> {
@@ -250,6 +251,13 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         let st: State<L::State> =
             serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
         (step, episode, rng, csv_rows, last_eval, best_score) = (st.step, st.episode, st.rng, st.csv_rows, st.last_eval, st.best_score);
+        if c.total_steps < step {
+            bail!(
+                "{}: total_steps = {} is below the checkpoint's step {step} (a resume may extend a run, not undo it)",
+                dir.join("config.toml").display(),
+                c.total_steps
+            );
+        }
         attempt = st.attempt;
         learner.restore(st.learner);
         truncate_restarts(dir, attempt.index)?;
