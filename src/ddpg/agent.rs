@@ -3,16 +3,15 @@
 use super::{ActorHead, DdpgConfig};
 use crate::env::{ActionSpace, MirrorMap};
 use crate::nn::dense::{self, Shape, cat_columns, soft_update, with_params};
-use crate::nn::io::{load_tensors, save_tensors};
-use crate::nn::trio::{counter_tensor, load_trio, read_counter, trio_tensors};
 use crate::nn::{Adam, AdamConfig, Head, Mlp, MlpConfig};
 use crate::run::Batch;
 use crate::util::Rng;
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
 use rand_distr::{Distribution, Normal};
-use std::collections::HashMap;
-use std::path::Path;
+
+mod file;
+mod heads;
 
 /// Losses of one update.
 #[derive(Debug, Clone, Default)]
@@ -139,21 +138,6 @@ impl Agent {
         })
     }
 
-    /// Bootstrapped heads (`heads`; 1 for DDPG).
-    pub fn head_count(&self) -> usize {
-        1 + self.extra_heads.len()
-    }
-
-    /// The agent holding head `k`'s networks in its `actor` and `critic` (head 0: this agent,
-    /// whose `act` and `q` are the ensemble's).
-    pub fn head(&self, k: usize) -> &Agent {
-        if k == 0 { self } else { &self.extra_heads[k - 1] }
-    }
-
-    fn head_mut(&mut self, k: usize) -> &mut Agent {
-        if k == 0 { self } else { &mut self.extra_heads[k - 1] }
-    }
-
     /// Gradient updates done.
     pub fn updates(&self) -> u64 {
         self.updates
@@ -174,29 +158,6 @@ impl Agent {
         }
         let (k, proposals) = self.ensemble_choice(obs)?;
         Ok(proposals[k * self.act_dim..(k + 1) * self.act_dim].to_vec())
-    }
-
-    /// THU-JGeek's ensemble action: every head proposes `mu_k(s)`, every head's critic values
-    /// every proposal, and the proposal with the largest sum `sum_i Q_i(s, mu_k(s))` wins
-    /// (the first on a tie). Returns the winner's index and the proposals `[heads, act]`.
-    pub fn ensemble_choice(&self, obs: &[f32]) -> Result<(usize, Vec<f32>)> {
-        let k = self.head_count();
-        let mut proposals = Vec::with_capacity(k * self.act_dim);
-        for h in 0..k {
-            let a = self.head(h).actor.forward_row(obs)?;
-            proposals.extend(if self.cfg.binary_actions { self.binarize(&a) } else { a });
-        }
-        let mut rows = Vec::with_capacity(k * (self.obs_dim + self.act_dim));
-        for a in proposals.chunks(self.act_dim) {
-            rows.extend_from_slice(obs);
-            rows.extend_from_slice(a);
-        }
-        let mut sums = vec![0.0f32; k];
-        for h in 0..k {
-            let q = self.head(h).critic.forward_rows(&rows, k)?;
-            sums.iter_mut().zip(&q).for_each(|(s, q)| *s += q);
-        }
-        Ok((crate::util::argmax(&sums), proposals))
     }
 
     /// Whether this agent executes binary actions (`binary_actions`).
@@ -267,12 +228,6 @@ impl Agent {
     /// The bootstrap's discount: `gamma^n_step` (a stored transition spans `n_step` decisions).
     fn discount(&self) -> f64 {
         self.cfg.gamma.powi(self.cfg.n_step.max(1) as i32)
-    }
-
-    /// [`Self::update`] of head `k` alone (a bootstrapped head's batch carries its mask as
-    /// the rows' weights).
-    pub fn update_head(&mut self, k: usize, batch: &Batch, mirror: Option<&MirrorMap>, rng: &mut Rng) -> Result<Losses> {
-        self.head_mut(k).update(batch, mirror, rng)
     }
 
     /// One DDPG (or, with `twin_critics` / `target_noise`, TD3) update on a minibatch (mirrored
@@ -488,82 +443,6 @@ impl Agent {
         }
         t2(&a, n, ad)
     }
-
-    /// Save networks and optimizer state to one safetensors file (atomically); bootstrapped
-    /// heads 1.. under `head{k}.`.
-    pub fn save(&self, path: &Path) -> Result<()> {
-        let mut m = self.tensor_map()?;
-        for (i, h) in self.extra_heads.iter().enumerate() {
-            for (name, t) in h.tensor_map()? {
-                m.insert(format!("head{}.{name}", i + 1), t);
-            }
-        }
-        save_tensors(&m, path)
-    }
-
-    /// One head's networks and optimizer state by name (as [`Self::save`] writes head 0's).
-    fn tensor_map(&self) -> Result<HashMap<String, Tensor>> {
-        let mut m: HashMap<String, Tensor> = HashMap::new();
-        m.extend(trio_tensors("actor", &self.actor, &self.actor_target, &self.actor_opt)?);
-        m.extend(trio_tensors("critic", &self.critic, &self.critic_target, &self.critic_opt)?);
-        if let Some((c2, t2, opt)) = &self.twin {
-            m.extend(trio_tensors("critic2", c2, t2, opt)?);
-        }
-        m.insert("updates".into(), counter_tensor(self.updates)?);
-        Ok(m)
-    }
-
-    /// Load a checkpoint into this agent; missing tensors and shape mismatches are errors that
-    /// name the file and tensor.
-    pub fn load(&mut self, path: &Path, with_optimizer: bool) -> Result<()> {
-        let m = load_tensors(path)?;
-        let src = path.display().to_string();
-        self.load_map(&m, &src, with_optimizer)?;
-        for (i, h) in self.extra_heads.iter_mut().enumerate() {
-            let prefix = format!("head{}.", i + 1);
-            let own: HashMap<String, Tensor> = m
-                .iter()
-                .filter_map(|(k, t)| k.strip_prefix(&prefix).map(|k| (k.to_string(), t.clone())))
-                .collect();
-            if own.is_empty() {
-                bail!(
-                    "{src}: no tensors of bootstrapped head {} (ddpg.heads = {}): the file holds fewer heads",
-                    i + 1,
-                    self.cfg.heads
-                );
-            }
-            h.load_map(&own, &format!("{src} (head {})", i + 1), with_optimizer)?;
-        }
-        if self.extra_heads.is_empty() && m.keys().any(|k| k.starts_with("head1.")) {
-            bail!("{src}: holds bootstrapped heads, but this agent has one (set ddpg.heads as its run did)");
-        }
-        Ok(())
-    }
-
-    /// Load one head's tensors from `m` (names as [`Self::tensor_map`] gives them).
-    fn load_map(&mut self, m: &HashMap<String, Tensor>, src: &str, with_optimizer: bool) -> Result<()> {
-        load_trio(
-            "actor",
-            (&self.actor, &self.actor_target, &mut self.actor_opt),
-            m,
-            src,
-            with_optimizer,
-        )?;
-        load_trio(
-            "critic",
-            (&self.critic, &self.critic_target, &mut self.critic_opt),
-            m,
-            src,
-            with_optimizer,
-        )?;
-        if let Some((c2, t2, opt)) = &mut self.twin {
-            load_trio("critic2", (c2, t2, opt), m, src, with_optimizer)?;
-        }
-        if with_optimizer && let Some(u) = read_counter(m, "updates")? {
-            self.updates = u;
-        }
-        Ok(())
-    }
 }
 
 #[cfg(test)]
@@ -637,52 +516,6 @@ mod tests {
         assert!(plain.1 > 0.5, "the plain actor saturates on this buffer: {plain:?}");
         assert!(penalised.0 < 0.5 * plain.0, "|z| {penalised:?} against {plain:?}");
         assert!(penalised.1 < 0.5 * plain.1, "saturated share {penalised:?} against {plain:?}");
-    }
-
-    #[test]
-    fn the_ensemble_executes_the_proposal_the_heads_value_most() {
-        let cfg = DdpgConfig {
-            heads: 4,
-            ..DdpgConfig::default()
-        };
-        let agent = Agent::new(49, &unit_box(), &cfg, &mut rng(1, 0)).unwrap();
-        assert_eq!(agent.head_count(), 4);
-        let single = Agent::new(49, &unit_box(), &DdpgConfig::default(), &mut rng(1, 0)).unwrap();
-        let mut r = rng(5, 0);
-        let mut winners = std::collections::BTreeSet::new();
-        for _ in 0..200 {
-            let obs: Vec<f32> = (0..49).map(|_| r.random_range(-3.0..3.0)).collect();
-            // Head 0 is the one-head agent of the same seed.
-            assert_eq!(agent.head(0).actor.forward_row(&obs).unwrap(), single.act(&obs).unwrap());
-            let proposals: Vec<Vec<f32>> = (0..4).map(|k| agent.head(k).actor.forward_row(&obs).unwrap()).collect();
-            // Head i's own critic (head 0's `q` is the ensemble's mean).
-            let qi = |i: usize, a: &[f32]| agent.head(i).critic.forward_row(&[obs.as_slice(), a].concat()).unwrap()[0];
-            let sums: Vec<f32> = proposals.iter().map(|a| (0..4).map(|i| qi(i, a)).sum()).collect();
-            let best = crate::util::argmax(&sums);
-            winners.insert(best);
-            let (k, _) = agent.ensemble_choice(&obs).unwrap();
-            assert_eq!(k, best);
-            assert_eq!(agent.act(&obs).unwrap(), proposals[best]);
-            let mean = (0..4).map(|i| qi(i, &proposals[0])).sum::<f32>() / 4.0;
-            assert!((agent.q(&obs, &proposals[0]).unwrap() - mean).abs() < 1e-6);
-        }
-        assert!(winners.len() > 1, "one head won every state: {winners:?}");
-        // Every head saved and loaded back: the same actions.
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("m.safetensors");
-        agent.save(&file).unwrap();
-        let mut back = Agent::new(49, &unit_box(), &cfg, &mut rng(9, 0)).unwrap();
-        back.load(&file, true).unwrap();
-        let obs: Vec<f32> = (0..49).map(|i| (i as f32 * 0.37).sin()).collect();
-        assert_eq!(back.act(&obs).unwrap(), agent.act(&obs).unwrap());
-        // Fewer heads in the file than the config asks for: an error naming the head.
-        let six = DdpgConfig { heads: 6, ..cfg };
-        let err = Agent::new(49, &unit_box(), &six, &mut rng(1, 0))
-            .unwrap()
-            .load(&file, false)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("head 4") && err.contains("ddpg.heads = 6"), "{err}");
     }
 
     #[test]

@@ -14,13 +14,15 @@
 //!   clipping; checkpoints with exact resume, validation and `best/` as every learner's.
 
 pub mod agent;
+pub mod evaluate;
 mod loss;
 pub mod policy;
 pub mod train;
 
 pub use agent::PpoAgent;
+pub use evaluate::{evaluate_in, load_agent};
 pub use policy::PolicyHead;
-pub use train::{PpoSummary, evaluate_in, load_agent, train, train_many, train_until};
+pub use train::{PpoSummary, train, train_many, train_until};
 
 use crate::env::RunnerConfig;
 use crate::nn::Activation;

@@ -19,16 +19,14 @@
 //!    policy and `best/` as DDPG's.
 
 use super::agent::PpoAgent;
+use super::evaluate::load_stage_source;
 use super::loss::{ChunkGrads, GRAD_CHUNKS, Minibatch};
 use super::{CSV_HEADER, PolicyHead, PpoTrainConfig, UPDATES_HEADER};
 use crate::env::vector::{Autoreset, Lockstep};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, MirrorMap, make};
 use crate::run::tensorboard::EventLog;
-use crate::run::{
-    EvalEnv, EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy, evaluate_policy_from, kept_agent, record_validation,
-    validation_row,
-};
+use crate::run::{EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, record_validation, validation_row};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
 use candle_core::{Device, Tensor};
@@ -118,34 +116,6 @@ pub fn build_env(cfg: &PpoTrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.action_repeat))
 }
 
-/// Load a trained PPO agent (final weights, or `best/`'s with `best`) and its config.
-pub fn load_agent(dir: &Path, best: bool) -> Result<(PpoAgent, PpoTrainConfig)> {
-    let dir = if best {
-        kept_agent(dir).with_context(|| format!("{}: no best/ agent (train with eval_every > 0)", dir.display()))?
-    } else {
-        dir.to_path_buf()
-    };
-    crate::run::recover_agent_folder(&dir, false)?;
-    let cfg = PpoTrainConfig::load_saved(&dir.join("config.toml"))?;
-    let env = build_env(&cfg)?;
-    let mut agent = PpoAgent::new(env.observation_size(), &env.action_space(), &cfg.ppo, &mut rng(cfg.seed, 0))?;
-    agent.load(&ckpt_dir(&dir).join("model.safetensors"), false)?;
-    Ok((agent, cfg))
-}
-
-/// Evaluate the PPO agent in `dir` (greedy policy; final weights, or with `best` the kept
-/// ones) on the evaluation seeds, its env changed by `changes`.
-pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -> Result<EvalStats> {
-    let (agent, cfg) = load_agent(dir, best)?;
-    let cfg = PpoTrainConfig {
-        runner: changes.apply(&cfg.runner)?,
-        action_repeat: changes.repeat(cfg.action_repeat)?,
-        ..cfg
-    };
-    let mut env = build_env(&cfg)?;
-    evaluate_policy(&mut env, episodes, |o| agent.act(o))
-}
-
 /// Train one seed per entry of `seeds`, one agent per core, each into `out/seed_{s}`.
 pub fn train_many(cfg: &PpoTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, PpoSummary)>> {
     let configs: Vec<PpoTrainConfig> = seeds
@@ -188,14 +158,7 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
     if let Some(src) = &cfg.init_from
         && !(resume && ckpt_dir(dir).join("state.json").exists())
     {
-        let file = src.join("config.toml");
-        let from = PpoTrainConfig::load_saved(&file).with_context(|| format!("init_from {}", src.display()))?;
-        if cfg.env == "runner" {
-            cfg.runner.check_same_physics(&from.runner, &file)?;
-        }
-        agent
-            .load(&ckpt_dir(src).join("model.safetensors"), false)
-            .with_context(|| format!("init_from {}", src.display()))?;
+        load_stage_source(cfg, src, &mut agent)?;
     }
     if mirror.is_some() && agent.head == PolicyHead::Categorical {
         bail!("ppo.mirror needs a box of actions (a categorical action has no mirror image)");
