@@ -1,8 +1,8 @@
 //! PPO's env steps per second on the runner beside the runner's raw lockstep rate, both on the
 //! same threads in the same run: the networks must not dominate (issue 54's target: at least
 //! 0.5x the raw rate). The raw rate steps `num_envs` runners in lockstep with random
-//! Bernoulli muscles; PPO trains the `ppo-runner` preset's settings (Bernoulli head, mirrored
-//! data) for a fixed number of updates. Also the CartPole and Pendulum presets' training rates.
+//! Bernoulli muscles; PPO trains the `ppo-runner` preset's settings (Bernoulli head) for a
+//! fixed number of updates. Also the CartPole and Pendulum presets' training rates.
 //!
 //! `cargo bench --bench ppo [-- --json] [--threads 2] [--updates 3]`
 use musclepat::env::vector::{Autoreset, Lockstep};

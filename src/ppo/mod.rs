@@ -98,7 +98,9 @@ pub struct PpoConfig {
     pub clip_reward: f64,
     /// Also learn from each sample's left/right mirror image (the env's mirror maps; the
     /// winner's mirror-symmetric data): the mirrored state, the mirrored action, the same
-    /// advantage and return, and the rollout policy's log-probability of it.
+    /// advantage and return, importance-weighted by the ratio of the policy's probability of
+    /// the mirrored action to the original's behaviour probability (clipped as any ratio).
+    /// The approx_kl and clipfrac logged include the mirrored half. Default false.
     pub mirror: bool,
     /// Threads stepping the envs, the learner's included (0: the cores this job may use).
     /// Range: 0-64.

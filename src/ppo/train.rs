@@ -403,21 +403,19 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
             let vy = var(&y);
             if vy == 0.0 { f64::NAN } else { 1.0 - var(&resid) / vy }
         };
-        // Mirror images: the mirrored state (normalised as the env's own would be), action,
-        // the same advantage and return, the rollout policy's log-probability and value.
+        // Mirror images: the mirrored state (normalised as the env's own would be) and
+        // action, the same advantage and return, the rollout policy's value there, and as the
+        // behaviour log-probability the original's: the mirrored action was drawn with the
+        // original's probability, so the ratio importance-weights it (an unlikely mirror image
+        // of an asymmetric policy is clipped away instead of learned from as if sampled).
         if let Some(m) = &mirror {
             let raw_m: Vec<f32> = raw_buf.chunks(obs_dim).flat_map(|o| m.obs(o)).collect();
             let x_m = agent.normalise(&raw_m);
             let act_m: Vec<f32> = act_buf.chunks(aw).flat_map(|a| m.act(a)).collect();
-            let (out_m, val_m) = agent.outputs_values(&x_m, b)?;
-            let (lp_m, _) = agent.head.log_prob_entropy(
-                &Tensor::from_vec(out_m.clone(), (b, out_m.len() / b), &Device::Cpu)?,
-                &Tensor::from_slice(&act_m, (b, aw), &Device::Cpu)?,
-                agent_log_std(&agent)?.as_ref(),
-            )?;
+            let val_m = agent.values(&x_m, b)?;
             obs_buf.extend(x_m);
             act_buf.extend(act_m);
-            logp_buf.extend(lp_m.to_vec1::<f32>()?);
+            logp_buf.extend_from_within(..);
             val_buf.extend(val_m);
             adv.extend_from_within(..);
             ret_buf.extend_from_within(..);
