@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// Name and TOML text of every shipped preset.
-pub const SHIPPED: [(&str, &str); 18] = [
+pub const SHIPPED: [(&str, &str); 19] = [
     ("pendulum", include_str!("../presets/pendulum.toml")),
     ("quick", include_str!("../presets/quick.toml")),
     ("quick-binary", include_str!("../presets/quick-binary.toml")),
@@ -24,6 +24,7 @@ pub const SHIPPED: [(&str, &str); 18] = [
     ("ppo-cartpole", include_str!("../presets/ppo-cartpole.toml")),
     ("ppo-pendulum", include_str!("../presets/ppo-pendulum.toml")),
     ("ppo-runner", include_str!("../presets/ppo-runner.toml")),
+    ("ppo-race", include_str!("../presets/ppo-race.toml")),
     ("pipeline-quick", include_str!("../presets/pipeline-quick.toml")),
     ("pipeline-paper", include_str!("../presets/pipeline-paper.toml")),
 ];

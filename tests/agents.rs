@@ -285,3 +285,28 @@ fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
     }
 }
+
+/// The shipped PPO racers (`agents/ppo-race/seed_S`): the `ppo-race` preset's second stages
+/// from `agents/ppo-bernoulli/seed_S/best` (its config with the seed, the source and one
+/// thread), and their round-2 figures.
+#[test]
+fn shipped_ppo_racers_reproduce_their_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let preset = musclepat::presets::ppo("ppo-race").unwrap();
+    for seed in 0..4 {
+        let name = format!("ppo-race/seed_{seed}");
+        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+            let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+            let mut want = musclepat::ppo::PpoTrainConfig {
+                seed,
+                init_from: Some(format!("agents/ppo-bernoulli/seed_{seed}/best").into()),
+                ..preset.clone()
+            };
+            want.ppo.threads = 1;
+            assert_eq!(saved, want, "{file}");
+        }
+        reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
+    }
+}
