@@ -266,42 +266,20 @@ fn shipped_sprinters_reproduce_their_round2_eval_json() {
     }
 }
 
-/// The shipped Bernoulli PPO agents (`agents/ppo-bernoulli/seed_S`): the `ppo-runner` preset's
-/// own runs (its config with the seed, trained on one thread each), and their round-2 figures.
-#[test]
-fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
+/// Shipped PPO agents `agents/{folder}/seed_0..3`: each config (final and kept) is `preset`'s
+/// with the seed, `init_from(seed)` and one thread, and each replays its round-2 figures.
+fn shipped_ppo_runs_reproduce_their_round2_eval_json(folder: &str, preset: &str, init_from: impl Fn(u64) -> Option<std::path::PathBuf>) {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
-    let preset = musclepat::presets::ppo("ppo-runner").unwrap();
+    let preset = musclepat::presets::ppo(preset).unwrap();
     for seed in 0..4 {
-        let name = format!("ppo-bernoulli/seed_{seed}");
-        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
-            let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
-            let mut want = musclepat::ppo::PpoTrainConfig { seed, ..preset.clone() };
-            want.ppo.threads = 1;
-            assert_eq!(saved, want, "{file}");
-        }
-        reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
-    }
-}
-
-/// The shipped PPO racers (`agents/ppo-race/seed_S`): the `ppo-race` preset's second stages
-/// from `agents/ppo-bernoulli/seed_S/best` (its config with the seed, the source and one
-/// thread), and their round-2 figures.
-#[test]
-fn shipped_ppo_racers_reproduce_their_round2_eval_json() {
-    musclepat::init_threads();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
-    let preset = musclepat::presets::ppo("ppo-race").unwrap();
-    for seed in 0..4 {
-        let name = format!("ppo-race/seed_{seed}");
+        let name = format!("{folder}/seed_{seed}");
         for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
             let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
             let mut want = musclepat::ppo::PpoTrainConfig {
                 seed,
-                init_from: Some(format!("agents/ppo-bernoulli/seed_{seed}/best").into()),
+                init_from: init_from(seed),
                 ..preset.clone()
             };
             want.ppo.threads = 1;
@@ -309,4 +287,21 @@ fn shipped_ppo_racers_reproduce_their_round2_eval_json() {
         }
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
     }
+}
+
+/// The shipped Bernoulli PPO agents (`agents/ppo-bernoulli/seed_S`): the `ppo-runner` preset's
+/// own runs (its config with the seed, trained on one thread each), and their round-2 figures.
+#[test]
+fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
+    shipped_ppo_runs_reproduce_their_round2_eval_json("ppo-bernoulli", "ppo-runner", |_| None);
+}
+
+/// The shipped PPO racers (`agents/ppo-race/seed_S`): the `ppo-race` preset's second stages
+/// from `agents/ppo-bernoulli/seed_S/best` (its config with the seed, the source and one
+/// thread), and their round-2 figures.
+#[test]
+fn shipped_ppo_racers_reproduce_their_round2_eval_json() {
+    shipped_ppo_runs_reproduce_their_round2_eval_json("ppo-race", "ppo-race", |seed| {
+        Some(format!("agents/ppo-bernoulli/seed_{seed}/best").into())
+    });
 }

@@ -11,6 +11,13 @@ fn small(seed: u64, steps: u64) -> TrainConfig {
     c
 }
 
+/// The error a config's training stops with at once (a fresh folder).
+fn refused(cfg: &TrainConfig) -> String {
+    ddpg::train(cfg, tempfile::tempdir().unwrap().path(), false, false)
+        .unwrap_err()
+        .to_string()
+}
+
 fn file(p: &std::path::Path) -> Vec<u8> {
     std::fs::read(p).unwrap()
 }
@@ -258,9 +265,7 @@ fn n_step_returns_learn_pendulum_and_resume_bit_for_bit() {
     resumed.ddpg.n_step = 3;
     resume_is_bit_for_bit(resumed);
     cfg.ddpg.n_step = 0;
-    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
+    let err = refused(&cfg);
     assert!(err.contains("ddpg.n_step"), "{err}");
 }
 
@@ -291,9 +296,7 @@ fn prioritized_replay_learns_pendulum_and_resumes_bit_for_bit() {
     resume_is_bit_for_bit(per(small(3, 2400)));
     let mut bad = small(0, 300);
     bad.ddpg.per_alpha = 1.5;
-    let err = ddpg::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
+    let err = refused(&bad);
     assert!(err.contains("ddpg.per_alpha"), "{err}");
 }
 
@@ -327,9 +330,7 @@ fn bootstrapped_heads_learn_pendulum_and_resume_bit_for_bit() {
     resume_is_bit_for_bit(heads(small(3, 2400)));
     let mut bad = heads(small(0, 300));
     bad.ddpg.per_alpha = 0.6;
-    let err = ddpg::train(&bad, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
+    let err = refused(&bad);
     assert!(err.contains("ddpg.heads") && err.contains("ddpg.per_alpha"), "{err}");
 }
 
@@ -831,9 +832,7 @@ fn validation_reset_noise_changes_validation_only() {
     let mut cfg = quick_preset();
     cfg.eval_reset_noise_scale = None;
     cfg.eval_unperturbed_episodes = 1;
-    let err = ddpg::train(&cfg, tempfile::tempdir().unwrap().path(), false, false)
-        .unwrap_err()
-        .to_string();
+    let err = refused(&cfg);
     assert!(
         err.contains("eval_unperturbed_episodes") && err.contains("eval_reset_noise_scale"),
         "{err}"

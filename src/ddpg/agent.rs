@@ -481,7 +481,7 @@ mod tests {
         buf
     }
 
-    fn unit_box() -> ActionSpace {
+    pub(super) fn unit_box() -> ActionSpace {
         ActionSpace::Box {
             low: vec![0.0; 18],
             high: vec![1.0; 18],

@@ -252,19 +252,16 @@ impl Ddpg<'_, '_> {
     /// mask for that head; the losses logged are the heads' means.
     fn learn_heads(&mut self, rng: &mut Rng) -> Result<Losses> {
         let d = &self.cfg.ddpg;
-        let batch = self.replay.sample_indexed(d.batch_size, rng);
+        let mut batch = self.replay.sample_indexed(d.batch_size, rng);
         let (mut qf, mut actor) = (0.0f32, 0.0f32);
         let k = self.agent.head_count();
         for h in 0..k {
-            let masked = crate::run::Batch {
-                weights: batch
-                    .indices
-                    .iter()
-                    .map(|&slot| bootstrap_mask(self.cfg.seed, slot, h, d.head_mask_prob))
-                    .collect(),
-                ..batch.clone()
-            };
-            let l = self.agent.update_head(h, &masked, self.mirror.as_ref(), rng)?;
+            batch.weights = batch
+                .indices
+                .iter()
+                .map(|&slot| bootstrap_mask(self.cfg.seed, slot, h, d.head_mask_prob))
+                .collect();
+            let l = self.agent.update_head(h, &batch, self.mirror.as_ref(), rng)?;
             qf += l.qf_loss;
             actor += l.actor_loss;
         }
@@ -363,18 +360,18 @@ impl offpolicy::Learner for Ddpg<'_, '_> {
             for _ in 0..d.updates_per_step {
                 if d.heads > 1 {
                     self.losses = self.learn_heads(rng)?;
-                    continue;
-                }
-                let batch = if d.per_alpha > 0.0 {
-                    // beta from per_beta to 1 (Schaul et al.'s annealing).
-                    let progress = (step as f64 / d.per_beta_steps as f64).min(1.0);
-                    self.replay
-                        .sample_prioritized(d.batch_size, d.per_beta + (1.0 - d.per_beta) * progress, rng)
                 } else {
-                    self.replay.sample(d.batch_size, rng)
-                };
-                self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
-                self.replay.update_priorities(&batch.indices, &self.losses.td, PER_FLOOR);
+                    let batch = if d.per_alpha > 0.0 {
+                        // beta from per_beta to 1 (Schaul et al.'s annealing).
+                        let progress = (step as f64 / d.per_beta_steps as f64).min(1.0);
+                        self.replay
+                            .sample_prioritized(d.batch_size, d.per_beta + (1.0 - d.per_beta) * progress, rng)
+                    } else {
+                        self.replay.sample(d.batch_size, rng)
+                    };
+                    self.losses = self.agent.update(&batch, self.mirror.as_ref(), rng)?;
+                    self.replay.update_priorities(&batch.indices, &self.losses.td, PER_FLOOR);
+                }
                 if !self.losses.qf_loss.is_finite() {
                     bail!(
                         "step {step}: the critic's loss is {} (training diverged; lower ddpg.critic_lr = {} or ddpg.reward_scale = {})",

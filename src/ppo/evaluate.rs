@@ -1,4 +1,4 @@
-//! Loading and evaluating trained PPO agents, and the source of a later stage (`init_from`).
+//! Loading and evaluating trained PPO agents.
 
 use super::PpoTrainConfig;
 use super::agent::PpoAgent;
@@ -35,17 +35,4 @@ pub fn evaluate_in(dir: &Path, episodes: usize, changes: &EvalEnv, best: bool) -
     };
     let mut env = build_env(&cfg)?;
     evaluate_policy(&mut env, episodes, |o| agent.act(o))
-}
-
-/// Load `src`'s networks and observation normalisation into `agent`, a new run's first
-/// weights (`init_from`); the source's runner must have `cfg`'s physics.
-pub(super) fn load_stage_source(cfg: &PpoTrainConfig, src: &Path, agent: &mut PpoAgent) -> Result<()> {
-    let file = src.join("config.toml");
-    let from = PpoTrainConfig::load_saved(&file).with_context(|| format!("init_from {}", src.display()))?;
-    if cfg.env == "runner" {
-        cfg.runner.check_same_physics(&from.runner, &file)?;
-    }
-    agent
-        .load(&ckpt_dir(src).join("model.safetensors"), false)
-        .with_context(|| format!("init_from {}", src.display()))
 }

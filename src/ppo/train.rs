@@ -19,7 +19,6 @@
 //!    policy and `best/` as DDPG's.
 
 use super::agent::PpoAgent;
-use super::evaluate::load_stage_source;
 use super::loss::{ChunkGrads, GRAD_CHUNKS, Minibatch};
 use super::{CSV_HEADER, PolicyHead, PpoTrainConfig, UPDATES_HEADER};
 use crate::env::vector::{Autoreset, Lockstep};
@@ -114,6 +113,19 @@ struct State {
 /// The env of a config, with its action repeat.
 pub fn build_env(cfg: &PpoTrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.action_repeat))
+}
+
+/// Load `src`'s networks and observation normalisation into `agent`, a new run's first
+/// weights (`init_from`); the source's runner must have `cfg`'s physics.
+fn load_stage_source(cfg: &PpoTrainConfig, src: &Path, agent: &mut PpoAgent) -> Result<()> {
+    let file = src.join("config.toml");
+    let from = PpoTrainConfig::load_saved(&file).with_context(|| format!("init_from {}", src.display()))?;
+    if cfg.env == "runner" {
+        cfg.runner.check_same_physics(&from.runner, &file)?;
+    }
+    agent
+        .load(&ckpt_dir(src).join("model.safetensors"), false)
+        .with_context(|| format!("init_from {}", src.display()))
 }
 
 /// Train one seed per entry of `seeds`, one agent per core, each into `out/seed_{s}`.

@@ -26,18 +26,22 @@ impl Agent {
 
     /// THU-JGeek's ensemble action: every head proposes `mu_k(s)`, every head's critic values
     /// every proposal, and the proposal with the largest sum `sum_i Q_i(s, mu_k(s))` wins
-    /// (the first on a tie). Returns the winner's index and the proposals `[heads, act]`.
+    /// (the first on a tie). With `binary_actions` the critics value each proposal binarized,
+    /// as it would run. Returns the winner's index and the raw proposals `[heads, act]`.
     pub fn ensemble_choice(&self, obs: &[f32]) -> Result<(usize, Vec<f32>)> {
         let k = self.head_count();
         let mut proposals = Vec::with_capacity(k * self.act_dim);
         for h in 0..k {
-            let a = self.head(h).actor.forward_row(obs)?;
-            proposals.extend(if self.cfg.binary_actions { self.binarize(&a) } else { a });
+            proposals.extend(self.head(h).actor.forward_row(obs)?);
         }
         let mut rows = Vec::with_capacity(k * (self.obs_dim + self.act_dim));
         for a in proposals.chunks(self.act_dim) {
             rows.extend_from_slice(obs);
-            rows.extend_from_slice(a);
+            if self.cfg.binary_actions {
+                rows.extend(self.binarize(a));
+            } else {
+                rows.extend_from_slice(a);
+            }
         }
         let mut sums = vec![0.0f32; k];
         for h in 0..k {
@@ -58,16 +62,9 @@ impl Agent {
 mod tests {
     use super::*;
     use crate::ddpg::DdpgConfig;
-    use crate::env::ActionSpace;
+    use crate::ddpg::agent::tests::unit_box;
     use crate::util::rng;
     use rand::Rng as _;
-
-    fn unit_box() -> ActionSpace {
-        ActionSpace::Box {
-            low: vec![0.0; 18],
-            high: vec![1.0; 18],
-        }
-    }
 
     #[test]
     fn the_ensemble_executes_the_proposal_the_heads_value_most() {
