@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// Name and TOML text of every shipped preset.
-pub const SHIPPED: [(&str, &str); 19] = [
+pub const SHIPPED: [(&str, &str); 20] = [
     ("pendulum", include_str!("../presets/pendulum.toml")),
     ("quick", include_str!("../presets/quick.toml")),
     ("quick-binary", include_str!("../presets/quick-binary.toml")),
@@ -25,6 +25,7 @@ pub const SHIPPED: [(&str, &str); 19] = [
     ("ppo-pendulum", include_str!("../presets/ppo-pendulum.toml")),
     ("ppo-runner", include_str!("../presets/ppo-runner.toml")),
     ("ppo-race", include_str!("../presets/ppo-race.toml")),
+    ("ppo-sprint", include_str!("../presets/ppo-sprint.toml")),
     ("pipeline-quick", include_str!("../presets/pipeline-quick.toml")),
     ("pipeline-paper", include_str!("../presets/pipeline-paper.toml")),
 ];

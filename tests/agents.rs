@@ -248,16 +248,16 @@ fn reproduces_eval_json(root: &Path, name: &str, readme: &str, conditions: Optio
     }
 }
 
-/// The shipped sprinters (`agents/sprint/seed_S`): the `sprint` preset's own runs (its config,
-/// with the seed), and their round-2 figures.
+/// The shipped DDPG sprinters (`agents/sprint-ddpg/seed_S`): the `sprint` preset's own runs (its
+/// config, with the seed), and their round-2 figures.
 #[test]
-fn shipped_sprinters_reproduce_their_round2_eval_json() {
+fn shipped_ddpg_sprinters_reproduce_their_round2_eval_json() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
     let preset = musclepat::presets::train("sprint").unwrap();
     for seed in 0..4 {
-        let name = format!("sprint/seed_{seed}");
+        let name = format!("sprint-ddpg/seed_{seed}");
         for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
             let saved = musclepat::ddpg::TrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
             assert_eq!(saved, musclepat::ddpg::TrainConfig { seed, ..preset.clone() }, "{file}");
@@ -303,5 +303,15 @@ fn shipped_ppo_agents_reproduce_their_round2_eval_json() {
 fn shipped_ppo_racers_reproduce_their_round2_eval_json() {
     shipped_ppo_runs_reproduce_their_round2_eval_json("ppo-race", "ppo-race", |seed| {
         Some(format!("agents/ppo-bernoulli/seed_{seed}/best").into())
+    });
+}
+
+/// The shipped sprinters (`agents/sprint/seed_S`): the `ppo-sprint` preset's third stages from
+/// `agents/ppo-race/seed_S/best` (its config with the seed, the source and one thread), and
+/// their round-2 figures.
+#[test]
+fn shipped_sprinters_reproduce_their_round2_eval_json() {
+    shipped_ppo_runs_reproduce_their_round2_eval_json("sprint", "ppo-sprint", |seed| {
+        Some(format!("agents/ppo-race/seed_{seed}/best").into())
     });
 }

@@ -103,8 +103,8 @@ pub(super) struct RunArgs {
     config: Option<PathBuf>,
     /// Named preset, compiled in from `presets/` (`train`: pendulum, quick, quick-binary, paper,
     /// sprint; `dqn`: dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms,
-    /// dqn-scratch, dqn-scratch-paper, dqn-decqn; `ppo`: ppo-cartpole, ppo-pendulum, ppo-runner, ppo-race;
-    /// `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
+    /// dqn-scratch, dqn-scratch-paper, dqn-decqn; `ppo`: ppo-cartpole, ppo-pendulum, ppo-runner,
+    /// ppo-race, ppo-sprint; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
     /// `dqn --env cartpole` defaults to dqn-cartpole, `ppo --env cartpole` to ppo-cartpole.
     #[arg(long)]
     preset: Option<String>,
