@@ -202,11 +202,7 @@ impl Agent {
         for h in 0..self.head_count() {
             sum += self.head(h).critic.forward_row(&x)?[0];
         }
-        Ok(if self.extra_heads.is_empty() {
-            sum
-        } else {
-            sum / self.head_count() as f32
-        })
+        Ok(sum / self.head_count() as f32)
     }
 
     /// A copy of the actor with Gaussian noise of `std` on every weight and bias (layer-norm

@@ -231,14 +231,7 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
         agent.load(&ck.join("model.safetensors"), true)?;
         let text = read_to_string(&ck.join("state.json"))?;
         st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
-        if cfg.total_steps < st.step {
-            bail!(
-                "{}: total_steps = {} is below the checkpoint's step {} (a resume may extend a run, not undo it)",
-                dir.join("config.toml").display(),
-                cfg.total_steps,
-                st.step
-            );
-        }
+        crate::run::ensure_total_covers_checkpoint(dir, cfg.total_steps, st.step)?;
         // Rows written after the checkpoint will be written again.
         let log = keep(&csv_path, st.csv_rows)?;
         write_atomic(&csv_path, log.as_bytes())?;

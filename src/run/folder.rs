@@ -57,6 +57,18 @@ pub fn agent_dirs(run: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// A resume of agent folder `dir` may extend its run (`total_steps` raised) but not end it
+/// before its checkpoint's `step`: an error naming the config file otherwise.
+pub fn ensure_total_covers_checkpoint(dir: &Path, total_steps: u64, step: u64) -> Result<()> {
+    if total_steps < step {
+        bail!(
+            "{}: total_steps = {total_steps} is below the checkpoint's step {step} (a resume may extend a run, not undo it)",
+            dir.join("config.toml").display()
+        );
+    }
+    Ok(())
+}
+
 /// `path` with every `{seed}` replaced by `seed` (one source agent per seed).
 pub fn seed_path(path: &Path, seed: u64) -> PathBuf {
     PathBuf::from(path.display().to_string().replace("{seed}", &seed.to_string()))

@@ -19,7 +19,10 @@ pub use eval::{
     record_validation, validation_row, validation_score,
 };
 pub use expansion::Expansion;
-pub use folder::{agent_dirs, best_weights, ckpt_dir, config_has_table, kept_agent, load_saved_config, recover_agent_folder, seed_path};
+pub use folder::{
+    agent_dirs, best_weights, ckpt_dir, config_has_table, ensure_total_covers_checkpoint, kept_agent, load_saved_config,
+    recover_agent_folder, seed_path,
+};
 pub use progress::{progress_bar, progress_visible};
 pub use replay::{Batch, ReplayBuffer};
 pub use restart::{Attempt, RestartConfig, Verdict};

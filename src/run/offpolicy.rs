@@ -251,13 +251,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         let st: State<L::State> =
             serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
         (step, episode, rng, csv_rows, last_eval, best_score) = (st.step, st.episode, st.rng, st.csv_rows, st.last_eval, st.best_score);
-        if c.total_steps < step {
-            bail!(
-                "{}: total_steps = {} is below the checkpoint's step {step} (a resume may extend a run, not undo it)",
-                dir.join("config.toml").display(),
-                c.total_steps
-            );
-        }
+        crate::run::ensure_total_covers_checkpoint(dir, c.total_steps, step)?;
         attempt = st.attempt;
         learner.restore(st.learner);
         truncate_restarts(dir, attempt.index)?;
