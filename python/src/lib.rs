@@ -89,6 +89,26 @@ impl Runner {
         Ok((PyArray1::from_vec(py, s.observation), o.reward, o.terminated, o.truncated, info))
     }
 
+    /// Run a course (JSON `{"obstacles": [[x, y, r], ...], "muscles": [18 factors]}`, the 2017
+    /// env's `env_desc`) at every following reset instead of drawing one; `None` draws again.
+    #[pyo3(signature = (course_json=None))]
+    fn set_course(&mut self, course_json: Option<&str>) -> PyResult<()> {
+        let course = match course_json {
+            None => None,
+            Some(t) => Some(serde_json::from_str(t).map_err(|e| PyValueError::new_err(format!("course: {e}")))?),
+        };
+        self.env.set_course(course).map_err(value_error)
+    }
+
+    /// The episode's course as JSON (`obstacles` as `[x, y, r]`, the 18 `muscles` factors).
+    fn course_json(&self) -> PyResult<String> {
+        let course = musclepat::env::runner::Course {
+            obstacles: self.env.obstacles().iter().map(|o| [o.x, o.y, o.r]).collect(),
+            muscles: *self.env.strengths(),
+        };
+        serde_json::to_string(&course).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
     /// Control steps since the last reset.
     #[getter]
     fn steps(&self) -> usize {
@@ -107,6 +127,44 @@ impl Runner {
         let title = format!("t = {:.2} s", self.env.steps() as f64 * CONTROL_DT);
         let rgb = musclepat::figures::gait::frame_rgb(&self.env.skeleton(), &title, width, height).map_err(value_error)?;
         PyArray1::from_vec(py, rgb).reshape([height as usize, width as usize, 3])
+    }
+}
+
+/// The runner's feature observation built from another simulator's state (the 2017 env's, in
+/// `musclepat.opensim`): the same normalisation and frame stack as the runner's own, one
+/// implementation. `observation_json`: a `[runner.observation]` table as JSON.
+#[pyclass(module = "musclepat._core")]
+struct FeatureObserver {
+    cfg: musclepat::env::runner::ObservationConfig,
+    history: musclepat::env::runner::features::History,
+}
+
+#[pymethods]
+impl FeatureObserver {
+    #[new]
+    fn new(observation_json: &str) -> PyResult<Self> {
+        let cfg = serde_json::from_str(observation_json).map_err(|e| PyValueError::new_err(format!("observation config: {e}")))?;
+        Ok(Self {
+            cfg,
+            history: Default::default(),
+        })
+    }
+
+    /// Forget the episode's frames (call at each reset, before its first `observe`).
+    fn reset(&mut self) {
+        self.history.clear();
+    }
+
+    /// The stacked observation for one state: `values_json` the raw quantities
+    /// (`musclepat::env::runner::FrameInput` as JSON, SI units; `next`/`prev` omitted) and
+    /// `obstacles` the course's `[x, y, r]` (the next and last-passed ones are found here).
+    fn observe<'py>(&mut self, py: Python<'py>, values_json: &str, obstacles: Vec<[f64; 3]>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        use musclepat::env::runner::{FrameInput, Obstacle, features};
+        let mut x: FrameInput = serde_json::from_str(values_json).map_err(|e| PyValueError::new_err(format!("frame values: {e}")))?;
+        let obs: Vec<Obstacle> = obstacles.iter().map(|&[x, y, r]| Obstacle { x, y, r }).collect();
+        (x.next, x.prev) = features::obstacles_around(&obs, x.pelvis[1], &self.cfg);
+        let frame = features::frame(&x);
+        Ok(PyArray1::from_vec(py, self.history.observe(&self.cfg, frame)))
     }
 }
 
@@ -437,6 +495,42 @@ impl PpoPolicy {
     }
 }
 
+/// A trained DDPG agent (its folder: final weights, or with `best=True` the validation-kept
+/// ones): `act(obs)` is its deterministic action (binarized when it trained with binary
+/// actions), as `musclepat eval` runs it.
+#[pyclass(module = "musclepat._core")]
+struct DdpgPolicy {
+    agent: musclepat::ddpg::Agent,
+    config: musclepat::ddpg::TrainConfig,
+}
+
+#[pymethods]
+impl DdpgPolicy {
+    #[new]
+    #[pyo3(signature = (path, best=false))]
+    fn new(path: PathBuf, best: bool) -> PyResult<Self> {
+        let dir = if best {
+            musclepat::run::kept_agent(&path)
+                .ok_or_else(|| PyValueError::new_err(format!("{}: no best weights (train with eval_every > 0)", path.display())))?
+        } else {
+            path
+        };
+        let (agent, config) = musclepat::ddpg::train::load_agent(&dir).map_err(value_error)?;
+        Ok(Self { agent, config })
+    }
+
+    /// The deterministic action for one observation.
+    fn act<'py>(&self, py: Python<'py>, obs: PyReadonlyArray1<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let obs = obs.as_slice().map_err(|e| PyValueError::new_err(format!("obs: {e}")))?;
+        Ok(PyArray1::from_vec(py, self.agent.act(obs).map_err(value_error)?))
+    }
+
+    /// The agent's training config as JSON (its env, runner settings and DDPG settings).
+    fn config_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+}
+
 /// Train PPO agents as `musclepat ppo` does: a preset by name (e.g. `ppo-cartpole`) or a TOML
 /// config file, `--set`-style overrides, one agent per seed into `out/seed_S`; with
 /// `resume`, continue each from its checkpoint. Returns one summary dict per seed.
@@ -479,8 +573,10 @@ fn train_ppo<'py>(
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PpoPolicy>()?;
+    m.add_class::<DdpgPolicy>()?;
     m.add_function(wrap_pyfunction!(train_ppo, m)?)?;
     m.add_class::<Runner>()?;
+    m.add_class::<FeatureObserver>()?;
     m.add_class::<VecRunner>()?;
     m.add_class::<PatternLibrary>()?;
     m.add_function(wrap_pyfunction!(rust_steps_per_second, m)?)?;

@@ -38,6 +38,10 @@ pub(super) struct HarvestArgs {
     /// 20 ms instead of 40); recorded in the library's provenance.
     #[arg(long)]
     action_repeat: Option<usize>,
+    /// Also write each episode's excitations (a CSV row of 18 per control step) to
+    /// DIR/<agent>-ep<E>.csv: the sequences `python -m musclepat.opensim record` replays.
+    #[arg(long, value_name = "DIR")]
+    actions_out: Option<PathBuf>,
     /// Library file to write.
     #[arg(long)]
     out: PathBuf,
@@ -62,6 +66,7 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             threads: a.threads,
             per: a.per,
             action_repeat: a.action_repeat,
+            actions_out: a.actions_out.clone(),
         };
         let h = harvest::harvest_runs_with(&a.runs, &cfg, &musclepat::dqn::harvest::harvest_subject)?;
         (h.library.clone(), Some(h))

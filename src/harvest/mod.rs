@@ -45,6 +45,10 @@ pub struct HarvestConfig {
     /// Decide every this many env steps in place of each agent's own `action_repeat`
     /// (default: its own). Range: >= 1.
     pub action_repeat: Option<usize>,
+    /// Also write each episode's excitations, one CSV row of 18 per control step (each
+    /// decision as often as it is held), to `DIR/<agent>-ep<E>.csv`: the open-loop sequences
+    /// that `python -m musclepat.opensim record` replays in the 2017 env (default: none).
+    pub actions_out: Option<PathBuf>,
 }
 
 impl Default for HarvestConfig {
@@ -58,6 +62,7 @@ impl Default for HarvestConfig {
             threads: None,
             per: StepUnit::Decision,
             action_repeat: None,
+            actions_out: None,
         }
     }
 }
@@ -288,11 +293,16 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest>
     lib.add_source(source)?;
     let weight = if cfg.per == StepUnit::ControlStep { action_repeat } else { 1 };
     let (mut actor_s, mut env_s, mut count_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
+    let mut taken: Vec<Vec<f32>> = Vec::new();
     for e in job.episodes.clone() {
         let mut obs = env.reset(Some(HARVEST_SEED_BASE + e as u64));
+        taken.clear();
         loop {
             let t = Instant::now();
             let (raw, a) = policy(&obs)?;
+            if cfg.actions_out.is_some() {
+                taken.extend(std::iter::repeat_n(a.clone(), action_repeat as usize));
+            }
             let t1 = Instant::now();
             lib.record_steps(&id, e as u32, &raw, weight)
                 .with_context(|| format!("{}: episode {e}", job.dir.display()))?;
@@ -307,6 +317,9 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest>
                 break;
             }
         }
+        if let Some(out) = &cfg.actions_out {
+            write_episode_actions(out, &job.dir, e, &taken)?;
+        }
     }
     Ok(Harvest {
         library: lib,
@@ -316,6 +329,26 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest>
         env_s,
         count_s,
     })
+}
+
+/// One episode's executed excitations as CSV (a row of 18 per control step, the 2017 muscle
+/// order, as `env rollout --actions` and `harvest --from-actions` read; a decision cut short by
+/// the episode's end keeps its whole repeat), written atomically.
+fn write_episode_actions(out: &Path, agent: &Path, episode: usize, rows: &[Vec<f32>]) -> Result<()> {
+    use std::fmt::Write as _;
+    let name: String = portable(agent)
+        .display()
+        .to_string()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect();
+    let mut text = String::new();
+    for r in rows {
+        let line: Vec<String> = r.iter().map(|v| format!("{v}")).collect();
+        let _ = writeln!(text, "{}", line.join(","));
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("harvest --actions-out {}", out.display()))?;
+    crate::util::write_atomic(&out.join(format!("{name}-ep{episode}.csv")), text.as_bytes())
 }
 
 /// A path as a library records it: relative to the working directory where it lies under

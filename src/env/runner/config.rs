@@ -58,6 +58,10 @@ pub struct RunnerConfig {
     /// Where the skeleton's root body (pelvis, torso and head) has its rapier frame:
     /// `centre_of_mass` or `origin` (see [`RootFrame`]).
     pub root_frame: RootFrame,
+    /// Where the quadriceps' moving path points (the patella) are read past the knee's range
+    /// (+0.1745 rad, hyperextension): `clamped` (at the range's end, as OpenSim 4.6) or
+    /// `extrapolated` (see [`MovingPoints`]).
+    pub moving_points: MovingPoints,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
@@ -87,6 +91,7 @@ impl Default for RunnerConfig {
             start_pose: StartPose::Exact,
             body_velocities: BodyVelocities::Current,
             root_frame: RootFrame::CentreOfMass,
+            moving_points: MovingPoints::Extrapolated,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
             reset_noise_scale: 0.0,
@@ -153,6 +158,26 @@ pub enum ActivationDynamics {
     /// stepped with the substep's mean activation. The default.
     #[default]
     Continuous,
+    /// OpenSim 4.6's `Thelen2003Muscle` as measured against it: [`Self::Continuous`] with the
+    /// excitation clamped to `[0, 1]` only, so a muscle switched off relaxes towards 0 and
+    /// its state goes on below the floor; the muscle uses the activation floored at 0.01
+    /// ([`muscles::activation_step_floored`]).
+    Floored,
+}
+
+/// Where the moving path points of rect_fem and vasti (their patella, splines of the knee
+/// angle) are read when the knee is past its coordinate range (`[runner] moving_points`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MovingPoints {
+    /// The splines extrapolated with the knee angle: past +0.1745 rad rect_fem and vasti
+    /// lengthen ~4 mm by 0.3 rad more than in OpenSim, several times their tendons' force.
+    /// The physics of every run saved before [`Self::Clamped`] existed.
+    #[default]
+    Extrapolated,
+    /// The knee angle clamped to its range `[-2.0944, 0.1745]` first, as OpenSim 4.6's
+    /// `MovingPathPoint` does (measured: `musclepat.opensim`, docs/runner.md).
+    Clamped,
 }
 
 /// Where the joint limits (OpenSim's `CoordinateLimitForce`) are evaluated within a substep
@@ -302,8 +327,8 @@ impl RunnerConfig {
         ensure_setting(
             "runner.fibre_substeps",
             self.fibre_substeps,
-            "1 unless fibre_solver = \"newton\" and activation = \"continuous\"",
-            self.fibre_substeps == 1 || (self.fibre_solver == FibreSolver::Newton && self.activation == ActivationDynamics::Continuous),
+            "1 unless fibre_solver = \"newton\" and activation = \"continuous\" or \"floored\"",
+            self.fibre_substeps == 1 || (self.fibre_solver == FibreSolver::Newton && self.activation != ActivationDynamics::StepStart),
         )?;
         ensure_setting(
             "runner.limits",
@@ -373,6 +398,7 @@ impl RunnerConfig {
             ("start_pose", name(serde_json::json!(self.start_pose))),
             ("body_velocities", name(serde_json::json!(self.body_velocities))),
             ("root_frame", name(serde_json::json!(self.root_frame))),
+            ("moving_points", name(serde_json::json!(self.moving_points))),
         ]
     }
 
@@ -425,6 +451,7 @@ pub fn fill_legacy_physics(runner: &mut toml::Table) {
         ("start_pose", "tilt_lost"),
         ("body_velocities", "lagged"),
         ("root_frame", "origin"),
+        ("moving_points", "extrapolated"),
     ] {
         runner.entry(key).or_insert_with(|| toml::Value::String(legacy.into()));
     }

@@ -193,7 +193,7 @@ impl RunEnv {
     /// over the substep); the leg's frames for the muscle paths.
     fn move_knee_anchor(&mut self, j: &Joints, s: usize, dt: f64) -> LegFrames {
         let m = self.model;
-        let fr = LegFrames::new(m, j.q[s]);
+        let fr = self.muscle_frames(j.q[s]);
         let knee_mid = j.q[s][1] + 0.5 * j.qd[s][1] * dt;
         let (kx, ky) = (m.knee_x.eval(knee_mid).0, m.knee_y.eval(knee_mid).0);
         if let Some(joint) = self.joint_mut(s, 1) {
@@ -219,7 +219,13 @@ impl RunEnv {
                 self.activation[i] = end;
                 mean
             }
+            ActivationDynamics::Floored => {
+                let (end, mean) = activation_step_floored(mus, self.activation[i], self.excitation[i], dt);
+                self.activation[i] = end;
+                mean
+            }
         };
+        let floored = self.cfg.activation == ActivationDynamics::Floored;
         let (lm0, v0) = (self.fibre[i], self.fibre_speed[i]);
         let (lm, ft, kt) = match self.cfg.fibre_solver {
             FibreSolver::Newton if stiffness => fibre_step_newton_with_stiffness(mus, a, lm0, v0, l, dt),
@@ -242,7 +248,11 @@ impl RunEnv {
             let (mut act, mut x, mut v) = (a_start, lm0, v0);
             let (mut sum_ft, mut sum_kt) = (0.0, 0.0);
             for _ in 0..n {
-                let (end, mean) = activation_step_continuous(mus, act, self.excitation[i], h);
+                let (end, mean) = if floored {
+                    activation_step_floored(mus, act, self.excitation[i], h)
+                } else {
+                    activation_step_continuous(mus, act, self.excitation[i], h)
+                };
                 let (x1, ft1, kt1) = fibre_step_newton_with_stiffness(mus, mean, x, v, l, h);
                 (act, v, x) = (end, (x1 - x) / h, x1);
                 sum_ft += ft1;

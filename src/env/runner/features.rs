@@ -174,9 +174,12 @@ impl Shaping {
     }
 }
 
-/// Values of a feature frame before normalisation (world metres, seconds, radians).
-#[derive(Debug, Clone, Default)]
-pub(super) struct FrameInput {
+/// Values of a feature frame before normalisation (world metres, seconds, radians): what
+/// [`frame`] normalises, public so that another simulator's state (the 2017 env's, through
+/// `musclepat.opensim`) gives an agent the observation it was trained on.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrameInput {
     /// tilt, x, y, tilt speed, vx, vy.
     pub pelvis: [f64; 6],
     /// Joint angles `[side][hip, knee, ankle]`, side 0 = right.
@@ -185,18 +188,23 @@ pub(super) struct FrameInput {
     pub qd: [[f64; 3]; 2],
     /// Centre of mass x, y, vx, vy.
     pub com: [f64; 4],
+    /// Head body origin.
     pub head: [f64; 2],
+    /// Torso body origin.
     pub torso: [f64; 2],
-    /// Per side: toes and talus positions.
+    /// Per side: toes body origin.
     pub toes: [[f64; 2]; 2],
+    /// Per side: talus body origin (the foot's).
     pub talus: [[f64; 2]; 2],
-    /// Per side: toes and talus velocities.
+    /// Per side: toes velocity.
     pub toes_vel: [[f64; 2]; 2],
+    /// Per side: talus velocity.
     pub talus_vel: [[f64; 2]; 2],
     /// Psoas strength per side.
     pub psoas: [f64; 2],
-    /// Next obstacle ahead `(x, y, r)` and the last one passed.
+    /// Next obstacle ahead `(x, y, r)`.
     pub next: Option<[f64; 3]>,
+    /// The last obstacle passed.
     pub prev: Option<[f64; 3]>,
 }
 
@@ -266,8 +274,8 @@ pub fn frame_mirror() -> Vec<usize> {
         .collect()
 }
 
-/// One normalised frame.
-pub(super) fn frame(x: &FrameInput) -> Vec<f32> {
+/// One normalised frame ([`FRAME_SIZE`] values, the table in the module docs).
+pub fn frame(x: &FrameInput) -> Vec<f32> {
     let [tilt, px, py, wz, vx, vy] = x.pelvis;
     let mut o: Vec<f64> = Vec::with_capacity(FRAME_SIZE);
     o.extend([tilt / 0.3, (py - 0.9) / 0.1, wz / 3.0, vx / 2.0, vy / 2.0]);
@@ -300,9 +308,18 @@ pub(super) fn frame(x: &FrameInput) -> Vec<f32> {
     o.into_iter().map(|v| v.clamp(-10.0, 10.0) as f32).collect()
 }
 
+/// The next obstacle ahead of the pelvis at `px` (the first whose far edge `x + r` is not
+/// behind it, as the 2017 env's) and the last one passed, each `[x, y, observed r]`.
+pub fn obstacles_around(obstacles: &[super::Obstacle], px: f64, cfg: &ObservationConfig) -> (Option<[f64; 3]>, Option<[f64; 3]>) {
+    let seen = |o: &super::Obstacle| [o.x, o.y, cfg.observed_radius(o.r)];
+    let next = obstacles.iter().find(|ob| ob.x + ob.r >= px).map(seen);
+    let prev = obstacles.iter().rev().find(|ob| ob.x + ob.r < px).map(seen);
+    (next, prev)
+}
+
 /// A ring of past frames giving the stacked observation.
 #[derive(Debug, Clone, Default)]
-pub(super) struct History {
+pub struct History {
     frames: std::collections::VecDeque<Vec<f32>>,
 }
 

@@ -33,6 +33,7 @@ mod config;
 mod contact;
 use contact::CONTACT_PGS_ITERATIONS;
 mod coupling;
+pub mod divergence;
 pub mod features;
 pub mod model;
 pub mod muscle_path;
@@ -44,8 +45,8 @@ mod tracking;
 mod world;
 
 pub use config::{
-    ActivationDynamics, BodyVelocities, Conditions, ContactModel, LimitEvaluation, MuscleCoupling, MuscleStart, RootFrame, RunnerConfig,
-    StartPose, fill_legacy_physics,
+    ActivationDynamics, BodyVelocities, Conditions, ContactModel, LimitEvaluation, MovingPoints, MuscleCoupling, MuscleStart, RootFrame,
+    RunnerConfig, StartPose, fill_legacy_physics,
 };
 pub use coupling::limit_torque;
 pub use observation::{muscle_names, observation_names, runner_mirror};
@@ -55,11 +56,11 @@ pub use world::Skeleton;
 use super::{ActionSpace, Env, Info, MirrorMap, Step, check_action};
 use crate::util::{Rng, rng};
 use anyhow::Result;
-pub use features::{ObservationConfig, Shaping};
+pub use features::{FrameInput, ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 pub use muscles::FibreSolver;
 use muscles::{
-    LegFrames, activation_step, activation_step_continuous, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness,
+    LegFrames, activation_step, activation_step_continuous, activation_step_floored, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness,
     fibre_step_regula_falsi, path_length, tension_stiffness,
 };
 use rand::Rng as _;
@@ -90,6 +91,35 @@ pub struct Obstacle {
     pub y: f64,
     /// Radius (physical and observed: the 2017 mismatch is fixed).
     pub r: f64,
+}
+
+/// An episode's course, as the 2017 env's `env_desc` gives it: the obstacles and the 18 muscle
+/// strength factors. [`RunEnv::set_course`] runs a given one instead of drawing it, so an
+/// episode here pairs with one of the 2017 env (`musclepat.opensim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Course {
+    /// `[x, y, r]` per obstacle (m), in any order (sorted by x at reset).
+    pub obstacles: Vec<[f64; 3]>,
+    /// Maximum-isometric-force factors in the 2017 muscle order (the 2017 env weakens muscle
+    /// 11, `glut_max_l`, as its "left psoas": give its list as it is to run its physics).
+    pub muscles: [f64; N_MUSCLES],
+}
+
+impl Course {
+    /// Reject a course that cannot be a physical one, naming the field.
+    pub fn check(&self) -> anyhow::Result<()> {
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if o.iter().any(|v| !v.is_finite()) || o[2] <= 0.0 {
+                anyhow::bail!("course.obstacles[{i}]: [x, y, r] must be finite with r > 0, got {o:?}");
+            }
+        }
+        for (i, m) in self.muscles.iter().enumerate() {
+            if !m.is_finite() || *m <= 0.0 {
+                anyhow::bail!("course.muscles[{i}]: a strength factor must be finite and > 0, got {m}");
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Index of the revolute joints' angle in rapier's 2-D spatial layout (x, y, angle).
@@ -165,6 +195,8 @@ pub struct RunEnv {
     excitation: [f64; N_MUSCLES],
     strength: [f64; N_MUSCLES],
     obstacles: Vec<Obstacle>,
+    /// A course every reset runs instead of drawing one ([`RunEnv::set_course`]).
+    course: Option<Course>,
     rng: Rng,
     steps: usize,
     start_x: f64,
@@ -251,6 +283,7 @@ impl RunEnv {
             excitation: [0.0; N_MUSCLES],
             strength: [1.0; N_MUSCLES],
             obstacles: Vec::new(),
+            course: None,
             rng: rng(0, 2),
             steps: 0,
             start_x: 0.0,
@@ -275,9 +308,38 @@ impl RunEnv {
     pub fn obstacles(&self) -> &[Obstacle] {
         &self.obstacles
     }
+    /// A leg's frames for the muscle paths under this physics' [`MovingPoints`].
+    pub(super) fn muscle_frames(&self, q: [f64; 3]) -> LegFrames {
+        let fr = LegFrames::new(self.model, q);
+        match self.cfg.moving_points {
+            MovingPoints::Extrapolated => fr,
+            MovingPoints::Clamped => fr.with_points_clamped(),
+        }
+    }
+
+    /// Run `course` at every following reset instead of drawing one from the seed (which still
+    /// seeds the start noise); `None` draws again. The difficulty's draw is skipped whole, so a
+    /// course with obstacles runs at difficulty 0 too.
+    pub fn set_course(&mut self, course: Option<Course>) -> anyhow::Result<()> {
+        if let Some(c) = &course {
+            c.check()?;
+        }
+        self.course = course;
+        Ok(())
+    }
+
+    /// The course set by [`Self::set_course`], if any.
+    pub fn course(&self) -> Option<&Course> {
+        self.course.as_ref()
+    }
+
     /// Muscle strength factors (psoas randomisation at difficulty >= 2).
     pub fn strengths(&self) -> &[f64; N_MUSCLES] {
         &self.strength
+    }
+    /// Current fibre lengths (m), the 2017 muscle order.
+    pub fn fibre_lengths(&self) -> &[f64; N_MUSCLES] {
+        &self.fibre
     }
     /// Current activations.
     pub fn activations(&self) -> &[f64; N_MUSCLES] {

@@ -5,7 +5,7 @@
 //! definition) and the muscle acts on the skeleton as the generalized torques `T r` — exactly
 //! what OpenSim applies, moving and conditional path points included, with no finite differences.
 
-use super::model::{LegCoord, Model, MuscleDef, PointKind, Seg};
+use super::model::{Model, MuscleDef, PointKind, Seg};
 
 type V2 = [f64; 2];
 
@@ -41,7 +41,14 @@ pub struct LegFrames {
     ds_dk: V2,           // d(knee translation)/dk in the pelvis frame
     /// Knee translation in the femur frame (also the rapier knee anchor).
     pub knee_offset: V2,
+    /// The knee angles the moving path points are located at and take their slope at (the
+    /// same, or with [`Self::with_points_clamped`] the first clamped).
+    points_knee: (f64, f64),
 }
+
+/// The knee coordinate's range in the model file (`knee_angle_r/l`, rad): OpenSim 4.6 reads the
+/// moving path points (the quadriceps' patella) at the knee angle clamped to it.
+pub const KNEE_RANGE: [f64; 2] = [-2.0943951, 0.17453293];
 
 impl LegFrames {
     /// Forward kinematics of one leg.
@@ -63,7 +70,19 @@ impl LegFrames {
             cs: [(ch, sh), (ct, st), (ca, sa)],
             ds_dk: rot(ch, sh, [dsx, dsy]),
             knee_offset: [sx, sy],
+            points_knee: (k, k),
         }
+    }
+
+    /// The same frames with the moving path points as OpenSim 4.6 has them past the knee's
+    /// range ([`KNEE_RANGE`]): each point *located* at the clamped knee angle (past +0.1745 rad
+    /// the quadriceps' patella stays where it was at the range's end), while the generalized
+    /// force it adds (`MovingPathPoint::getdPointdQ`) takes the splines' slope at the knee angle
+    /// itself. So `path_length`'s `dL/dq` is then the force's lever, not the length's slope.
+    pub fn with_points_clamped(mut self) -> Self {
+        let k = self.q[1];
+        self.points_knee = (k.clamp(KNEE_RANGE[0], KNEE_RANGE[1]), k);
+        self
     }
 
     /// Position of a point given in a segment frame, in the pelvis frame.
@@ -114,7 +133,7 @@ pub fn path_points(mus: &MuscleDef, legs: &LegFrames) -> Vec<V2> {
                 }
                 [pt.loc[0], pt.loc[1]]
             }
-            PointKind::Moving { x, y } => [x.eval(q[LegCoord::Knee as usize]).0, y.eval(q[LegCoord::Knee as usize]).0],
+            PointKind::Moving { x, y } => [x.eval(legs.points_knee.0).0, y.eval(legs.points_knee.0).0],
         };
         out.push(legs.point(pt.seg, local));
     }
@@ -138,9 +157,9 @@ pub fn path_length(mus: &MuscleDef, legs: &LegFrames) -> (f64, [f64; 3]) {
                 ([pt.loc[0], pt.loc[1]], [0.0, 0.0])
             }
             PointKind::Moving { x, y } => {
-                let (vx, dx) = x.eval(q[LegCoord::Knee as usize]);
-                let (vy, dy) = y.eval(q[LegCoord::Knee as usize]);
-                ([vx, vy], [dx, dy])
+                let (at, slope_at) = legs.points_knee;
+                let (vx, vy) = (x.eval(at).0, y.eval(at).0);
+                ([vx, vy], [x.eval(slope_at).1, y.eval(slope_at).1])
             }
         };
         let (p, j) = legs.point_with_jacobian(pt.seg, local, dlocal);

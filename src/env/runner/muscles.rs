@@ -60,6 +60,52 @@ pub fn activation_step_continuous(m: &MuscleDef, a: f64, u: f64, dt: f64) -> (f6
     (u - w1, (tau * integral / dt).clamp(a0, u - w1))
 }
 
+/// OpenSim 4.6's `Thelen2003Muscle` activation as measured against it (`assets/opensim-agents`):
+/// the excitation `u` is clamped to `[0, 1]` only, so a muscle switched off falls towards 0 (at
+/// `a (0.5 + 1.5 a) / tau_deact`, ~0.013 after 100 ms from 0.05, where [`activation_step_continuous`]
+/// gives ~0.020); the state `s` goes on below the minimum activation at the constant rate of
+/// its floor, and the activation the muscle uses is `max(s, min_activation)`. Integrated exactly
+/// over `dt`. Returns the end-of-step state and the mean activation used over the step.
+pub fn activation_step_floored(m: &MuscleDef, s: f64, u: f64, dt: f64) -> (f64, f64) {
+    let lo = m.min_activation;
+    let u = u.clamp(0.0, 1.0);
+    let rate_at_floor = |u: f64| {
+        let tau = if u > lo { m.tau_act * (0.5 + 1.5 * lo) } else { m.tau_deact / (0.5 + 1.5 * lo) };
+        (u - lo) / tau
+    };
+    if s < lo {
+        let rate = rate_at_floor(u);
+        let t_up = if rate > 0.0 { (lo - s) / rate } else { f64::INFINITY };
+        if t_up >= dt {
+            return (s + rate * dt, lo);
+        }
+        // Back at the floor within the step, then Thelen's rise from it.
+        let (end, mean) = activation_step_continuous(m, lo, u, dt - t_up);
+        return (end, (lo * t_up + mean * (dt - t_up)) / dt);
+    }
+    if u >= s || u >= lo {
+        // Rising, or falling towards an excitation at or above the floor: Thelen's exact step
+        // (its clamp of `u` to the floor changes nothing here).
+        return activation_step_continuous(m, s.min(1.0), u, dt);
+    }
+    // Falling below the floor's excitation: Thelen's closed form until the activation meets the
+    // floor at t*, then the floor's constant rate.
+    let (b0, bl, alpha, tau) = (s - u, lo - u, 0.5 + 1.5 * u, m.tau_deact);
+    let e_star = bl * (alpha + 1.5 * b0) / (b0 * (alpha + 1.5 * bl));
+    let t_star = -tau * e_star.ln() / alpha;
+    let fall = |t: f64| {
+        let e = (-alpha * t / tau).exp();
+        let d = alpha + 1.5 * b0 * (1.0 - e);
+        (u + alpha * b0 * e / d, u + tau / 1.5 * (d / alpha).ln() / t.max(1e-300))
+    };
+    if t_star >= dt {
+        return fall(dt);
+    }
+    let (_, mean_before) = if t_star > 0.0 { fall(t_star) } else { (lo, lo) };
+    let end = lo + rate_at_floor(u) * (dt - t_star);
+    (end, (mean_before * t_star + lo * (dt - t_star)) / dt)
+}
+
 /// Thelen-2003 tendon force-length (normalised by the maximum isometric force), strain `e`.
 pub fn tendon_curve(m: &MuscleDef, strain: f64) -> f64 {
     tendon_curve_and_slope(m, strain).0
@@ -125,6 +171,12 @@ fn fibre_geometry(m: &MuscleDef, lm: f64, lmt: f64) -> (f64, f64, f64) {
     let lt = lmt - lm * cos_a;
     let ft = tendon_curve(m, (lt - m.lts) / m.lts);
     (lm, cos_a, ft)
+}
+
+/// The normalised tendon force (of the maximum isometric force) at fibre length `lm` and
+/// musculotendon length `lmt`: what OpenSim's `getTendonForce` divides by `Fmax`.
+pub fn tendon_force_norm(m: &MuscleDef, lm: f64, lmt: f64) -> f64 {
+    fibre_geometry(m, lm, lmt).2
 }
 
 /// Fibre lengthening speed (m/s) from force balance at fibre length `lm`. The slope's

@@ -21,7 +21,7 @@ impl RunEnv {
         let toes = [point(0, m.toes_origin), point(1, m.toes_origin)];
         // The talus is the foot body's origin.
         let talus = [point(0, [0.0; 2]), point(1, [0.0; 2])];
-        let seen = |r: f64| self.cfg.observation.observed_radius(r);
+        let (next, prev) = features::obstacles_around(&self.obstacles, px, &self.cfg.observation);
         let input = features::FrameInput {
             pelvis: [p.angle, px, p.pos[1], p.angvel, pv[0], pv[1]],
             q: j.q,
@@ -34,13 +34,8 @@ impl RunEnv {
             toes_vel: [toes[0].1, toes[1].1],
             talus_vel: [talus[0].1, talus[1].1],
             psoas: [self.strength[3], self.strength[12]],
-            next: self.obstacles.iter().find(|ob| ob.x + ob.r >= px).map(|o| [o.x, o.y, seen(o.r)]),
-            prev: self
-                .obstacles
-                .iter()
-                .rev()
-                .find(|ob| ob.x + ob.r < px)
-                .map(|o| [o.x, o.y, seen(o.r)]),
+            next,
+            prev,
         };
         let frame = features::frame(&input);
         self.history.observe(&self.cfg.observation, frame)

@@ -10,7 +10,7 @@
 //! is that other level. A muscle's own effect is its rollout minus its baseline's, at the same
 //! step, so the start's transient (the same in both) cancels.
 
-use super::{FALL_HEIGHT, N_MUSCLES, OBS_SIZE, RunEnv, RunnerConfig, muscle_names};
+use super::{N_MUSCLES, OBS_SIZE, RunEnv, RunnerConfig, muscle_names};
 use crate::env::Env;
 use crate::util::read_to_string;
 use anyhow::{Context, Result, bail};
@@ -156,9 +156,7 @@ impl ReferenceRollout {
     }
 }
 
-fn fall_step(observations: &[Vec<f64>]) -> Option<usize> {
-    observations.iter().skip(1).position(|o| o[PELVIS_Y] < FALL_HEIGHT).map(|k| k + 1)
-}
+use super::divergence::{Divergence, fall_step};
 
 /// The replay of a reference rollout on the runner: its observations, the reset's then one
 /// per step, going on after a fall as the original did; a blow-up (the runner's physics
@@ -208,6 +206,8 @@ pub struct RolloutComparison {
     pub blew_up_at: Option<usize>,
     /// The reset, 50 ms, 100 ms, 1 s and the last step.
     pub snapshots: Vec<Snapshot>,
+    /// How far the replay parts from the reference (the marks of [`super::divergence`]).
+    pub divergence: Divergence,
 }
 
 /// A single-muscle rollout's own effect (rollout minus baseline) on the six joint angles.
@@ -276,6 +276,18 @@ impl Comparison {
                 json!({"name": format!("compare/{}/fall_step", r.name), "value": r.fall_step[1], "unit": "step",
                 "reference": r.fall_step[0], "blew_up_at": r.blew_up_at}),
             );
+            let d = &r.divergence;
+            let pair = |p: Option<[f64; 2]>, k: usize| p.map(|p| p[k]);
+            out.push(json!({"name": format!("compare/{}/joint_rms_0_3s", r.name), "value": d.joint_rms_0_3s, "unit": "rad",
+                "goal": super::divergence::GOAL_RMS}));
+            out.push(json!({"name": format!("compare/{}/first_parted_step", r.name), "value": d.first_parted_step, "unit": "step",
+                "threshold_rad": super::divergence::PARTED}));
+            out.push(json!({"name": format!("compare/{}/pelvis_x_1s", r.name), "value": pair(d.pelvis_x_1s, 1), "unit": "m",
+                "reference": pair(d.pelvis_x_1s, 0)}));
+            out.push(json!({"name": format!("compare/{}/pelvis_vx_1s", r.name), "value": pair(d.pelvis_vx_1s, 1), "unit": "m/s",
+                "reference": pair(d.pelvis_vx_1s, 0)}));
+            out.push(json!({"name": format!("compare/{}/marks_hold", r.name), "value": d.holds(), "unit": "bool",
+                "rms": d.rms_holds(), "pelvis_x": d.pelvis_holds(), "fall": d.fall_holds()}));
             for s in &r.snapshots {
                 let at = format!("compare/{}/step_{}", r.name, s.step);
                 out.push(json!({"name": format!("{at}/pelvis_x"), "value": s.pelvis_x[1], "unit": "m", "reference": s.pelvis_x[0]}));
@@ -324,6 +336,7 @@ impl Comparison {
                 r.blew_up_at.map_or(String::new(), |s| format!("; musclepat blew up at step {s}"))
             );
         }
+        t += &self.divergence_table();
         if self.effects.is_empty() {
             return t;
         }
@@ -348,6 +361,43 @@ impl Comparison {
                 100.0 * clear
             );
         }
+        t
+    }
+}
+
+impl Comparison {
+    /// The divergence marks, a row per rollout, then how many hold.
+    pub fn divergence_table(&self) -> String {
+        use super::divergence::{GOAL_FALL_STEPS, GOAL_PELVIS_X, GOAL_RMS};
+        let opt = |v: Option<usize>| v.map_or("-".to_string(), |s| s.to_string());
+        let pair = |p: Option<[f64; 2]>| p.map_or("-".to_string(), |[r, o]| format!("{r:.2} / {o:.2}"));
+        let mut t = format!(
+            "divergence (OpenSim / musclepat); marks: RMS <= {GOAL_RMS} rad over 0.3 s, pelvis x at 1 s within {:.0}%, falls within {GOAL_FALL_STEPS} steps\n",
+            100.0 * GOAL_PELVIS_X
+        );
+        t += &format!(
+            "{:<44} {:>8} {:>7} {:>15} {:>15} {:>11}  marks\n",
+            "rollout", "rms 0.3s", "parted", "pelvis x 1s", "vx 1s", "fall"
+        );
+        let mut held = 0;
+        for r in &self.rollouts {
+            let d = &r.divergence;
+            held += usize::from(d.holds());
+            let mark = |ok: bool| if ok { "ok" } else { "--" };
+            t += &format!(
+                "{:<44} {:>8.4} {:>7} {:>15} {:>15} {:>11}  {} {} {}\n",
+                r.name,
+                d.joint_rms_0_3s,
+                opt(d.first_parted_step),
+                pair(d.pelvis_x_1s),
+                pair(d.pelvis_vx_1s),
+                format!("{} / {}", opt(d.fall_step[0]), opt(d.fall_step[1])),
+                mark(d.rms_holds()),
+                mark(d.pelvis_holds()),
+                mark(d.fall_holds())
+            );
+        }
+        t += &format!("every mark holds on {held} of {} rollouts\n\n", self.rollouts.len());
         t
     }
 }
@@ -385,6 +435,7 @@ pub fn compare(cfg: &RunnerConfig, rollouts: &[ReferenceRollout]) -> Result<Comp
             fall_step: [r.fall_step(), fall_step(ours)],
             blew_up_at,
             snapshots: at.iter().map(|&s| snapshot(s, &r.observations, ours)).collect(),
+            divergence: Divergence::of(&r.observations, ours),
         });
         let Some((muscle, _, background)) = r.single_muscle() else {
             continue;

@@ -150,7 +150,7 @@ impl RunEnv {
             Some(c) if c.legs == legs && c.activation == self.activation => self.fibre = c.fibre,
             _ => {
                 for s in 0..2 {
-                    let fr = LegFrames::new(m, legs[s]);
+                    let fr = self.muscle_frames(legs[s]);
                     for k in 0..9 {
                         let i = s * 9 + k;
                         let (l, _) = path_length(&m.muscles[i], &fr);
@@ -313,6 +313,13 @@ impl RunEnv {
     pub(super) fn draw_obstacles(&mut self) {
         self.obstacles.clear();
         self.strength = [1.0; N_MUSCLES];
+        if let Some(c) = &self.course {
+            self.strength = c.muscles;
+            self.obstacles = c.obstacles.iter().map(|&[x, y, r]| Obstacle { x, y, r }).collect();
+            self.obstacles
+                .sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)).then(a.r.total_cmp(&b.r)));
+            return;
+        }
         if self.cfg.difficulty == 0 {
             return;
         }
@@ -389,7 +396,7 @@ impl RunEnv {
         };
         let muscles = (0..N_MUSCLES)
             .map(|i| {
-                let fr = LegFrames::new(m, j.q[i / 9]);
+                let fr = self.muscle_frames(j.q[i / 9]);
                 muscles::path_points(&m.muscles[i], &fr)
                     .into_iter()
                     .map(|p| Self::body_point(&b[PELVIS], p))

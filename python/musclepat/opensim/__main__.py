@@ -1,0 +1,71 @@
+"""``python -m musclepat.opensim``: does an agent transfer to the 2017 env?
+
+  eval AGENT [--best] [--episodes N] [--conditions round1|round2] [--jobs J] [--json]
+      closed-loop episodes in OpenSim, each beside the same course in musclepat
+  record ACTIONS.csv... --out DIR [--steps 300] [--internals] [--jobs J]
+      open-loop OpenSim rollouts of recorded excitations (``musclepat harvest --actions-out``),
+      as the reference files ``musclepat env compare DIR`` replays
+"""
+
+import argparse
+import json
+import sys
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m musclepat.opensim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("eval", help="an agent's distance and falls in OpenSim, beside musclepat's on the same courses")
+    e.add_argument("agent", help="an agent folder (PPO or DDPG)")
+    e.add_argument("--best", action="store_true", help="the validation-kept weights (best/)")
+    e.add_argument("--episodes", type=int, default=10)
+    e.add_argument("--conditions", choices=["round1", "round2"], help="a 2017 round's conditions instead of the agent's own")
+    e.add_argument("--first-seed", type=int, default=0, help="course seed of the first episode (the 2017 draw)")
+    e.add_argument("--jobs", type=int, default=1, help="episodes run at once (one per core)")
+    e.add_argument("--json", action="store_true", help="one JSON object")
+    r = sub.add_parser("record", help="open-loop OpenSim rollouts of recorded excitations")
+    r.add_argument("actions", nargs="+", help="CSV files, a row of 18 excitations per control step")
+    r.add_argument("--out", required=True)
+    r.add_argument("--steps", type=int, default=300)
+    r.add_argument("--internals", action="store_true", help="also each step's muscle states and foot forces")
+    r.add_argument("--jobs", type=int, default=1)
+    a = p.parse_args(argv)
+
+    import opensim
+
+    opensim.Logger.setLevelString("error")
+    if a.command == "eval":
+        from .transfer import evaluate
+
+        if a.episodes < 1:
+            p.error("--episodes must be at least 1")
+        res = evaluate(a.agent, a.best, a.episodes, a.conditions, a.first_seed, a.jobs)
+        if a.json:
+            print(json.dumps(res))
+        else:
+            lo, hi = res["distance_ci95"]
+            mlo, mhi = res["musclepat_distance_ci95"]
+            print(f"{a.agent}{' (best)' if a.best else ''}: {res['episodes']} episodes, difficulty {res['difficulty']}, {res['max_obstacles']} obstacles")
+            print(f"  OpenSim (2017 RunEnv): {res['mean_distance']:.2f} m ({lo:.2f}-{hi:.2f}), {res['falls']} falls")
+            print(f"  musclepat, same courses: {res['musclepat_mean_distance']:.2f} m ({mlo:.2f}-{mhi:.2f}), {res['musclepat_falls']} falls")
+    else:
+        import os
+
+        from .record import record_file
+
+        os.makedirs(a.out, exist_ok=True)
+        jobs = [(f, a.out, a.steps, a.internals) for f in a.actions]
+        if a.jobs > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(a.jobs) as pool:
+                done = pool.map(record_file, jobs, chunksize=1)
+        else:
+            done = [record_file(j) for j in jobs]
+        for d in done:
+            print(json.dumps(d))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Does an agent trained in musclepat run in the 2017 env? Closed-loop episodes of an agent in
+OpenSim (``RunEnv``) beside the same agent in musclepat on the paired course."""
+
+import json
+import math
+import os
+
+import numpy as np
+
+from .. import _core
+from .adapter import Observer
+from .runenv import RunEnv
+
+CONDITIONS = {"round1": (2, 3), "round2": (2, 10)}
+
+
+def _kind(path):
+    cfg = os.path.join(path, "config.toml")
+    try:
+        text = open(cfg).read()
+    except OSError as e:
+        raise ValueError(f"{cfg}: cannot read the agent's config ({e.strerror})") from None
+    lines = {line.strip() for line in text.splitlines()}
+    if "[ppo]" in lines:
+        return "ppo"
+    if "[dqn]" in lines:
+        return "dqn"
+    return "ddpg"
+
+
+class Agent:
+    """A musclepat agent folder as the bridge runs it: its greedy action, the runner settings it
+    was trained on, and its action repeat (PPO and DDPG agents)."""
+
+    def __init__(self, path, best=False):
+        self.path, self.best = path, best
+        self.kind = _kind(path)
+        if self.kind == "ppo":
+            self.policy = _core.PpoPolicy(path, best)
+            cfg = json.loads(self.policy.config_json())
+            self.action_repeat = int(cfg["action_repeat"])
+        elif self.kind == "ddpg":
+            self.policy = _core.DdpgPolicy(path, best)
+            cfg = json.loads(self.policy.config_json())
+            self.action_repeat = int(cfg["ddpg"]["action_repeat"])
+        else:
+            raise ValueError(f"{path}: a DQN agent; the OpenSim bridge runs PPO and DDPG agents")
+        self.runner = cfg["runner"]
+
+    def act(self, obs):
+        return np.asarray(self.policy.act(np.asarray(obs, dtype=np.float32)), dtype=np.float64)
+
+
+def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000):
+    """One closed-loop episode in OpenSim: distance (pelvis x travelled), steps, fall, the
+    course, and the excitations of every control step."""
+    observer = Observer(agent.runner.get("observation"))
+    env.reset(difficulty=difficulty, seed=seed, env_desc=env_desc)
+    observer.reset()
+    obs = observer.observe(env)
+    x0 = env.current_state[1]
+    actions, steps, done, action = [], 0, False, None
+    while not done and steps < max_steps:
+        if steps % agent.action_repeat == 0:
+            action = agent.act(obs)
+        _, _, done, info = env.step(action)
+        actions.append([float(a) for a in action])
+        steps += 1
+        obs = observer.observe(env)
+        if "error" in info:
+            break
+    fell = env.current_state[2] < 0.65
+    return {"distance": env.current_state[1] - x0, "steps": steps, "fell": bool(fell), "env_desc": env.env_desc, "actions": actions}
+
+
+def musclepat_episode(agent, env_desc, difficulty, max_obstacles, seed):
+    """The same agent in musclepat on the course ``env_desc`` (obstacles and strengths as the
+    2017 env drew them)."""
+    cfg = dict(agent.runner, difficulty=difficulty, max_obstacles=max_obstacles)
+    runner = _core.Runner(json.dumps(cfg))
+    runner.set_course(json.dumps({"obstacles": env_desc["obstacles"], "muscles": env_desc["muscles"]}))
+    obs = runner.reset(seed)
+    steps, info, done, action = 0, {"distance": 0.0, "fell": False}, False, None
+    while not done:
+        if steps % agent.action_repeat == 0:
+            action = agent.act(obs).astype(np.float32)
+        obs, _, terminated, truncated, info = runner.step(action)
+        steps += 1
+        done = terminated or truncated
+    return {"distance": info["distance"], "steps": steps, "fell": bool(info["fell"])}
+
+
+def _episode(job):
+    path, best, difficulty, max_obstacles, seed = job
+    agent = Agent(path, best)
+    env = RunEnv(max_obstacles=max_obstacles)
+    o = opensim_episode(agent, env, difficulty, seed)
+    m = musclepat_episode(agent, o["env_desc"], difficulty, max_obstacles, seed)
+    return {"seed": seed, "opensim": {k: o[k] for k in ("distance", "steps", "fell")}, "musclepat": m, "env_desc": o["env_desc"]}
+
+
+def bootstrap_ci(xs, n=2000, seed=0):
+    """95% bootstrap interval of the mean."""
+    xs = np.asarray(xs, dtype=float)
+    if len(xs) < 2:
+        return [float(xs.mean()), float(xs.mean())] if len(xs) else [math.nan, math.nan]
+    rng = np.random.default_rng(seed)
+    means = rng.choice(xs, size=(n, len(xs))).mean(axis=1)
+    return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
+
+
+def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=1):
+    """Closed-loop episodes of the agent at ``path`` in OpenSim (course seeds ``first_seed`` on,
+    drawn by the 2017 code), each paired with the same course in musclepat."""
+    agent = Agent(path, best)
+    if conditions is None:
+        difficulty, max_obstacles = int(agent.runner.get("difficulty", 0)), int(agent.runner.get("max_obstacles", 3))
+    elif conditions in CONDITIONS:
+        difficulty, max_obstacles = CONDITIONS[conditions]
+    else:
+        raise ValueError(f"conditions: {conditions!r}, expected one of {sorted(CONDITIONS)}")
+    jobs_list = [(path, best, difficulty, max_obstacles, first_seed + i) for i in range(episodes)]
+    if jobs > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(jobs) as pool:
+            results = pool.map(_episode, jobs_list, chunksize=1)
+    else:
+        results = [_episode(j) for j in jobs_list]
+    od = [r["opensim"]["distance"] for r in results]
+    md = [r["musclepat"]["distance"] for r in results]
+    return {
+        "agent": path,
+        "best": best,
+        "kind": agent.kind,
+        "conditions": conditions,
+        "difficulty": difficulty,
+        "max_obstacles": max_obstacles,
+        "action_repeat": agent.action_repeat,
+        "episodes": len(results),
+        "mean_distance": float(np.mean(od)),
+        "distance_ci95": bootstrap_ci(od),
+        "falls": sum(r["opensim"]["fell"] for r in results),
+        "mean_steps": float(np.mean([r["opensim"]["steps"] for r in results])),
+        "musclepat_mean_distance": float(np.mean(md)),
+        "musclepat_distance_ci95": bootstrap_ci(md),
+        "musclepat_falls": sum(r["musclepat"]["fell"] for r in results),
+        "per_episode": results,
+    }
