@@ -15,14 +15,23 @@ fn main() -> Result<()> {
         // same excitations (`--air ACTIONS.csv OPENSIM.json`, the OpenSim side written by a
         // replay with the pelvis coordinates locked).
         let text = std::fs::read_to_string(args.get(1).context("actions csv")?)?;
-        let acts: Vec<Vec<f32>> = text.lines().map(|l| l.split(',').filter_map(|x| x.trim().parse().ok()).collect()).collect();
+        let acts: Vec<Vec<f32>> = text
+            .lines()
+            .map(|l| l.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+            .collect();
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(args.get(2).context("opensim json")?)?)?;
         let sets: Vec<String> = args.iter().skip(3).filter(|a| *a != "--set").cloned().collect();
         #[derive(serde::Serialize, serde::Deserialize)]
         struct R {
             runner: RunnerConfig,
         }
-        let cfg = musclepat::util::apply_overrides(&R { runner: RunnerConfig::default() }, &sets)?.runner;
+        let cfg = musclepat::util::apply_overrides(
+            &R {
+                runner: RunnerConfig::default(),
+            },
+            &sets,
+        )?
+        .runner;
         let mut env = RunEnv::new(cfg);
         env.set_stop_at_falls(false);
         env.reset(Some(0));
@@ -55,9 +64,15 @@ fn main() -> Result<()> {
         struct R {
             runner: RunnerConfig,
         }
-        let cfg = musclepat::util::apply_overrides(&R { runner: RunnerConfig::default() }, &sets)?.runner;
+        let cfg = musclepat::util::apply_overrides(
+            &R {
+                runner: RunnerConfig::default(),
+            },
+            &sets,
+        )?
+        .runner;
         for (mus, trace) in v.as_object().context("object")? {
-            let m: usize = mus.parse()?;
+            let m: i64 = mus.parse()?;
             let mut env = RunEnv::new(cfg.clone());
             env.set_stop_at_falls(false);
             env.reset(Some(0));
@@ -67,15 +82,60 @@ fn main() -> Result<()> {
                 env.lock_joint(side, joint);
             }
             let mut a = [0.0f32; 18];
-            a[m] = 1.0;
-            let mut ours = Vec::new();
-            for _ in 0..60 {
-                env.step(&a)?;
-                ours.push(env.joint_angles()[0][1]);
+            if m >= 0 {
+                a[m as usize] = 1.0;
             }
-            let t: Vec<f64> = trace.as_array().context("trace")?.iter().filter_map(|x| x.as_f64()).collect();
-            let at: Vec<String> = [4, 9, 19, 29, 59].iter().map(|&k| format!("{:+.3}/{:+.3}", t[k], ours[k])).collect();
-            println!("muscle {m:>2} knee_r (OpenSim/ours) at 50, 100, 200, 300, 600 ms: {}", at.join(" "));
+            let shown = m.max(1) as usize;
+            let rows = trace.as_array().context("trace")?;
+            for (k, row) in rows.iter().enumerate() {
+                env.step(&a)?;
+                // A row: the knee angle alone, or [knee, knee speed, fibre, tendon force, activation, fibre speed].
+                let t: Vec<f64> = row.as_array().map_or_else(
+                    || vec![row.as_f64().unwrap_or(f64::NAN)],
+                    |r| r.iter().filter_map(|x| x.as_f64()).collect(),
+                );
+                if ![4, 9, 14, 19, 29, 59].contains(&k) {
+                    continue;
+                }
+                let (q, qd) = (env.joint_angles()[0][1], env.joint_speeds()[0][1]);
+                let mut line = format!("muscle {m:>2} step {:>2}: knee {:+.4}/{q:+.4}", k + 1, t[0]);
+                if t.len() >= 5 {
+                    line += &format!(
+                        "  speed {:+.3}/{qd:+.3}  fibre({shown}) {:.4}/{:.4}  act {:.3}/{:.3}  tendon(OpenSim) {:.1} N",
+                        t[1],
+                        t[2],
+                        env.fibre_lengths()[shown],
+                        t[4],
+                        env.activations()[shown],
+                        t[3]
+                    );
+                }
+                println!("{line}");
+            }
+        }
+        return Ok(());
+    }
+    if path == "--fv" {
+        // Fibre velocity from force balance here at OpenSim's muscle states (activation, fibre
+        // and musculotendon lengths) beside OpenSim's own `getFiberVelocity`.
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(args.get(1).context("a states file")?)?)?;
+        let model = musclepat::env::runner::model::Model::get();
+        let names = musclepat::env::runner::muscle_names();
+        let mut worst = vec![(0.0f64, 0usize, 0.0f64, 0.0f64); 18];
+        for row in v.as_array().context("an array")? {
+            let g = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
+            let m = row["m"].as_u64().unwrap_or(0) as usize;
+            let ours = musclepat::env::runner::muscles::fibre_velocity(&model.muscles[m], g("a"), g("lm"), g("lmt"));
+            let d = (ours - g("v")).abs();
+            if d > worst[m].0 {
+                worst[m] = (d, row["step"].as_u64().unwrap_or(0) as usize, g("v"), ours);
+            }
+        }
+        for (m, (d, step, theirs, ours)) in worst.iter().enumerate() {
+            println!(
+                "{:<12} largest |ours - OpenSim| {d:.4} m/s at step {step} ({theirs:+.4} / {ours:+.4})",
+                names[m]
+            );
         }
         return Ok(());
     }
@@ -84,9 +144,16 @@ fn main() -> Result<()> {
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(args.get(1).context("a limits file")?)?)?;
         let model = musclepat::env::runner::model::Model::get();
         for row in v.as_array().context("an array")? {
-            let (j, q, qd) = (row["joint"].as_u64().unwrap_or(0) as usize, row["q"].as_f64().unwrap_or(0.0), row["qd"].as_f64().unwrap_or(0.0));
+            let (j, q, qd) = (
+                row["joint"].as_u64().unwrap_or(0) as usize,
+                row["q"].as_f64().unwrap_or(0.0),
+                row["qd"].as_f64().unwrap_or(0.0),
+            );
             let ours = musclepat::env::runner::limit_torque(&model.limits[j], q, qd);
-            println!("joint {j} q {q:+.2} qd {qd:+.1}: OpenSim {:+9.3} ours {ours:+9.3}", row["f"].as_f64().unwrap_or(f64::NAN));
+            println!(
+                "joint {j} q {q:+.2} qd {qd:+.1}: OpenSim {:+9.3} ours {ours:+9.3}",
+                row["f"].as_f64().unwrap_or(f64::NAN)
+            );
         }
         return Ok(());
     }
@@ -123,7 +190,13 @@ fn main() -> Result<()> {
     struct RunnerOnly {
         runner: RunnerConfig,
     }
-    let cfg = musclepat::util::apply_overrides(&RunnerOnly { runner: RunnerConfig::default() }, &sets)?.runner;
+    let cfg = musclepat::util::apply_overrides(
+        &RunnerOnly {
+            runner: RunnerConfig::default(),
+        },
+        &sets,
+    )?
+    .runner;
     let r = ReferenceRollout::load(path.as_ref())?;
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path)?)?;
     let mut env = RunEnv::new(RunnerConfig { difficulty: 0, ..cfg });
@@ -135,7 +208,14 @@ fn main() -> Result<()> {
         let o = &s.observation;
         let theirs = &r.observations[k + 1];
         let int = &v["steps"][k]["internals"];
-        println!("step {:>3}  pelvis x {:.3}/{:.3} vx {:.2}/{:.2}  joints (OpenSim/ours):", k + 1, theirs[1], o[1], theirs[4], o[4]);
+        println!(
+            "step {:>3}  pelvis x {:.3}/{:.3} vx {:.2}/{:.2}  joints (OpenSim/ours):",
+            k + 1,
+            theirs[1],
+            o[1],
+            theirs[4],
+            o[4]
+        );
         let j: Vec<String> = (6..12).map(|i| format!("{:+.3}/{:+.3}", theirs[i], o[i])).collect();
         println!("    {}", j.join("  "));
         if int.is_null() {
@@ -164,7 +244,10 @@ fn main() -> Result<()> {
                 ours_at_os
             );
         }
-        println!("    contact (OpenSim) r {:?} l {:?}", int["contact_force"][0], int["contact_force"][1]);
+        println!(
+            "    contact (OpenSim) r {:?} l {:?}",
+            int["contact_force"][0], int["contact_force"][1]
+        );
     }
     Ok(())
 }

@@ -340,7 +340,13 @@ fn write_episode_actions(out: &Path, agent: &Path, episode: usize, rows: &[Vec<f
         .display()
         .to_string()
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     let mut text = String::new();
     for r in rows {

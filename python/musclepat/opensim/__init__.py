@@ -17,6 +17,7 @@ except ImportError as e:  # pragma: no cover - depends on the extra
     raise ImportError("musclepat.opensim needs OpenSim: pip install 'musclepat[opensim]' (opensim 4.6 from PyPI)") from e
 
 _opensim.Logger.setLevelString("error")
+_opensim.Logger.removeFileSink()  # no opensim.log beside the caller's files
 
 from .adapter import Observer, frame_values  # noqa: E402
 from .runenv import RunEnv  # noqa: E402

@@ -2,6 +2,8 @@
 
   eval AGENT [--best] [--episodes N] [--conditions round1|round2] [--jobs J] [--json]
       closed-loop episodes in OpenSim, each beside the same course in musclepat
+  check-adapter ACTIONS.csv [--steps 200] [--json]
+      the observation adapter's feature frame against musclepat's own on shared states
   record ACTIONS.csv... --out DIR [--steps 300] [--internals] [--jobs J]
       open-loop OpenSim rollouts of recorded excitations (``musclepat harvest --actions-out``),
       as the reference files ``musclepat env compare DIR`` replays
@@ -29,11 +31,29 @@ def main(argv=None):
     r.add_argument("--steps", type=int, default=300)
     r.add_argument("--internals", action="store_true", help="also each step's muscle states and foot forces")
     r.add_argument("--jobs", type=int, default=1)
+    c = sub.add_parser("check-adapter", help="the observation adapter against musclepat's own frames on shared states")
+    c.add_argument("actions", help="a CSV of excitations musclepat steps (difficulty 0)")
+    c.add_argument("--steps", type=int, default=200)
+    c.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
 
     import opensim
 
     opensim.Logger.setLevelString("error")
+    opensim.Logger.removeFileSink()
+    if a.command == "check-adapter":
+        from .adapter import check
+        from .record import read_actions
+
+        worst = check(read_actions(a.actions), steps=a.steps)
+        rows = sorted(worst.items(), key=lambda kv: -kv[1][0])
+        if a.json:
+            print(json.dumps({n: {"max_abs_diff": d, "step": k} for n, (d, k) in rows}))
+        else:
+            print(f"{'feature (normalised)':<24} {'largest |adapter - musclepat|':>30}  at step")
+            for n, (d, k) in rows:
+                print(f"{n:<24} {d:>30.2e}  {k}")
+        return 0
     if a.command == "eval":
         from .transfer import evaluate
 

@@ -122,7 +122,9 @@ mod tests {
     #[test]
     fn marks_count_what_they_name() {
         // 120 steps; ours parts in one knee by 0.02 rad a step from step 1, falls 4 steps later.
-        let r: Vec<Vec<f64>> = (0..=120).map(|k| obs(0.0, 0.01 * k as f64, if k >= 110 { 0.6 } else { 0.9 })).collect();
+        let r: Vec<Vec<f64>> = (0..=120)
+            .map(|k| obs(0.0, 0.01 * k as f64, if k >= 110 { 0.6 } else { 0.9 }))
+            .collect();
         let o: Vec<Vec<f64>> = (0..=120)
             .map(|k| obs(0.02 * k as f64, 0.0104 * k as f64, if k >= 114 { 0.6 } else { 0.9 }))
             .collect();
@@ -137,7 +139,9 @@ mod tests {
         let [px, ox] = d.pelvis_x_1s.unwrap();
         assert!((px - 1.0).abs() < 1e-12 && (ox - 1.04).abs() < 1e-12);
         // One falls, the other runs on to the end: 20 steps short of agreeing.
-        let far: Vec<Vec<f64>> = (0..=120).map(|k| obs(0.0, 0.01 * k as f64, if k >= 100 { 0.6 } else { 0.9 })).collect();
+        let far: Vec<Vec<f64>> = (0..=120)
+            .map(|k| obs(0.0, 0.01 * k as f64, if k >= 100 { 0.6 } else { 0.9 }))
+            .collect();
         let d = Divergence::of(&far, &r[..=120].iter().map(|o| obs(0.0, o[1], 0.9)).collect::<Vec<_>>());
         assert_eq!(d.fall_step, [Some(100), None]);
         assert!(!d.fall_holds());

@@ -60,8 +60,8 @@ pub use features::{FrameInput, ObservationConfig, Shaping};
 use model::{LimitDef, Model};
 pub use muscles::FibreSolver;
 use muscles::{
-    LegFrames, activation_step, activation_step_continuous, activation_step_floored, equilibrium_fibre_length, fibre_step_newton, fibre_step_newton_with_stiffness,
-    fibre_step_regula_falsi, path_length, tension_stiffness,
+    LegFrames, activation_step, activation_step_continuous, activation_step_floored, equilibrium_fibre_length, fibre_step_newton,
+    fibre_step_newton_with_stiffness, fibre_step_regula_falsi, path_length, tension_stiffness,
 };
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};

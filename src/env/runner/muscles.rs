@@ -70,7 +70,11 @@ pub fn activation_step_floored(m: &MuscleDef, s: f64, u: f64, dt: f64) -> (f64, 
     let lo = m.min_activation;
     let u = u.clamp(0.0, 1.0);
     let rate_at_floor = |u: f64| {
-        let tau = if u > lo { m.tau_act * (0.5 + 1.5 * lo) } else { m.tau_deact / (0.5 + 1.5 * lo) };
+        let tau = if u > lo {
+            m.tau_act * (0.5 + 1.5 * lo)
+        } else {
+            m.tau_deact / (0.5 + 1.5 * lo)
+        };
         (u - lo) / tau
     };
     if s < lo {

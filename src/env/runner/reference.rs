@@ -278,16 +278,26 @@ impl Comparison {
             );
             let d = &r.divergence;
             let pair = |p: Option<[f64; 2]>, k: usize| p.map(|p| p[k]);
-            out.push(json!({"name": format!("compare/{}/joint_rms_0_3s", r.name), "value": d.joint_rms_0_3s, "unit": "rad",
-                "goal": super::divergence::GOAL_RMS}));
-            out.push(json!({"name": format!("compare/{}/first_parted_step", r.name), "value": d.first_parted_step, "unit": "step",
-                "threshold_rad": super::divergence::PARTED}));
-            out.push(json!({"name": format!("compare/{}/pelvis_x_1s", r.name), "value": pair(d.pelvis_x_1s, 1), "unit": "m",
-                "reference": pair(d.pelvis_x_1s, 0)}));
-            out.push(json!({"name": format!("compare/{}/pelvis_vx_1s", r.name), "value": pair(d.pelvis_vx_1s, 1), "unit": "m/s",
-                "reference": pair(d.pelvis_vx_1s, 0)}));
-            out.push(json!({"name": format!("compare/{}/marks_hold", r.name), "value": d.holds(), "unit": "bool",
-                "rms": d.rms_holds(), "pelvis_x": d.pelvis_holds(), "fall": d.fall_holds()}));
+            out.push(
+                json!({"name": format!("compare/{}/joint_rms_0_3s", r.name), "value": d.joint_rms_0_3s, "unit": "rad",
+                "goal": super::divergence::GOAL_RMS}),
+            );
+            out.push(
+                json!({"name": format!("compare/{}/first_parted_step", r.name), "value": d.first_parted_step, "unit": "step",
+                "threshold_rad": super::divergence::PARTED}),
+            );
+            out.push(
+                json!({"name": format!("compare/{}/pelvis_x_1s", r.name), "value": pair(d.pelvis_x_1s, 1), "unit": "m",
+                "reference": pair(d.pelvis_x_1s, 0)}),
+            );
+            out.push(
+                json!({"name": format!("compare/{}/pelvis_vx_1s", r.name), "value": pair(d.pelvis_vx_1s, 1), "unit": "m/s",
+                "reference": pair(d.pelvis_vx_1s, 0)}),
+            );
+            out.push(
+                json!({"name": format!("compare/{}/marks_hold", r.name), "value": d.holds(), "unit": "bool",
+                "rms": d.rms_holds(), "pelvis_x": d.pelvis_holds(), "fall": d.fall_holds()}),
+            );
             for s in &r.snapshots {
                 let at = format!("compare/{}/step_{}", r.name, s.step);
                 out.push(json!({"name": format!("{at}/pelvis_x"), "value": s.pelvis_x[1], "unit": "m", "reference": s.pelvis_x[0]}));
