@@ -112,6 +112,15 @@ fn main() {
     // a finer simulation of the same contact show how far each is from converged.
     let variants = [
         ("default", base.clone()),
+        // The default of 2026-12-24: no activation floor, the patella extrapolated, 4 fibre substeps.
+        ("physics_2026_12_24", base.clone().on_physics_of_2026_12_24()),
+        (
+            "substeps2",
+            RunnerConfig {
+                substeps: 2,
+                ..base.clone()
+            },
+        ),
         (
             "default_substeps4",
             RunnerConfig {
@@ -153,12 +162,8 @@ fn main() {
         ("held_substeps4", held(4, 1)),
         ("held_substeps16_reference", held(16, 2)),
     ];
-    // The Hunt-Crossley default against itself at 8 substeps; the rigid variants against held
-    // tension at 16 substeps and 2 iterations.
-    let compliant_reference = RunnerConfig {
-        substeps: 8,
-        ..base.clone()
-    };
+    // The Hunt-Crossley variants against themselves at 8 substeps; the rigid variants against
+    // held tension at 16 substeps and 2 iterations.
     let rigid_reference = held(16, 2);
     let mut default_rate = 0.0;
     let mut rigid_rate = None;
@@ -170,11 +175,14 @@ fn main() {
         let (sub, it) = (cfg.substeps, cfg.solver_iterations);
         // 20 starts, the first 0.3 s (see `tracking_error`).
         let reference = if cfg.contact == musclepat::env::ContactModel::HuntCrossley {
-            &compliant_reference
+            RunnerConfig {
+                substeps: 8,
+                ..cfg.clone()
+            }
         } else {
-            &rigid_reference
+            rigid_reference.clone()
         };
-        let angle_error = tracking_error(&cfg, reference, 20, 30).unwrap();
+        let angle_error = tracking_error(&cfg, &reference, 20, 30).unwrap();
         let m = measure(cfg, 4.0);
         if name == "default" {
             default_rate = m.steps_per_s;

@@ -176,10 +176,11 @@ fn main() -> Result<()> {
                 let arms: Vec<String> = (0..9)
                     .map(|m| {
                         let (_, dl) = musclepat::env::runner::muscle_path::path_length(&model.muscles[m], &frames);
-                        format!("{:+.4}/{:+.4}", r[m].as_f64().unwrap_or(f64::NAN), -dl[1])
+                        let axis = row["axis"].as_u64().unwrap_or(1) as usize;
+                        format!("{:+.4}/{:+.4}", r[m].as_f64().unwrap_or(f64::NAN), -dl[axis])
                     })
                     .collect();
-                println!("      knee moment arms OpenSim/ours: {}", arms.join(" "));
+                println!("      moment arms OpenSim/ours: {}", arms.join(" "));
             }
         }
         return Ok(());

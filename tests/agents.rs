@@ -249,7 +249,7 @@ fn reproduces_eval_json(root: &Path, name: &str, readme: &str, conditions: Optio
 }
 
 /// The shipped DDPG sprinters (`agents/sprint-ddpg/seed_S`): the `sprint` preset's own runs (its
-/// config, with the seed), and their round-2 figures.
+/// config, with the seed, on the physics of 2026-12-24), and their round-2 figures.
 #[test]
 fn shipped_ddpg_sprinters_reproduce_their_round2_eval_json() {
     musclepat::init_threads();
@@ -260,14 +260,17 @@ fn shipped_ddpg_sprinters_reproduce_their_round2_eval_json() {
         let name = format!("sprint-ddpg/seed_{seed}");
         for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
             let saved = musclepat::ddpg::TrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
-            assert_eq!(saved, musclepat::ddpg::TrainConfig { seed, ..preset.clone() }, "{file}");
+            let mut want = musclepat::ddpg::TrainConfig { seed, ..preset.clone() };
+            want.runner = want.runner.on_physics_of_2026_12_24();
+            assert_eq!(saved, want, "{file}");
         }
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
     }
 }
 
 /// Shipped PPO agents `agents/{folder}/seed_0..3`: each config (final and kept) is `preset`'s
-/// with the seed, `init_from(seed)` and one thread, and each replays its round-2 figures.
+/// with the seed, `init_from(seed)`, one thread and the physics of 2026-12-24, and each replays
+/// its round-2 figures.
 fn shipped_ppo_runs_reproduce_their_round2_eval_json(folder: &str, preset: &str, init_from: impl Fn(u64) -> Option<std::path::PathBuf>) {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -283,6 +286,7 @@ fn shipped_ppo_runs_reproduce_their_round2_eval_json(folder: &str, preset: &str,
                 ..preset.clone()
             };
             want.ppo.threads = 1;
+            want.runner = want.runner.on_physics_of_2026_12_24();
             assert_eq!(saved, want, "{file}");
         }
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));

@@ -518,6 +518,7 @@ fn saved_configs_that_predate_a_physics_setting_load_with_the_physics_they_ran_o
         "start_pose",
         "body_velocities",
         "root_frame",
+        "moving_points",
     ] {
         runner.remove(key);
     }
@@ -536,6 +537,17 @@ fn saved_configs_that_predate_a_physics_setting_load_with_the_physics_they_ran_o
     );
     std::fs::write(&p, toml::to_string_pretty(&TrainConfig::default()).unwrap()).unwrap();
     assert_eq!(TrainConfig::load_saved(&p).unwrap(), TrainConfig::default());
+    // A run saved on 2026-12-24 names its activation and fibre substeps but not the patella.
+    let mut dec24 = TrainConfig::default();
+    dec24.runner = dec24.runner.on_physics_of_2026_12_24();
+    let mut table: toml::Table = toml::from_str(&toml::to_string_pretty(&dec24).unwrap()).unwrap();
+    table["runner"].as_table_mut().unwrap().remove("moving_points");
+    std::fs::write(&p, toml::to_string_pretty(&table).unwrap()).unwrap();
+    assert_eq!(TrainConfig::load_saved(&p).unwrap(), dec24);
+    assert_eq!(
+        TrainConfig::load(&p).unwrap().runner.moving_points,
+        musclepat::env::runner::MovingPoints::Clamped
+    );
     std::fs::write(&p, "env = \"runner\"\n[runner]\nmuscle_coupling = \"glued\"\n").unwrap();
     let err = format!("{:#}", TrainConfig::load_saved(&p).unwrap_err());
     assert!(err.contains("config.toml") && err.contains("glued"), "{err}");

@@ -59,7 +59,16 @@ def main(argv=None):
 
         if a.episodes < 1:
             p.error("--episodes must be at least 1")
-        res = evaluate(a.agent, a.best, a.episodes, a.conditions, a.first_seed, a.jobs)
+        def progress(r):
+            o, m = r["opensim"], r["musclepat"]
+            print(
+                f"course {r['seed']}: OpenSim {o['distance']:.2f} m in {o['steps']} steps{' (fell)' if o['fell'] else ''}; "
+                f"musclepat {m['distance']:.2f} m{' (fell)' if m['fell'] else ''}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        res = evaluate(a.agent, a.best, a.episodes, a.conditions, a.first_seed, a.jobs, progress)
         if a.json:
             print(json.dumps(res))
         else:

@@ -109,9 +109,10 @@ def bootstrap_ci(xs, n=2000, seed=0):
     return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
 
 
-def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=1):
+def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=1, progress=None):
     """Closed-loop episodes of the agent at ``path`` in OpenSim (course seeds ``first_seed`` on,
-    drawn by the 2017 code), each paired with the same course in musclepat."""
+    drawn by the 2017 code), each paired with the same course in musclepat; ``progress`` is
+    called with each episode's result as it ends."""
     agent = Agent(path, best)
     if conditions is None:
         difficulty, max_obstacles = int(agent.runner.get("difficulty", 0)), int(agent.runner.get("max_obstacles", 3))
@@ -120,13 +121,20 @@ def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=
     else:
         raise ValueError(f"conditions: {conditions!r}, expected one of {sorted(CONDITIONS)}")
     jobs_list = [(path, best, difficulty, max_obstacles, first_seed + i) for i in range(episodes)]
+    results = []
     if jobs > 1:
         import multiprocessing as mp
 
         with mp.get_context("spawn").Pool(jobs) as pool:
-            results = pool.map(_episode, jobs_list, chunksize=1)
+            for r in pool.imap(_episode, jobs_list, chunksize=1):
+                results.append(r)
+                if progress:
+                    progress(r)
     else:
-        results = [_episode(j) for j in jobs_list]
+        for j in jobs_list:
+            results.append(_episode(j))
+            if progress:
+                progress(results[-1])
     od = [r["opensim"]["distance"] for r in results]
     md = [r["musclepat"]["distance"] for r in results]
     return {

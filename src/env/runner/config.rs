@@ -30,8 +30,10 @@ pub struct RunnerConfig {
     /// 2017 start, a jump in excitation) is stepped again in one sub-step per 2% of that move,
     /// at most this many, with the activation's own course, and the substep holds their mean
     /// tension: one implicit step over a tension spike transfers too little impulse. Needs
-    /// `fibre_solver = "newton"` and `activation = "continuous"`; 1 turns it off (1-64;
-    /// default 4).
+    /// `fibre_solver = "newton"` and `activation = "continuous"` or `"floored"`; 1 turns it
+    /// off (1-64; default 16, 4 in runs saved on 2026-12-24: against OpenSim on agents'
+    /// excitations 16 brings the median joint error over 0.3 s from 0.037 to 0.029 rad at ~8% of
+    /// the speed, docs/opensim.md).
     pub fibre_substeps: usize,
     /// How muscle tension meets the skeleton: `implicit` (default, sound at one substep) or
     /// `held` (needs two; see [`MuscleCoupling`]).
@@ -40,8 +42,9 @@ pub struct RunnerConfig {
     /// 2017 pose with its preload) or `rigid` (rapier's contact, the model lifted so that its
     /// lowest sphere rests on the floor; see [`ContactModel`]).
     pub contact: ContactModel,
-    /// How activation follows excitation within a substep: `continuous` (OpenSim's Thelen
-    /// dynamics integrated exactly) or `step_start` (see [`ActivationDynamics`]).
+    /// How activation follows excitation within a substep: `floored` (OpenSim 4.6's Thelen
+    /// dynamics, the default), `continuous` (the same with the excitation clamped to the
+    /// floor) or `step_start` (see [`ActivationDynamics`]).
     pub activation: ActivationDynamics,
     /// Where the joint limits are evaluated: `substep_end` (at the angle the joint's speed
     /// carries it to) or `substep_start` (see [`LimitEvaluation`]).
@@ -59,8 +62,8 @@ pub struct RunnerConfig {
     /// `centre_of_mass` or `origin` (see [`RootFrame`]).
     pub root_frame: RootFrame,
     /// Where the quadriceps' moving path points (the patella) are read past the knee's range
-    /// (+0.1745 rad, hyperextension): `clamped` (at the range's end, as OpenSim 4.6) or
-    /// `extrapolated` (see [`MovingPoints`]).
+    /// (+0.1745 rad, hyperextension): `clamped` (at the range's end, as OpenSim 4.6; the
+    /// default) or `extrapolated` (see [`MovingPoints`]).
     pub moving_points: MovingPoints,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
@@ -82,16 +85,16 @@ impl Default for RunnerConfig {
             solver_iterations: 1,
             stabilization_iterations: 0,
             fibre_solver: FibreSolver::Newton,
-            fibre_substeps: 4,
+            fibre_substeps: 16,
             muscle_coupling: MuscleCoupling::Implicit,
             contact: ContactModel::HuntCrossley,
-            activation: ActivationDynamics::Continuous,
+            activation: ActivationDynamics::Floored,
             limits: LimitEvaluation::SubstepEnd,
             muscle_start: MuscleStart::Osim2017,
             start_pose: StartPose::Exact,
             body_velocities: BodyVelocities::Current,
             root_frame: RootFrame::CentreOfMass,
-            moving_points: MovingPoints::Extrapolated,
+            moving_points: MovingPoints::Clamped,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
             reset_noise_scale: 0.0,
@@ -153,15 +156,16 @@ pub enum ActivationDynamics {
     /// clamped below, and the fibre stepped with the end-of-step activation. The physics of
     /// every run saved before [`Self::Continuous`] existed.
     StepStart,
-    /// OpenSim's Thelen dynamics: excitation clamped to `[0.01, 1]`, the time constant
+    /// Thelen's dynamics with the excitation clamped to `[0.01, 1]`, the time constant
     /// following the activation within the substep (integrated exactly), and the fibre
-    /// stepped with the substep's mean activation. The default.
-    #[default]
+    /// stepped with the substep's mean activation. The default of every run saved from
+    /// 2026-12-24 until [`Self::Floored`] became the default (2026-12-25).
     Continuous,
     /// OpenSim 4.6's `Thelen2003Muscle` as measured against it: [`Self::Continuous`] with the
     /// excitation clamped to `[0, 1]` only, so a muscle switched off relaxes towards 0 and
     /// its state goes on below the floor; the muscle uses the activation floored at 0.01
-    /// ([`muscles::activation_step_floored`]).
+    /// ([`muscles::activation_step_floored`]). The default.
+    #[default]
     Floored,
 }
 
@@ -173,10 +177,11 @@ pub enum MovingPoints {
     /// The splines extrapolated with the knee angle: past +0.1745 rad rect_fem and vasti
     /// lengthen ~4 mm by 0.3 rad more than in OpenSim, several times their tendons' force.
     /// The physics of every run saved before [`Self::Clamped`] existed.
-    #[default]
     Extrapolated,
-    /// The knee angle clamped to its range `[-2.0944, 0.1745]` first, as OpenSim 4.6's
-    /// `MovingPathPoint` does (measured: `musclepat.opensim`, docs/runner.md).
+    /// As OpenSim 4.6's `MovingPathPoint`: each point located at the knee angle clamped to
+    /// its range `[-2.0944, 0.1745]`, its generalized force from the splines' slope at the
+    /// knee angle itself (measured: docs/opensim.md). The default.
+    #[default]
     Clamped,
 }
 
@@ -427,7 +432,20 @@ impl RunnerConfig {
             body_velocities: BodyVelocities::Lagged,
             root_frame: RootFrame::Origin,
             fibre_substeps: 1,
+            moving_points: MovingPoints::Extrapolated,
             ..Self::default()
+        }
+    }
+
+    /// This config on the default physics of 2026-12-24 (`fibre_substeps = 4`, `continuous`
+    /// activation, `extrapolated` patella), every agent shipped until 2026-12-25 trained on it;
+    /// the rest (difficulty, observation, shaping, ...) kept.
+    pub fn on_physics_of_2026_12_24(self) -> Self {
+        Self {
+            fibre_substeps: 4,
+            activation: ActivationDynamics::Continuous,
+            moving_points: MovingPoints::Extrapolated,
+            ..self
         }
     }
 }
@@ -437,7 +455,8 @@ impl RunnerConfig {
 /// `muscle_coupling` existed held tension (and a missing `substeps` means those versions' 2),
 /// one saved before `contact`, `activation`, `limits`, `muscle_start`, `start_pose`,
 /// `body_velocities` and `root_frame` existed the rigid
-/// physics ([`RunnerConfig::rigid_physics`]).
+/// physics ([`RunnerConfig::rigid_physics`]), and one saved before `moving_points` existed
+/// extrapolated the patella (every agent shipped before 2026-12-25).
 /// Saved configs carry every field, so only old ones lack any; hand-written configs and
 /// presets do not pass through this and get the defaults.
 pub fn fill_legacy_physics(runner: &mut toml::Table) {

@@ -65,7 +65,12 @@ impl Divergence {
                 n += 1;
             }
         }
-        let parted = (1..=steps).find(|&k| JOINTS.iter().any(|&j| !((reference[k][j] - ours[k][j]).abs() <= PARTED)));
+        let parted = (1..=steps).find(|&k| {
+            JOINTS.iter().any(|&j| {
+                let d = (reference[k][j] - ours[k][j]).abs();
+                d > PARTED || d.is_nan()
+            })
+        });
         let at = |i: usize| (steps >= ONE_SECOND).then(|| [reference[ONE_SECOND][i], ours[ONE_SECOND][i]]);
         Self {
             joint_rms_0_3s: if n > 0 { (sq / n as f64).sqrt() } else { f64::NAN },
