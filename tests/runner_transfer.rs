@@ -59,7 +59,10 @@ fn the_default_physics_keeps_its_measured_divergence() {
     let old = compare(&RunnerConfig::default().on_physics_of_2026_12_24());
     let old_median = median(old.rollouts.iter().map(|r| r.divergence.joint_rms_0_3s).collect());
     let old_every = old.rollouts.iter().filter(|r| r.divergence.holds()).count();
-    assert!(old_median > 0.05 && old_every < every, "2026-12-24: median {old_median}, every mark on {old_every}");
+    assert!(
+        old_median > 0.05 && old_every < every,
+        "2026-12-24: median {old_median}, every mark on {old_every}"
+    );
 }
 
 /// The default's median joint RMS over 0.3 s, 0.0333 rad (29 rollouts), with a margin.

@@ -126,10 +126,11 @@ def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=
         import multiprocessing as mp
 
         with mp.get_context("spawn").Pool(jobs) as pool:
-            for r in pool.imap(_episode, jobs_list, chunksize=1):
+            for r in pool.imap_unordered(_episode, jobs_list, chunksize=1):
                 results.append(r)
                 if progress:
                     progress(r)
+        results.sort(key=lambda r: r["seed"])
     else:
         for j in jobs_list:
             results.append(_episode(j))
