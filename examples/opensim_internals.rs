@@ -21,17 +21,7 @@ fn main() -> Result<()> {
             .collect();
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(args.get(2).context("opensim json")?)?)?;
         let sets: Vec<String> = args.iter().skip(3).filter(|a| *a != "--set").cloned().collect();
-        #[derive(serde::Serialize, serde::Deserialize)]
-        struct R {
-            runner: RunnerConfig,
-        }
-        let cfg = musclepat::util::apply_overrides(
-            &R {
-                runner: RunnerConfig::default(),
-            },
-            &sets,
-        )?
-        .runner;
+        let cfg = runner_with(&sets)?;
         let mut env = RunEnv::new(cfg);
         env.set_stop_at_falls(false);
         env.reset(Some(0));
@@ -60,17 +50,7 @@ fn main() -> Result<()> {
         // muscle at full excitation, beside OpenSim's (`--knee OPENSIM.json [--set ..]`).
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(args.get(1).context("opensim json")?)?)?;
         let sets: Vec<String> = args.iter().skip(2).filter(|a| *a != "--set").cloned().collect();
-        #[derive(serde::Serialize, serde::Deserialize)]
-        struct R {
-            runner: RunnerConfig,
-        }
-        let cfg = musclepat::util::apply_overrides(
-            &R {
-                runner: RunnerConfig::default(),
-            },
-            &sets,
-        )?
-        .runner;
+        let cfg = runner_with(&sets)?;
         for (mus, trace) in v.as_object().context("object")? {
             let m: i64 = mus.parse()?;
             let mut env = RunEnv::new(cfg.clone());
@@ -251,4 +231,16 @@ fn main() -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The default runner with `runner.KEY=VALUE` settings, as a training config names them.
+fn runner_with(sets: &[String]) -> Result<RunnerConfig> {
+    #[derive(serde::Serialize, serde::Deserialize)]
+    struct R {
+        runner: RunnerConfig,
+    }
+    let r = R {
+        runner: RunnerConfig::default(),
+    };
+    Ok(musclepat::util::apply_overrides(&r, sets)?.runner)
 }
