@@ -318,7 +318,7 @@ fn dqn_update_vs_ddpg(json: bool, sizes: &[usize], shortlists: &[(usize, usize)]
                 ..Default::default()
             };
             let mut agent = DqnAgent::new(od, &pats, &dcfg, &mut rng(2, 0)).unwrap();
-            agent.init_critic_from(&model).unwrap();
+            agent.init_critic_from(&ddpg_agent.critic).unwrap();
             agent.init_branch_from_actor(&model, 1.0).unwrap();
             // The agreement after a fixed 2,000 updates (not the timed ones: their count is
             // the machine's speed), on the batches' next states; full scoring is its own

@@ -102,7 +102,7 @@ fn child(scenario: &str, dir: &Path) -> Result<()> {
     musclepat::init_threads();
     match scenario {
         "ddpg" => musclepat::ddpg::train(&ddpg_config()?, dir, true, false).map(|_| ()),
-        "dqn" => musclepat::dqn::train(&dqn_config()?, dir, true, false).map(|_| ()),
+        "dqn" => musclepat::dqn::train(&dqn_config()?, dir, true, false, musclepat::agent::DOOR).map(|_| ()),
         "ppo" => musclepat::ppo::train(&ppo_config()?, dir, true, false).map(|_| ()),
         "harvest" => {
             // The agent is trained once (resumably), then harvested: the kill may land in either.
@@ -113,7 +113,7 @@ fn child(scenario: &str, dir: &Path) -> Result<()> {
                 threads: Some(1),
                 ..Default::default()
             };
-            musclepat::harvest::harvest_runs(&[agent], &cfg)?
+            musclepat::harvest::harvest_runs(&[agent], &cfg, musclepat::agent::DOOR)?
                 .library
                 .save(&dir.join("patterns.json"))
         }

@@ -142,6 +142,7 @@ fn quick_library(out: &Path) -> Result<PathBuf> {
                 reset_noise_scale: Some(0.005),
                 ..Default::default()
             },
+            musclepat::agent::DOOR,
         )?;
         h.library.save(&path)?;
     }
@@ -220,7 +221,7 @@ fn main() -> Result<()> {
                 musclepat::ddpg::train_many(&c, &a.seeds, &dir, true, false)?;
             }
             ArmConfig::Dqn(c) => {
-                musclepat::dqn::train_many(&c, &a.seeds, &dir, true, false)?;
+                musclepat::dqn::train_many(&c, &a.seeds, &dir, true, false, musclepat::agent::DOOR)?;
             }
         }
         curves.push((dir.clone(), arm.clone()));

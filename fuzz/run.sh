@@ -10,7 +10,7 @@ ROOT=$(cd "$(dirname "$0")/.." && pwd)
 cd "$ROOT"
 S=${SECONDS_PER_TARGET:-600}
 TARGETS=("$@")
-[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(library_json config_toml actions_csv train_state checkpoint)
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(library_json config_toml actions_csv train_state checkpoint open_agent)
 export RUSTC_BOOTSTRAP=1 # cargo fuzz's sanitizer flags on the stable toolchain
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --quiet
 (cd fuzz && cargo fuzz build -O >/dev/null 2>&1) || (cd fuzz && cargo fuzz build -O)
@@ -18,7 +18,7 @@ cargo build --release --quiet
 
 # Seed corpora (not committed: they are rebuilt from the files they come from).
 C=fuzz/corpus
-mkdir -p "$C"/{library_json,config_toml,actions_csv,train_state,checkpoint}
+mkdir -p "$C"/{library_json,config_toml,actions_csv,train_state,checkpoint,open_agent}
 cp patterns/*.json "$C/library_json/"
 i=0
 for f in presets/*.toml; do
@@ -34,6 +34,8 @@ trap 'rm -rf "$T"' EXIT
 { printf '\x00'; cat "$T/ddpg/seed_0/checkpoint/model.safetensors"; } >"$C/checkpoint/model"
 { printf '\x02'; cat "$T/ddpg/seed_0/checkpoint/replay.safetensors"; } >"$C/checkpoint/replay"
 printf '\x01\x00\x03\x40\x00\x01\x02\x05\x01' >"$C/checkpoint/structured"
+# open_agent: the first byte picks learner (x % 3), file (bit 2) and mode ((x >> 3) % 3).
+for sel in 0 1 2 4 5 6 8 9 10 12 13 14 16 17 18 20 21 22; do printf "\\x$(printf %02x $sel)\x00\x10\x7f" >"$C/open_agent/$sel"; done
 python3 - "$C/actions_csv" <<'PY'
 import random, sys
 random.seed(0)

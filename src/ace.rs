@@ -3,42 +3,39 @@
 //! the score is the mean of one or more critics; the best candidate is executed.
 //!
 //! `A{k}C{m}` in the paper's table: `k` actors, `m` critics. With no critic the actors'
-//! proposals are averaged (A1C0 is the plain actor). An actor may be a PPO agent (its greedy
-//! action proposes); critics are DDPG agents', PPO having no Q(s, a).
+//! proposals are averaged (A1C0 is the plain actor). Agents come in through the door: an actor
+//! is any agent acting on excitations (a PPO agent's greedy action proposes); a critic is any
+//! agent with a `Q(s, a)` network (DDPG; PPO has none).
 
 use crate::actions::{LibraryQ, argmax, library_actions};
-use crate::ddpg::train::{build_env, load_agent};
+use crate::agent::{TrainedAgent, open_agent};
+use crate::env::{ActionSpace, Env};
 use crate::harvest::{Expansion, PatternLibrary};
 use crate::nn::Mlp;
-use crate::run::{EvalStats, agent_dirs, evaluate_policy};
-use anyhow::{Result, bail};
+use crate::run::{EvalEnv, EvalStats, agent_dirs, evaluate_policy};
+use anyhow::{Context, Result, bail};
 use candle_core::{Device, Tensor};
 use serde::Serialize;
-use std::path::{Path, PathBuf};
-
-/// An actor whose proposal joins the candidates.
-enum Proposer {
-    /// A DDPG actor's output.
-    Ddpg(Mlp),
-    /// A PPO agent's greedy action (observations normalised inside).
-    Ppo(Box<crate::ppo::PpoAgent>),
-}
-
-impl Proposer {
-    fn propose(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        match self {
-            Proposer::Ddpg(m) => m.forward_row(obs),
-            Proposer::Ppo(a) => a.act(obs),
-        }
-    }
-}
+use std::path::PathBuf;
 
 /// Candidates and critics for inference-time selection.
 pub struct AceSelector {
-    actors: Vec<Proposer>,
-    critics: Vec<(Mlp, Option<LibraryQ>)>,
+    /// Agents whose greedy outputs propose (a DDPG actor's raw outputs, a PPO agent's action).
+    actors: Vec<Box<dyn TrainedAgent>>,
+    critics: Vec<(Box<dyn TrainedAgent>, Option<LibraryQ>)>,
     patterns: Vec<Vec<f32>>,
     obs_dim: usize,
+}
+
+/// A critic agent's `[s, a]` network (checked when the selector was made).
+fn network(agent: &dyn TrainedAgent) -> Result<&Mlp> {
+    agent.critic().and_then(|c| c.network()).with_context(|| {
+        format!(
+            "{}: a {} agent has no Q(s, a) critic network; ACE's critics are DDPG agents (--critics counts the first)",
+            agent.folder().display(),
+            agent.variant()
+        )
+    })
 }
 
 /// Which candidate won a step.
@@ -64,8 +61,9 @@ pub struct ChoiceCounts {
 }
 
 impl AceSelector {
-    /// `actors` from DDPG or PPO agent folders and `critics` from DDPG ones (any order; the
-    /// same folder may give both), and the library's action set when given.
+    /// `actors` from agent folders whose actions are excitations (DDPG, PPO) and `critics` from
+    /// agents with a `Q(s, a)` network (DDPG; any order; the same folder may give both), and
+    /// the library's action set when given.
     pub fn from_agents(
         actors: &[PathBuf],
         critics: &[PathBuf],
@@ -81,21 +79,16 @@ impl AceSelector {
         let mut obs_dim = 0;
         let mut act_dim = 0;
         for d in actors {
-            let (proposer, (o, w)) = if crate::ppo::is_ppo_run(d)? {
-                let (a, _) = crate::ppo::load_agent(d, false)?;
-                let crate::env::ActionSpace::Box { low, .. } = &a.space else {
-                    bail!(
-                        "{}: an ACE actor proposes excitations; this PPO agent's actions are discrete",
-                        d.display()
-                    );
-                };
-                let dims = (a.obs_dim(), low.len());
-                (Proposer::Ppo(Box::new(a)), dims)
-            } else {
-                let (a, _) = load_agent(d)?;
-                let dims = (a.critic.in_dim() - a.actor.out_dim(), a.actor.out_dim());
-                (Proposer::Ddpg(a.actor), dims)
+            let agent = open_agent(d, false)?;
+            let env = agent.env().build()?;
+            let ActionSpace::Box { low, .. } = env.action_space() else {
+                bail!(
+                    "{}: an ACE actor proposes excitations; this {} agent's actions are discrete",
+                    d.display(),
+                    agent.variant()
+                );
             };
+            let (o, w) = (env.observation_size(), low.len());
             if !act.is_empty() && (o, w) != (obs_dim, act_dim) {
                 bail!(
                     "{}: observes {o} and acts on {w}, the first actor {obs_dim} and {act_dim}",
@@ -103,7 +96,7 @@ impl AceSelector {
                 );
             }
             (obs_dim, act_dim) = (o, w);
-            act.push(proposer);
+            act.push(agent);
         }
         let patterns = match library {
             Some((lib, top, exp)) => library_actions(lib, act_dim, top, exp)?.critic_inputs,
@@ -111,27 +104,22 @@ impl AceSelector {
         };
         let mut crit = Vec::new();
         for d in critics {
-            if crate::ppo::is_ppo_run(d)? {
-                bail!(
-                    "{}: a PPO agent has no Q(s, a) critic; ACE's critics are DDPG agents (--critics counts the first)",
-                    d.display()
-                );
-            }
-            let (a, _) = load_agent(d)?;
-            if a.critic.in_dim() != obs_dim + act_dim {
+            let agent = open_agent(d, false)?;
+            let net = network(agent.as_ref())?;
+            if net.in_dim() != obs_dim + act_dim {
                 bail!(
                     "{}: critic takes {} inputs, the actors' env {}",
                     d.display(),
-                    a.critic.in_dim(),
+                    net.in_dim(),
                     obs_dim + act_dim
                 );
             }
             let lq = if patterns.is_empty() {
                 None
             } else {
-                Some(LibraryQ::new(&a.critic, obs_dim, &patterns)?)
+                Some(LibraryQ::new(net, obs_dim, &patterns)?)
             };
-            crit.push((a.critic, lq));
+            crit.push((agent, lq));
         }
         Ok(Self {
             actors: act,
@@ -143,7 +131,7 @@ impl AceSelector {
 
     /// The action for one observation and which candidate it was.
     pub fn select(&self, obs: &[f32]) -> Result<(Vec<f32>, Choice)> {
-        let proposals: Vec<Vec<f32>> = self.actors.iter().map(|a| a.propose(obs)).collect::<Result<_>>()?;
+        let proposals: Vec<Vec<f32>> = self.actors.iter().map(|a| Ok(a.decide(obs)?.outputs)).collect::<Result<_>>()?;
         if self.critics.is_empty() {
             if proposals.len() == 1 {
                 return Ok((proposals[0].clone(), Choice::Actor(0)));
@@ -160,7 +148,8 @@ impl AceSelector {
         let pa = Tensor::from_vec(pa, (k, proposals[0].len()), &Device::Cpu)?;
         let xs = x.broadcast_as((k, self.obs_dim))?;
         let mut score = vec![0.0f32; k + self.patterns.len()];
-        for (c, lq) in &self.critics {
+        for (agent, lq) in &self.critics {
+            let c = network(agent.as_ref())?;
             let q_act: Vec<f32> = c.forward_detached(&Tensor::cat(&[&xs, &pa], 1)?)?.flatten_all()?.to_vec1()?;
             for (s, q) in score.iter_mut().zip(q_act) {
                 *s += q;
@@ -219,20 +208,11 @@ pub fn evaluate_ace(runs: &[PathBuf], cfg: &AceConfig) -> Result<(EvalStats, Cho
         &agents[..cfg.critics],
         lib.as_ref().map(|l| (l, cfg.top, cfg.expansion)),
     )?;
-    let first = first(&agents);
-    let mut env = if crate::ppo::is_ppo_run(first)? {
-        let (_, mut pcfg) = crate::ppo::load_agent(first, false)?;
-        if let Some(c) = cfg.conditions {
-            pcfg.runner = c.apply(&pcfg.runner);
-        }
-        crate::ppo::train::build_env(&pcfg)?
-    } else {
-        let (_, mut tcfg) = load_agent(first)?;
-        if let Some(c) = cfg.conditions {
-            tcfg.runner = c.apply(&tcfg.runner);
-        }
-        build_env(&tcfg)?
+    let changes = EvalEnv {
+        conditions: cfg.conditions,
+        ..Default::default()
     };
+    let mut env = sel.actors[0].env().changed(&changes)?.build()?;
     let mut counts = ChoiceCounts::default();
     let stats = evaluate_policy(&mut env, cfg.episodes, |o| {
         let (a, c) = sel.select(o)?;
@@ -244,8 +224,4 @@ pub fn evaluate_ace(runs: &[PathBuf], cfg: &AceConfig) -> Result<(EvalStats, Cho
         Ok(a)
     })?;
     Ok((stats, counts))
-}
-
-fn first(v: &[PathBuf]) -> &Path {
-    &v[0]
 }

@@ -14,23 +14,19 @@
 //! positive: what `eval` and `harvest` run), `nearest` (the library pattern nearest the
 //! greedy one), then the DQN rungs. It has no Q(s, a) critic, so no `critic` rung.
 //!
-//! Every rung runs the same protocol ([`crate::run::evaluate_policy`]: deterministic,
+//! Every agent comes in through the door ([`crate::agent`]); a DQN can head a ladder too
+//! (`greedy`, `nearest`, `critic`). Every rung runs the same protocol ([`crate::run::evaluate_policy`]: deterministic,
 //! the evaluation seeds, falls counted) on the agent's own env settings, and reports how often
 //! its executed pattern equals the actor's binarized one.
 
 use crate::actions::{LibraryQ, library_actions};
-use crate::ddpg::train::load_agent;
-use crate::dqn;
-use crate::env::wrappers::ActionRepeat;
+use crate::agent::{TrainedAgent, open_agent};
 use crate::env::{ActionSpace, Env};
 use crate::harvest::{Expansion, Pattern, PatternLibrary, binarize, nearest};
 use crate::run::{EvalEnv, EvalStats, evaluate_policy};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// A rung's policy: the action the env gets per observation.
-type Policy = Box<dyn Fn(&[f32]) -> Result<Vec<f32>>>;
 
 /// One rung of the ladder.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -75,80 +71,56 @@ impl Default for LadderConfig {
     }
 }
 
-/// The four DDPG rungs of `agent` (an agent folder) over `library`, then one or two rungs for
-/// each DQN or DecQN agent folder in `dqns` (its final weights, and its `best/` where it has
-/// one).
+/// The rungs of `agent` (an agent folder, any learner: the rungs its policy has) over
+/// `library`, then one or two rungs for each agent folder in `others` (a DQN or DecQN over the
+/// library, say: its final weights, and its `best/` where it has one), named by its variant.
 /// Rungs run in parallel, one per core.
-pub fn ladder(agent: &Path, library: &Path, dqns: &[PathBuf], cfg: &LadderConfig) -> Result<Vec<Rung>> {
+pub fn ladder(agent: &Path, library: &Path, others: &[PathBuf], cfg: &LadderConfig) -> Result<Vec<Rung>> {
     let lib = PatternLibrary::load(library)?;
-    let own: &[&str] = if crate::ppo::is_ppo_run(agent)? {
-        &["sampled", "greedy", "nearest"]
-    } else {
-        &["continuous", "binarized", "nearest", "critic"]
-    };
-    let mut jobs: Vec<(&str, PathBuf)> = own.iter().copied().map(|r| (r, agent.to_path_buf())).collect();
-    for d in dqns {
-        if !dqn::is_dqn_run(d)? {
-            bail!("{}: not a DQN agent folder (its config has no [dqn] table)", d.display());
-        }
-        let (last, kept) = if dqn::is_decoupled(d)? {
-            ("decqn", "decqn-best")
-        } else {
-            ("dqn", "dqn-best")
-        };
-        jobs.push((last, d.clone()));
+    let own = own_rungs(open_agent(agent, false)?.as_ref());
+    let mut jobs: Vec<(String, PathBuf, bool)> = own.iter().map(|r| (r.to_string(), agent.to_path_buf(), false)).collect();
+    for d in others {
+        let variant = open_agent(d, false)?.variant();
+        jobs.push((variant.to_string(), d.clone(), false));
         if crate::run::best_weights(d).is_some() {
-            jobs.push((kept, d.clone()));
+            jobs.push((format!("{variant}-best"), d.clone(), true));
         }
     }
-    crate::util::per_core(&jobs, |(rung, dir)| {
-        rung_of(rung, agent, dir, &lib, cfg).with_context(|| format!("ladder rung {rung} ({})", dir.display()))
+    crate::util::per_core(&jobs, |(rung, dir, best)| {
+        rung_of(rung, agent, dir, *best, &lib, cfg).with_context(|| format!("ladder rung {rung} ({})", dir.display()))
     })
 }
 
-/// The agent a ladder starts from: its env, and its policy's action and pattern per observation.
-struct Source {
-    env: String,
-    runner: crate::env::RunnerConfig,
-    action_repeat: usize,
-    /// The action the `continuous` (DDPG) or `greedy` (PPO) rung executes.
-    act: Policy,
-}
-
-fn source_of(agent_dir: &Path, conditions: &EvalEnv) -> Result<Source> {
-    if crate::ppo::is_ppo_run(agent_dir)? {
-        let (agent, pcfg) = crate::ppo::load_agent(agent_dir, false)?;
-        return Ok(Source {
-            env: pcfg.env.clone(),
-            runner: conditions.apply(&pcfg.runner)?,
-            action_repeat: pcfg.action_repeat,
-            act: Box::new(move |o| agent.act(o)),
-        });
+/// The rungs an agent's own policy has: `sampled` where it samples, `continuous` and
+/// `binarized` for a continuous actor (else `greedy`), `nearest`, and `critic` where it has a
+/// `Q(s, a)` network.
+fn own_rungs(agent: &dyn TrainedAgent) -> Vec<&'static str> {
+    let mut rungs = Vec::new();
+    if agent.sampler().is_some() {
+        rungs.push("sampled");
     }
-    let (agent, tcfg) = load_agent(agent_dir)?;
-    Ok(Source {
-        env: tcfg.env.clone(),
-        runner: conditions.apply(&tcfg.runner)?,
-        action_repeat: tcfg.ddpg.action_repeat,
-        act: Box::new(move |o| agent.act_continuous(o)),
-    })
-}
-
-impl Source {
-    /// A fresh env as the agent's, under the ladder's conditions.
-    fn env(&self) -> Result<ActionRepeat> {
-        Ok(ActionRepeat::new(crate::env::make(&self.env, &self.runner)?, self.action_repeat))
+    if agent.continuous_outputs() {
+        rungs.extend(["continuous", "binarized"]);
+    } else {
+        rungs.push("greedy");
     }
+    rungs.push("nearest");
+    if agent.critic().and_then(|c| c.network()).is_some() {
+        rungs.push("critic");
+    }
+    rungs
 }
 
-fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: &LadderConfig) -> Result<Rung> {
+fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, best: bool, lib: &PatternLibrary, cfg: &LadderConfig) -> Result<Rung> {
     let conditions = EvalEnv {
         conditions: cfg.conditions,
         reset_noise_scale: cfg.reset_noise_scale,
         difficulty: cfg.difficulty,
         ..Default::default()
     };
-    let src = source_of(agent_dir, &conditions)?;
+    let src = open_agent(agent_dir, false)?;
+    // What the `continuous` or `greedy` rung executes; its binarization is the actor's pattern.
+    let act = |o: &[f32]| Ok::<_, anyhow::Error>(src.decide(o)?.outputs);
     let threshold = lib.threshold();
     let patterns: Vec<Pattern> = lib.action_set(cfg.top, Expansion::None)?;
     let (mut same, mut decisions) = (0u64, 0u64);
@@ -157,82 +129,66 @@ fn rung_of(rung: &str, agent_dir: &Path, dir: &Path, lib: &PatternLibrary, cfg: 
         decisions += 1;
         Ok(())
     };
+    let own_env = || src.env().changed(&conditions)?.build();
     let stats = match rung {
-        "continuous" | "greedy" => {
-            let mut env = src.env()?;
-            evaluate_policy(&mut env, cfg.episodes, |o| (src.act)(o))?
-        }
+        "continuous" | "greedy" => evaluate_policy(&mut own_env()?, cfg.episodes, act)?,
         "sampled" => {
-            let (agent, _) = crate::ppo::load_agent(agent_dir, false)?;
-            let mut env = src.env()?;
+            let sampler = src.require_sampler("the ladder's sampled rung")?;
             let mut rng = crate::util::rng(0, 0);
-            evaluate_policy(&mut env, cfg.episodes, |o| {
-                let a = agent.act_sampled(o, &mut rng)?;
-                count(&a, binarize(&(src.act)(o)?, threshold)?)?;
+            evaluate_policy(&mut own_env()?, cfg.episodes, |o| {
+                let a = sampler.act_sampled(o, &mut rng)?;
+                count(&a, binarize(&act(o)?, threshold)?)?;
                 Ok(a)
             })?
         }
         "binarized" | "nearest" | "critic" => {
-            let mut env = src.env()?;
+            let mut env = own_env()?;
             let width = match env.action_space() {
                 ActionSpace::Box { low, .. } => low.len(),
                 ActionSpace::Discrete(_) => bail!("{}: a ladder needs a box of excitations", agent_dir.display()),
             };
             let set = library_actions(lib, width, cfg.top, Expansion::None)?;
             let critic = if rung == "critic" {
-                let (agent, _) = load_agent(agent_dir)?;
-                let lq = LibraryQ::new(&agent.critic, env.observation_size(), &set.critic_inputs)?;
-                Some((agent, lq))
+                let net = src
+                    .require_critic("the ladder's critic rung")?
+                    .network()
+                    .with_context(|| format!("{}: its critic is no Q(s, a) network", agent_dir.display()))?;
+                Some((net, LibraryQ::new(net, env.observation_size(), &set.critic_inputs)?))
             } else {
                 None
             };
             evaluate_policy(&mut env, cfg.episodes, |o| {
-                let bin = binarize(&(src.act)(o)?, threshold)?;
+                let bin = binarize(&act(o)?, threshold)?;
                 let a = match (&critic, rung) {
                     (_, "binarized") => bin.excitations(),
                     (_, "nearest") => {
                         let (i, _) = nearest(&patterns, bin).context("empty library")?;
                         set.env_actions[i].clone()
                     }
-                    (Some((agent, lq)), _) => set.env_actions[lq.best(&agent.critic, o)?.0].clone(),
+                    (Some((net, lq)), _) => set.env_actions[lq.best(net, o)?.0].clone(),
                     (None, _) => unreachable!("the critic rung loads its critic"),
                 };
                 count(&a, bin)?;
                 Ok(a)
             })?
         }
-        "dqn" | "dqn-best" | "decqn" | "decqn-best" => {
-            let qcfg = dqn::DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
-            if qcfg.runner.observation != src.runner.observation || qcfg.dqn.action_repeat != src.action_repeat {
+        _ => {
+            let other = open_agent(dir, best)?;
+            if other.env().runner.observation != src.env().runner.observation || other.env().action_repeat != src.env().action_repeat {
                 bail!(
                     "{}: its observation or action repeat differs from {}'s",
                     dir.join("config.toml").display(),
                     agent_dir.join("config.toml").display()
                 );
             }
-            let best = rung.ends_with("-best");
-            let mut qenv_cfg = qcfg.clone();
-            qenv_cfg.runner = conditions.apply(&qcfg.runner)?;
-            let mut env = dqn::build_env(&qenv_cfg)?;
-            let policy: Policy = if rung.starts_with("decqn") {
-                let (q, _) = dqn::decqn::load_agent(dir, best)?;
-                let ends = dqn::decqn::bounds(&env, &qcfg)?;
-                Box::new(move |o| Ok(ends.action(&q.act(o)?)))
-            } else {
-                let (mut q, _, qset) = dqn::load_agent(dir)?;
-                if best {
-                    q.load(&crate::run::best_weights(dir).context("no best weights")?, false)?;
-                }
-                Box::new(move |o| Ok(qset.env_actions[q.act(o)?].clone()))
-            };
+            let mut env = other.env().changed(&conditions)?.build()?;
             evaluate_policy(&mut env, cfg.episodes, |o| {
-                let bin = binarize(&(src.act)(o)?, threshold)?;
-                let a = policy(o)?;
+                let bin = binarize(&act(o)?, threshold)?;
+                let a = other.act(o)?;
                 count(&a, bin)?;
                 Ok(a)
             })?
         }
-        other => bail!("unknown rung {other}"),
     };
     Ok(Rung {
         rung: rung.to_string(),

@@ -20,6 +20,7 @@
 
 pub mod ace;
 pub mod actions;
+pub mod agent;
 pub mod ddpg;
 pub mod dqn;
 pub mod env;

@@ -197,7 +197,9 @@ fn another_action_repeat_is_the_agent_with_that_repeat() {
             action_repeat: repeat,
             ..Default::default()
         };
-        musclepat::harvest::harvest_runs(&[dir.to_path_buf()], &cfg).unwrap().library
+        musclepat::harvest::harvest_runs(&[dir.to_path_buf()], &cfg, musclepat::agent::DOOR)
+            .unwrap()
+            .library
     };
     let (la, lb) = (h(&src, Some(2)), h(&copy, None));
     let counts = |l: &musclepat::harvest::PatternLibrary| l.patterns().iter().map(|p| (p.bits(), l.count(p))).collect::<Vec<_>>();

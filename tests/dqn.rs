@@ -161,7 +161,7 @@ fn cartpole(seed: u64, steps: u64) -> musclepat::dqn::DqnTrainConfig {
 fn dqn_learns_cartpole_at_small_scale() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
-    musclepat::dqn::train(&cartpole(1, 20_000), dir.path(), false, false).unwrap();
+    musclepat::dqn::train(&cartpole(1, 20_000), dir.path(), false, false, musclepat::agent::DOOR).unwrap();
     let s = musclepat::dqn::evaluate(dir.path(), 10).unwrap();
     assert!(s.mean_return >= 100.0, "mean return {} after 20k steps", s.mean_return);
     let log = std::fs::read_to_string(dir.path().join("train.csv")).unwrap();
@@ -183,25 +183,25 @@ fn an_ensemble_of_dqn_agents_acts_on_their_mean_q() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("seed_0"), dir.path().join("seed_1"));
-    musclepat::dqn::train(&cartpole(0, 3_000), &a, false, false).unwrap();
-    musclepat::dqn::train(&cartpole(1, 3_000), &b, false, false).unwrap();
+    musclepat::dqn::train(&cartpole(0, 3_000), &a, false, false, musclepat::agent::DOOR).unwrap();
+    musclepat::dqn::train(&cartpole(1, 3_000), &b, false, false, musclepat::agent::DOOR).unwrap();
     let env = musclepat::run::EvalEnv::default();
-    let one = musclepat::dqn::evaluate_ensemble(std::slice::from_ref(&a), 5, &env, false).unwrap();
+    let one = musclepat::evaluate::evaluate_ensemble(std::slice::from_ref(&a), 5, &env, false).unwrap();
     let alone = musclepat::dqn::evaluate(&a, 5).unwrap();
     assert_eq!(one.episode_scores, alone.episode_scores);
-    let two = musclepat::dqn::evaluate_ensemble(&[a.clone(), b.clone()], 5, &env, false).unwrap();
+    let two = musclepat::evaluate::evaluate_ensemble(&[a.clone(), b.clone()], 5, &env, false).unwrap();
     assert_eq!(two.episodes, 5);
-    let kept = musclepat::dqn::evaluate_ensemble(&[a.clone(), b.clone()], 2, &env, true).unwrap();
+    let kept = musclepat::evaluate::evaluate_ensemble(&[a.clone(), b.clone()], 2, &env, true).unwrap();
     assert_eq!(kept.episodes, 2);
     // A DecQN agent has no action set to share.
     let other = dir.path().join("decqn");
-    musclepat::dqn::train(&decqn_pendulum(300), &other, false, false).unwrap();
-    let err = musclepat::dqn::evaluate_ensemble(&[a.clone(), other.clone()], 1, &env, false).unwrap_err();
+    musclepat::dqn::train(&decqn_pendulum(300), &other, false, false, musclepat::agent::DOOR).unwrap();
+    let err = musclepat::evaluate::evaluate_ensemble(&[a.clone(), other.clone()], 1, &env, false).unwrap_err();
     assert!(format!("{err:#}").contains(&other.display().to_string()), "{err:#}");
     // Nor does a DDPG agent.
     let ddpg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_4");
-    let err = musclepat::dqn::evaluate_ensemble(&[a, ddpg.clone()], 1, &env, false).unwrap_err();
-    assert!(format!("{err:#}").contains("not a DQN agent"), "{err:#}");
+    let err = musclepat::evaluate::evaluate_ensemble(&[a, ddpg.clone()], 1, &env, false).unwrap_err();
+    assert!(format!("{err:#}").contains("an ensemble's members are DQN agents"), "{err:#}");
 }
 
 /// The check (about 2 minutes): the preset's final weights, not only the kept ones,
@@ -214,7 +214,7 @@ fn dqn_solves_cartpole() {
     let dirs: Vec<_> = (0..4).map(|_| tempfile::tempdir().unwrap()).collect();
     let seeds: Vec<u64> = (0..4).collect();
     musclepat::util::per_core(&seeds, |&s| {
-        musclepat::dqn::train(&cartpole(s, 50_000), dirs[s as usize].path(), false, false)
+        musclepat::dqn::train(&cartpole(s, 50_000), dirs[s as usize].path(), false, false, musclepat::agent::DOOR)
     })
     .unwrap();
     for (s, dir) in dirs.iter().enumerate() {
@@ -233,7 +233,7 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
     cfg.dqn.gradient_steps = 1;
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
-    musclepat::dqn::train(&cfg, a.path(), false, false).unwrap();
+    musclepat::dqn::train(&cfg, a.path(), false, false, musclepat::agent::DOOR).unwrap();
     // b: stopped at its first checkpoint after 1500 steps (epsilon decays over the whole run,
     // so the run is cut short rather than shortened), then resumed.
     // Cut without a TensorBoard log: a resume may turn it on (it is rebuilt from the CSVs);
@@ -243,10 +243,10 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
         ..cfg.clone()
     };
     quiet.dqn.update_threads = 1;
-    let cut = musclepat::dqn::train_until(&quiet, b.path(), false, false, Some(1500)).unwrap();
+    let cut = musclepat::dqn::train_until(&quiet, b.path(), false, false, Some(1500), musclepat::agent::DOOR).unwrap();
     assert!(cut.steps >= 1500 && cut.steps < 3000, "stopped at {}", cut.steps);
     assert!(!b.path().join(musclepat::run::tensorboard::EVENT_FILE).exists());
-    musclepat::dqn::train(&cfg, b.path(), true, false).unwrap();
+    musclepat::dqn::train(&cfg, b.path(), true, false, musclepat::agent::DOOR).unwrap();
     assert_eq!(
         std::fs::read_to_string(a.path().join("config.toml")).unwrap(),
         std::fs::read_to_string(b.path().join("config.toml")).unwrap(),
@@ -274,7 +274,9 @@ fn dqn_resume_is_bit_for_bit_and_n_step_runs() {
     // A config change is refused on resume.
     let mut other = cfg.clone();
     other.dqn.lr = 0.5;
-    let err = musclepat::dqn::train(&other, b.path(), true, false).unwrap_err().to_string();
+    let err = musclepat::dqn::train(&other, b.path(), true, false, musclepat::agent::DOOR)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("config differs"), "{err}");
 }
 
@@ -300,6 +302,7 @@ fn runner_library_stages_at_toy_scale() {
             episodes: 2,
             ..Default::default()
         },
+        musclepat::agent::DOOR,
     )
     .unwrap();
     let lib_path = root.path().join("lib.json");
@@ -316,7 +319,9 @@ fn runner_library_stages_at_toy_scale() {
     };
     d.dqn.action_repeat = 2;
     d.dqn.learning_starts = 50;
-    let (agent, _, set) = musclepat::dqn::agent_for(&d).unwrap();
+    let (mut agent, _, set) = musclepat::dqn::agent_for(&d).unwrap();
+    let source = musclepat::agent::open_agent(&run.join("seed_0"), false).unwrap();
+    musclepat::dqn::init_critic(&mut agent, source.as_ref(), &d).unwrap();
     assert_eq!(set.env_actions.len(), h.library.len());
     let (ddpg_agent, _) = musclepat::ddpg::train::load_agent(&run.join("seed_0")).unwrap();
     let obs = vec![0.1f32; 41];
@@ -327,21 +332,33 @@ fn runner_library_stages_at_toy_scale() {
         "critic not initialised from DDPG: {q_ddpg} vs {q_dqn}"
     );
     let dqn_dir = root.path().join("dqn");
-    let s = musclepat::dqn::train(&d, &dqn_dir, false, false).unwrap();
+    let s = musclepat::dqn::train(&d, &dqn_dir, false, false, musclepat::agent::DOOR).unwrap();
     assert_eq!(s.steps, 300);
     let e = musclepat::dqn::evaluate(&dqn_dir, 2).unwrap();
     assert!(e.mean_distance.is_some());
     // A critic of another shape is refused, naming the run.
     let mut wide = d.clone();
     wide.dqn.hidden = vec![32];
-    let err = musclepat::dqn::agent_for(&wide).err().unwrap().to_string();
+    let init = |c: &musclepat::dqn::DqnTrainConfig| {
+        let (mut agent, _, _) = musclepat::dqn::agent_for(c)?;
+        musclepat::dqn::init_critic(&mut agent, source.as_ref(), c)
+    };
+    let err = init(&wide).err().unwrap().to_string();
     assert!(err.contains("seed_0") && err.contains("[64, 64]"), "{err}");
     // So is a critic, a demonstrator or a DDPG start trained on other physics, naming the
     // agent's config and the switches that select its physics.
     let mut held = d.clone();
     held.runner.substeps = 2;
     let agents_physics = "(`--set runner.substeps=1` runs on the agent's)";
-    let err = format!("{:#}", musclepat::dqn::agent_for(&held).err().unwrap());
+    let err = format!("{:#}", init(&held).err().unwrap());
+    assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
+    // Through the door as `dqn --init-critic` takes it, too.
+    let err = format!(
+        "{:#}",
+        musclepat::dqn::train(&held, &root.path().join("held"), false, false, musclepat::agent::DOOR)
+            .err()
+            .unwrap()
+    );
     assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
     let demo = musclepat::dqn::DqnTrainConfig {
         init_critic: None,
@@ -350,7 +367,9 @@ fn runner_library_stages_at_toy_scale() {
     };
     let err = format!(
         "{:#}",
-        musclepat::dqn::train(&demo, &root.path().join("demo"), false, false).err().unwrap()
+        musclepat::dqn::train(&demo, &root.path().join("demo"), false, false, musclepat::agent::DOOR)
+            .err()
+            .unwrap()
     );
     assert!(err.contains("seed_0/config.toml") && err.contains(agents_physics), "{err}");
     let mut from = t.clone();
@@ -594,7 +613,7 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
     musclepat::init_threads();
     let dir = tempfile::tempdir().unwrap();
     let cfg = decqn_pendulum(12_000);
-    let s = dqn::train(&cfg, dir.path(), false, false).unwrap();
+    let s = dqn::train(&cfg, dir.path(), false, false, musclepat::agent::DOOR).unwrap();
     assert_eq!((s.steps, s.actions), (12_000, 2));
     let e = dqn::evaluate(dir.path(), 5).unwrap();
     // Random torques score about -1200; a swing-up better than -400.
@@ -602,9 +621,9 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
     // Resume: stopped at 3000 steps, then on to 6000, against 6000 straight.
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let full = decqn_pendulum(6000);
-    dqn::train(&full, a.path(), false, false).unwrap();
-    dqn::train_until(&full, b.path(), false, false, Some(3000)).unwrap();
-    dqn::train(&full, b.path(), true, false).unwrap();
+    dqn::train(&full, a.path(), false, false, musclepat::agent::DOOR).unwrap();
+    dqn::train_until(&full, b.path(), false, false, Some(3000), musclepat::agent::DOOR).unwrap();
+    dqn::train(&full, b.path(), true, false, musclepat::agent::DOOR).unwrap();
     let m = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
     let rows = |d: &std::path::Path| musclepat::run::offpolicy::without_sps_column(&String::from_utf8(m(d, "train.csv")).unwrap());
     assert_eq!(rows(a.path()), rows(b.path()), "resumed DecQN log differs");
@@ -621,7 +640,7 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
     bad.library = Some("patterns/paper-top8.json".into());
     let err = format!(
         "{:#}",
-        dqn::train(&bad, tempfile::tempdir().unwrap().path(), false, false).unwrap_err()
+        dqn::train(&bad, tempfile::tempdir().unwrap().path(), false, false, musclepat::agent::DOOR).unwrap_err()
     );
     assert!(
         err.contains("patterns/paper-top8.json: a library for 1 sub-actions") && err.contains("18 entries for 1 muscles"),
@@ -638,7 +657,7 @@ fn decqn_learns_bang_bang_pendulum_and_resumes_bit_for_bit() {
 #[test]
 fn decqn_runner_agent_goes_through_harvest_ladder_and_figures() {
     use musclepat::env::Env;
-    use musclepat::harvest::{HARVEST_SEED_BASE, HarvestConfig, binarize, harvest_runs, harvest_runs_with};
+    use musclepat::harvest::{HARVEST_SEED_BASE, HarvestConfig, binarize, harvest_runs};
     musclepat::init_threads();
     let root = tempfile::tempdir().unwrap();
     let ddpg_run = root.path().join("ddpg");
@@ -655,7 +674,9 @@ fn decqn_runner_agent_goes_through_harvest_ladder_and_figures() {
         threads: Some(1),
         ..Default::default()
     };
-    let lib = harvest_runs(std::slice::from_ref(&ddpg_run), &hcfg).unwrap().library;
+    let lib = harvest_runs(std::slice::from_ref(&ddpg_run), &hcfg, musclepat::agent::DOOR)
+        .unwrap()
+        .library;
 
     let dir = root.path().join("decqn");
     let mut c = DqnTrainConfig {
@@ -668,10 +689,10 @@ fn decqn_runner_agent_goes_through_harvest_ladder_and_figures() {
     };
     let d = &mut c.dqn;
     (d.decoupled, d.action_repeat, d.learning_starts, d.batch_size) = (true, 2, 100, 16);
-    dqn::train(&c, &dir, false, false).unwrap();
+    dqn::train(&c, &dir, false, false, musclepat::agent::DOOR).unwrap();
 
     // Harvest: the counts are the greedy patterns of the same episodes, replayed here.
-    let h = harvest_runs_with(std::slice::from_ref(&dir), &hcfg, &dqn::harvest::harvest_subject).unwrap();
+    let h = harvest_runs(std::slice::from_ref(&dir), &hcfg, musclepat::agent::DOOR).unwrap();
     let (agent, cfg) = dqn::decqn::load_agent(&dir, false).unwrap();
     let mut env = dqn::build_env(&cfg).unwrap();
     let mut counts = std::collections::HashMap::new();
@@ -752,7 +773,7 @@ fn decqn_over_library(steps: u64, grow_after: u64) -> DqnTrainConfig {
 /// grown library, and a stopped run resumes to the same bytes.
 #[test]
 fn decqn_over_a_growing_library() {
-    use musclepat::harvest::{HarvestConfig, Pattern, PatternLibrary, harvest_runs_with};
+    use musclepat::harvest::{HarvestConfig, Pattern, PatternLibrary, harvest_runs};
     musclepat::init_threads();
     let top8 = PatternLibrary::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("patterns/paper-top8.json")).unwrap();
     let base: Vec<Pattern> = top8.patterns();
@@ -763,10 +784,10 @@ fn decqn_over_a_growing_library() {
     };
     // Fixed library: every executed pattern is one of the eight.
     let fixed = tempfile::tempdir().unwrap();
-    let s = dqn::train(&decqn_over_library(600, 0), fixed.path(), false, false).unwrap();
+    let s = dqn::train(&decqn_over_library(600, 0), fixed.path(), false, false, musclepat::agent::DOOR).unwrap();
     assert_eq!(s.actions, 8);
     assert!(!fixed.path().join("library_growth.csv").exists());
-    let h = harvest_runs_with(&[fixed.path().to_path_buf()], &hcfg, &dqn::harvest::harvest_subject).unwrap();
+    let h = harvest_runs(&[fixed.path().to_path_buf()], &hcfg, musclepat::agent::DOOR).unwrap();
     assert!(
         h.library.patterns().iter().all(|p| base.contains(p)),
         "a pattern outside the library was executed"
@@ -776,7 +797,7 @@ fn decqn_over_a_growing_library() {
     // weights choose among all of them.
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let cfg = decqn_over_library(900, 2);
-    let s = dqn::train(&cfg, a.path(), false, false).unwrap();
+    let s = dqn::train(&cfg, a.path(), false, false, musclepat::agent::DOOR).unwrap();
     let csv = std::fs::read_to_string(a.path().join("library_growth.csv")).unwrap();
     let rows: Vec<(u64, Pattern, usize)> = csv
         .lines()
@@ -805,8 +826,8 @@ fn decqn_over_a_growing_library() {
     assert!(rows.iter().all(|(_, p, _)| grown.contains(&p.to_string())));
 
     // Resume: stopped at 300 decisions, then on to 900, against 900 straight.
-    dqn::train_until(&cfg, b.path(), false, false, Some(300)).unwrap();
-    dqn::train(&cfg, b.path(), true, false).unwrap();
+    dqn::train_until(&cfg, b.path(), false, false, Some(300), musclepat::agent::DOOR).unwrap();
+    dqn::train(&cfg, b.path(), true, false, musclepat::agent::DOOR).unwrap();
     for f in ["checkpoint/model.safetensors", "checkpoint/state.json", "library_growth.csv"] {
         assert!(
             std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),
@@ -837,7 +858,7 @@ fn decqn_restarts_and_resumes_across_a_restart() {
         ..Default::default()
     };
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    dqn::train(&cfg, a.path(), false, false).unwrap();
+    dqn::train(&cfg, a.path(), false, false, musclepat::agent::DOOR).unwrap();
     let restarts = std::fs::read_to_string(a.path().join("restarts.csv")).unwrap();
     let rows: Vec<&str> = restarts.lines().skip(1).collect();
     assert_eq!(rows.len(), 2, "{restarts}");
@@ -847,13 +868,13 @@ fn decqn_restarts_and_resumes_across_a_restart() {
     );
     // The last attempt's weights differ from a run without restarts.
     let plain = tempfile::tempdir().unwrap();
-    dqn::train(&decqn_over_library(900, 0), plain.path(), false, false).unwrap();
+    dqn::train(&decqn_over_library(900, 0), plain.path(), false, false, musclepat::agent::DOOR).unwrap();
     let m = |d: &std::path::Path| std::fs::read(d.join("checkpoint/model.safetensors")).unwrap();
     assert!(m(a.path()) != m(plain.path()));
     // Stopped at 600 (after the second restart), then resumed: the same bytes.
     let at = rows[1].split(',').next().unwrap().parse::<u64>().unwrap();
-    dqn::train_until(&cfg, b.path(), false, false, Some(at.max(600))).unwrap();
-    dqn::train(&cfg, b.path(), true, false).unwrap();
+    dqn::train_until(&cfg, b.path(), false, false, Some(at.max(600)), musclepat::agent::DOOR).unwrap();
+    dqn::train(&cfg, b.path(), true, false, musclepat::agent::DOOR).unwrap();
     for f in ["checkpoint/model.safetensors", "checkpoint/state.json", "restarts.csv"] {
         assert!(
             std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap(),
@@ -885,10 +906,10 @@ fn held_exploration_by_count_resumes_bit_for_bit() {
     (cfg.dqn.action_repeat, cfg.dqn.learning_starts, cfg.dqn.batch_size) = (2, 100, 16);
     (cfg.dqn.explore_by_count, cfg.dqn.explore_hold, cfg.dqn.exploration_fraction) = (true, 2.0, 0.5);
     let (a, b) = (root.path().join("a"), root.path().join("b"));
-    musclepat::dqn::train(&cfg, &a, false, false).unwrap();
-    let cut = musclepat::dqn::train_until(&cfg, &b, false, false, Some(300)).unwrap();
+    musclepat::dqn::train(&cfg, &a, false, false, musclepat::agent::DOOR).unwrap();
+    let cut = musclepat::dqn::train_until(&cfg, &b, false, false, Some(300), musclepat::agent::DOOR).unwrap();
     assert!(cut.steps >= 300 && cut.steps < 600, "stopped at {}", cut.steps);
-    musclepat::dqn::train(&cfg, &b, true, false).unwrap();
+    musclepat::dqn::train(&cfg, &b, true, false, musclepat::agent::DOOR).unwrap();
     for f in [
         "checkpoint/model.safetensors",
         "checkpoint/replay.safetensors",
@@ -905,7 +926,7 @@ fn held_exploration_by_count_resumes_bit_for_bit() {
     let plain = root.path().join("plain");
     let mut uniform = cfg.clone();
     (uniform.dqn.explore_by_count, uniform.dqn.explore_hold) = (false, 0.0);
-    musclepat::dqn::train(&uniform, &plain, false, false).unwrap();
+    musclepat::dqn::train(&uniform, &plain, false, false, musclepat::agent::DOOR).unwrap();
     assert!(
         std::fs::read(a.join("checkpoint/replay.safetensors")).unwrap()
             != std::fs::read(plain.join("checkpoint/replay.safetensors")).unwrap()

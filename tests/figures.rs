@@ -76,6 +76,7 @@ fn episode_figures_qrange_raster_gait_and_curves() {
             episodes: 2,
             ..Default::default()
         },
+        musclepat::agent::DOOR,
     )
     .unwrap();
     let agent = run.join("seed_0");

@@ -273,6 +273,7 @@ fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
                 threads: Some(threads),
                 ..Default::default()
             },
+            musclepat::agent::DOOR,
         )
         .unwrap()
     };
@@ -291,7 +292,7 @@ fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
         one.count_s,
         one.actor_s + one.env_s
     );
-    let err = harvest::harvest_runs(&[dir.path().join("missing")], &HarvestConfig::default()).unwrap_err();
+    let err = harvest::harvest_runs(&[dir.path().join("missing")], &HarvestConfig::default(), musclepat::agent::DOOR).unwrap_err();
     assert!(err.to_string().contains("missing"), "{err}");
 
     // Per-episode statistics: 4 episodes, their steps adding up to the library's.
@@ -331,6 +332,7 @@ fn harvest_of_a_trained_runner_agent_is_thread_count_independent() {
             per: musclepat::harvest::StepUnit::ControlStep,
             ..Default::default()
         },
+        musclepat::agent::DOOR,
     )
     .unwrap()
     .library;
@@ -459,6 +461,7 @@ fn harvest_from_perturbed_starts_meets_more_than_one_trajectory() {
                 threads: Some(1),
                 ..Default::default()
             },
+            musclepat::agent::DOOR,
         )
     };
     let plain = run(None).unwrap().library;

@@ -21,7 +21,11 @@ fn harvest_one_episode(agent: &std::path::Path, lib: &std::path::Path) {
         episodes: 1,
         ..Default::default()
     };
-    harvest_runs(&[agent.to_path_buf()], &cfg).unwrap().library.save(lib).unwrap();
+    harvest_runs(&[agent.to_path_buf()], &cfg, musclepat::agent::DOOR)
+        .unwrap()
+        .library
+        .save(lib)
+        .unwrap();
 }
 
 #[test]
@@ -61,11 +65,15 @@ fn ladder_rungs_run_what_they_name() {
     assert!(by("continuous").agreement.is_none());
     let a = by("critic").agreement.unwrap();
     assert!((0.0..=1.0).contains(&a));
-    // A DQN folder that is not one is a clear error.
-    let err = ladder(&bin, &lib, std::slice::from_ref(&cont), &LadderConfig::default())
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("not a DQN agent folder"), "{err}");
+    // A later rung may be any learner's agent: named by its learner, it runs that agent's policy.
+    let cfg = LadderConfig {
+        episodes: 2,
+        ..Default::default()
+    };
+    let rungs = ladder(&bin, &lib, std::slice::from_ref(&cont), &cfg).unwrap();
+    let last = rungs.last().unwrap();
+    assert_eq!(last.rung, "ddpg");
+    assert_eq!(last.stats.episode_scores, ddpg::evaluate(&cont, 2).unwrap().episode_scores);
 }
 
 /// The pattern-agent recipe end to end on `quick` seed 0 (~15 minutes on one core): DDPG, binary
@@ -97,7 +105,7 @@ fn pattern_agent_keeps_the_gait() {
     d.init_critic = Some(bin.join("best"));
     d.demo = Some(bin.join("best"));
     let q = root.path().join("dqn");
-    musclepat::dqn::train(&d, &q, false, false).unwrap();
+    musclepat::dqn::train(&d, &q, false, false, musclepat::agent::DOOR).unwrap();
     let s = musclepat::dqn::evaluate_best(&q, 1).unwrap();
     assert!(
         s.mean_distance.unwrap() >= kept && s.falls == 0,

@@ -92,7 +92,7 @@ fn cartpole_learns_and_writes_its_run_folder_deterministically() {
     let (direct, _) = musclepat::ppo::load_agent(&a.join("best"), false).unwrap();
     let mut env = musclepat::ppo::train::build_env(&c).unwrap();
     let direct = musclepat::run::evaluate_policy(&mut env, 3, |o| direct.act(o)).unwrap();
-    assert_eq!((kind, &kept.episode_scores), ("ppo-best", &direct.episode_scores));
+    assert_eq!((kind.as_str(), &kept.episode_scores), ("ppo-best", &direct.episode_scores));
 }
 
 /// Stopped at a checkpoint and resumed, a run ends with the bytes of an uninterrupted one: the
@@ -318,14 +318,14 @@ fn bernoulli_muscles_on_the_runner_give_a_pattern_policy() {
     assert!(kind == "ppo" && e.mean_distance.is_some());
     // Its ladder: the greedy rung is `eval`'s policy, the nearest pattern of its own harvest is
     // its own greedy pattern, and sampling executes other patterns some of the time.
-    let h = musclepat::harvest::harvest_runs_with(
+    let h = musclepat::harvest::harvest_runs(
         std::slice::from_ref(&dir),
         &musclepat::harvest::HarvestConfig {
             episodes: 2,
             threads: Some(1),
             ..Default::default()
         },
-        &musclepat::dqn::harvest::harvest_subject,
+        musclepat::agent::DOOR,
     )
     .unwrap();
     let lib = root.path().join("lib.json");

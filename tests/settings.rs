@@ -213,7 +213,7 @@ fn drawn_settings_are_refused_by_name_or_train_with_finite_losses() {
         c.total_steps = c.dqn.learning_starts + 1000;
         let dir = tmp.path().join("dqn");
         let _ = std::fs::remove_dir_all(&dir);
-        musclepat::dqn::train(&c, &dir, false, false)?;
+        musclepat::dqn::train(&c, &dir, false, false, musclepat::agent::DOOR)?;
         Ok(())
     };
     // A DQN over a pattern library on the runner: a shipped agent's one-episode harvest.
@@ -223,6 +223,7 @@ fn drawn_settings_are_refused_by_name_or_train_with_finite_losses() {
             episodes: 1,
             ..Default::default()
         },
+        musclepat::agent::DOOR,
     )
     .unwrap();
     let lib = tmp.path().join("lib.json");
@@ -238,7 +239,7 @@ fn drawn_settings_are_refused_by_name_or_train_with_finite_losses() {
         c.total_steps = c.dqn.learning_starts + 1000;
         let dir = tmp.path().join("lq");
         let _ = std::fs::remove_dir_all(&dir);
-        musclepat::dqn::train(&c, &dir, false, false)?;
+        musclepat::dqn::train(&c, &dir, false, false, musclepat::agent::DOOR)?;
         Ok(())
     };
     // PPO on Pendulum (Gaussian head), a few short updates.

@@ -1,5 +1,5 @@
-//! Shared by the targets that need a real run folder: tiny DDPG (Pendulum) and DQN (CartPole)
-//! runs, trained once per fuzzing process, that each input then corrupts a copy of.
+//! Shared by the targets that need a real run folder: tiny DDPG (Pendulum), DQN and PPO
+//! (CartPole) runs, trained once per fuzzing process, that each input then corrupts a copy of.
 use musclepat::ddpg::TrainConfig;
 use musclepat::dqn::DqnTrainConfig;
 use std::path::{Path, PathBuf};
@@ -12,6 +12,7 @@ pub struct Templates {
     pub ddpg_cfg: TrainConfig,
     pub dqn: PathBuf,
     pub dqn_cfg: DqnTrainConfig,
+    pub ppo: PathBuf,
 }
 
 pub fn templates() -> &'static Templates {
@@ -38,13 +39,23 @@ pub fn templates() -> &'static Templates {
         dqn_cfg.dqn.gradient_steps = 1;
         dqn_cfg.dqn.hidden = vec![16, 16];
         let dqn = root.path().join("dqn");
-        musclepat::dqn::train(&dqn_cfg, &dqn, false, false).unwrap();
+        musclepat::dqn::train(&dqn_cfg, &dqn, false, false, musclepat::agent::DOOR).unwrap();
+        let mut ppo_cfg = musclepat::presets::ppo("ppo-cartpole").unwrap();
+        ppo_cfg.total_steps = 256;
+        ppo_cfg.checkpoint_every = 128;
+        ppo_cfg.eval_every = 128;
+        ppo_cfg.eval_episodes = 1;
+        ppo_cfg.ppo.num_envs = 1;
+        ppo_cfg.ppo.num_steps = 64;
+        let ppo = root.path().join("ppo");
+        musclepat::ppo::train(&ppo_cfg, &ppo, false, false).unwrap();
         Templates {
             _root: root,
             ddpg,
             ddpg_cfg,
             dqn,
             dqn_cfg,
+            ppo,
         }
     })
 }

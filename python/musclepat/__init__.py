@@ -6,23 +6,30 @@ the muscle-pattern harvester.
 >>> obs, info = env.reset(seed=0)
 >>> obs.shape
 (41,)
+>>> agent = musclepat.load_agent("agents/quick/seed_4")  # any shipped agent, any learner
+>>> env = agent.make_env()
+>>> obs, info = env.reset(seed=0)
+>>> agent.predict(obs)[0].shape
+(18,)
 """
 
 import gymnasium as _gym
 
 from . import _core
-from ._core import PatternLibrary, PpoPolicy, rust_steps_per_second, train_ppo
+from ._core import PatternLibrary, rust_steps_per_second, train_ppo
+from .agent import TrainedAgent, load_agent
 from .env import RunnerEnv, runner_config
 from .harvest import harvest_actions, harvest_policy
 from .vector import RunnerVectorEnv
 
 __all__ = [
     "PatternLibrary",
-    "PpoPolicy",
     "RunnerEnv",
     "RunnerVectorEnv",
+    "TrainedAgent",
     "harvest_actions",
     "harvest_policy",
+    "load_agent",
     "runner_config",
     "rust_steps_per_second",
     "train_ppo",
@@ -30,6 +37,7 @@ __all__ = [
 
 N_MUSCLES = _core.N_MUSCLES
 MAX_STEPS = _core.MAX_STEPS
+EVAL_SEED_BASE = _core.EVAL_SEED_BASE  # episode e of `musclepat eval` runs on seed EVAL_SEED_BASE + e
 
 for _id, _kwargs in [
     ("musclepat/Runner-v0", {}),

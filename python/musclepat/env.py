@@ -54,6 +54,10 @@ class RunnerEnv(gym.Env):
     physics blow-up (`info["blew_up"]`). `info` also holds `distance` (m from the start) and
     `shaping` (optional reward shaping, apart from the reward).
 
+    `action_repeat` holds each action for that many control steps (10 ms each), summing their
+    rewards and stopping at an episode's end, as an agent trained with it decides (every 40 ms
+    for 4).
+
     `reset(seed=..., options={"difficulty": d})` changes the difficulty for later episodes.
     """
 
@@ -69,11 +73,15 @@ class RunnerEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 360,
         height: int = 420,
+        action_repeat: int = 1,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r}, expected None or 'rgb_array'")
         self._settings = dict(observation=observation, history=history, max_obstacles=max_obstacles, config=config)
         self._difficulty = int(difficulty)
+        if int(action_repeat) < 1:
+            raise ValueError(f"action_repeat: {action_repeat}, expected >= 1")
+        self.action_repeat = int(action_repeat)
         self._core = _core.Runner(runner_config(difficulty=self._difficulty, **self._settings))
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
@@ -101,7 +109,16 @@ class RunnerEnv(gym.Env):
 
     def step(self, action):
         action = np.ascontiguousarray(action, dtype=np.float32).reshape(-1)
-        return self._core.step(action)
+        obs, reward, terminated, truncated, info = self._core.step(action)
+        for _ in range(1, self.action_repeat):
+            if terminated or truncated:
+                break
+            shaping = info.get("shaping", 0.0)
+            obs, r, terminated, truncated, info = self._core.step(action)
+            reward += r
+            if "shaping" in info:
+                info["shaping"] += shaping
+        return obs, reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -459,73 +459,92 @@ impl PatternLibrary {
     }
 }
 
-/// A trained PPO agent (its folder: final weights, or with `best=True` the validation-kept
-/// ones): `act(obs)` is its greedy action (a Bernoulli head's 0/1 excitations).
-#[pyclass(module = "musclepat._core")]
-struct PpoPolicy {
-    agent: musclepat::ppo::PpoAgent,
-    config: musclepat::ppo::PpoTrainConfig,
+/// Any trained agent (DDPG, DQN, DecQN, PPO), opened through the door
+/// (`musclepat::agent::open_agent`): its folder, final weights or with `best=True` the
+/// validation-kept ones. `act(obs)` is its greedy action, as `musclepat eval` runs it.
+#[pyclass(module = "musclepat._core", unsendable)]
+struct Agent {
+    agent: Box<dyn musclepat::agent::TrainedAgent>,
+    observation_size: usize,
+    config: serde_json::Value,
 }
 
 #[pymethods]
-impl PpoPolicy {
+impl Agent {
     #[new]
     #[pyo3(signature = (path, best=false))]
     fn new(path: PathBuf, best: bool) -> PyResult<Self> {
-        let (agent, config) = musclepat::ppo::load_agent(&path, best).map_err(value_error)?;
-        Ok(Self { agent, config })
+        let agent = musclepat::agent::open_agent(&path, best).map_err(value_error)?;
+        let observation_size = agent.env().build().map_err(value_error)?.observation_size();
+        let config = musclepat::run::load_saved_config(&path.join("config.toml")).map_err(value_error)?;
+        Ok(Self {
+            agent,
+            observation_size,
+            config,
+        })
     }
 
     /// The greedy action for one observation.
     fn act<'py>(&self, py: Python<'py>, obs: PyReadonlyArray1<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let obs = obs.as_slice().map_err(|e| PyValueError::new_err(format!("obs: {e}")))?;
-        if obs.len() != self.agent.obs_dim() {
+        if obs.len() != self.observation_size {
             return Err(PyValueError::new_err(format!(
                 "obs: {} values, the agent takes {}",
                 obs.len(),
-                self.agent.obs_dim()
+                self.observation_size
             )));
         }
         Ok(PyArray1::from_vec(py, self.agent.act(obs).map_err(value_error)?))
     }
 
-    /// The agent's training config as JSON (its env, runner settings and PPO settings).
-    fn config_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))
+    /// The learner, as its config names it (`ddpg`, `dqn`, `ppo`).
+    #[getter]
+    fn learner(&self) -> &'static str {
+        self.agent.learner()
     }
-}
 
-/// A trained DDPG agent (its folder: final weights, or with `best=True` the validation-kept
-/// ones): `act(obs)` is its deterministic action (binarized when it trained with binary
-/// actions), as `musclepat eval` runs it.
-#[pyclass(module = "musclepat._core")]
-struct DdpgPolicy {
-    agent: musclepat::ddpg::Agent,
-    config: musclepat::ddpg::TrainConfig,
-}
+    /// The variant within the learner (`decqn` for a decoupled DQN; else the learner).
+    #[getter]
+    fn variant(&self) -> &'static str {
+        self.agent.variant()
+    }
 
-#[pymethods]
-impl DdpgPolicy {
-    #[new]
-    #[pyo3(signature = (path, best=false))]
-    fn new(path: PathBuf, best: bool) -> PyResult<Self> {
-        let dir = if best {
-            musclepat::run::kept_agent(&path)
-                .ok_or_else(|| PyValueError::new_err(format!("{}: no best weights (train with eval_every > 0)", path.display())))?
-        } else {
-            path
+    /// Observation values the agent takes.
+    #[getter]
+    fn observation_size(&self) -> usize {
+        self.observation_size
+    }
+
+    /// Whether it has a critic `Q(s, a)`.
+    #[getter]
+    fn has_critic(&self) -> bool {
+        self.agent.critic().is_some()
+    }
+
+    /// The env it was trained on as JSON: `env`, `runner` (every `[runner]` setting),
+    /// `action_repeat` and `seed`; with `conditions` (`"round1"`, `"round2"`) under a 2017
+    /// round's conditions.
+    #[pyo3(signature = (conditions=None))]
+    fn env_json(&self, conditions: Option<&str>) -> PyResult<String> {
+        let conditions = match conditions {
+            None => None,
+            Some(c) => Some(
+                serde_json::from_value::<musclepat::env::Conditions>(c.into())
+                    .map_err(|_| PyValueError::new_err(format!("conditions: {c:?}, expected 'round1' or 'round2'")))?,
+            ),
         };
-        let (agent, config) = musclepat::ddpg::train::load_agent(&dir).map_err(value_error)?;
-        Ok(Self { agent, config })
+        let changes = musclepat::run::EvalEnv {
+            conditions,
+            ..Default::default()
+        };
+        let on = self.agent.env().changed(&changes).map_err(value_error)?;
+        serde_json::to_string(&serde_json::json!({
+            "env": on.env, "runner": on.runner, "action_repeat": on.action_repeat, "seed": on.seed,
+        }))
+        .map_err(|e| PyValueError::new_err(e.to_string()))
     }
 
-    /// The deterministic action for one observation.
-    fn act<'py>(&self, py: Python<'py>, obs: PyReadonlyArray1<'py, f32>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let obs = obs.as_slice().map_err(|e| PyValueError::new_err(format!("obs: {e}")))?;
-        Ok(PyArray1::from_vec(py, self.agent.act(obs).map_err(value_error)?))
-    }
-
-    /// The agent's training config as JSON (its env, runner settings and DDPG settings).
+    /// The agent's saved `config.toml` as JSON (its learner's settings too).
     fn config_json(&self) -> PyResult<String> {
         serde_json::to_string(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))
     }
@@ -572,8 +591,7 @@ fn train_ppo<'py>(
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PpoPolicy>()?;
-    m.add_class::<DdpgPolicy>()?;
+    m.add_class::<Agent>()?;
     m.add_function(wrap_pyfunction!(train_ppo, m)?)?;
     m.add_class::<Runner>()?;
     m.add_class::<FeatureObserver>()?;
@@ -583,5 +601,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("N_MUSCLES", N_MUSCLES)?;
     m.add("MAX_STEPS", MAX_STEPS)?;
     m.add("CONTROL_DT", CONTROL_DT)?;
+    m.add("EVAL_SEED_BASE", musclepat::run::EVAL_SEED_BASE)?;
     Ok(())
 }

@@ -52,15 +52,15 @@ def test_the_feature_observer_is_the_runners_own_frame_stack():
 
 
 def test_a_ddpg_agent_opens_in_python():
-    p = _core.DdpgPolicy(str(ROOT / "agents/quick/seed_4"))
+    p = _core.Agent(str(ROOT / "agents/quick/seed_4"))
     cfg = json.loads(p.config_json())
     n = _core.Runner(json.dumps(cfg["runner"])).observation_size
     a = p.act(np.zeros(n, dtype=np.float32))
-    assert a.shape == (18,) and cfg["ddpg"]["action_repeat"] >= 1
-    with pytest.raises(ValueError, match=f"expected {n}"):
+    assert a.shape == (18,) and cfg["ddpg"]["action_repeat"] >= 1 and p.learner == "ddpg"
+    with pytest.raises(ValueError, match=f"the agent takes {n}"):
         p.act(np.zeros(n + 1, dtype=np.float32))
     with pytest.raises(ValueError, match="no best weights"):
-        _core.DdpgPolicy(str(ROOT / "agents/quick-seed0"), True)
+        _core.Agent(str(ROOT / "agents/quick-seed0"), True)
 
 
 osim = pytest.importorskip("opensim", reason="the opensim extra is not installed (pip install './python[opensim]')")

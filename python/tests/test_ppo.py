@@ -10,10 +10,10 @@ def test_train_then_load_a_ppo_agent(tmp_path):
     res = musclepat.train_ppo(str(out), preset="ppo-cartpole", seeds=[0], sets=sets)
     assert res[0]["steps"] == 2048 and res[0]["updates"] == 8
     for best in (False, True):
-        policy = musclepat.PpoPolicy(str(out / "seed_0"), best=best)
+        policy = musclepat.load_agent(out / "seed_0", best=best)
         a = policy.act(np.zeros(4, dtype=np.float32))
-        assert a.shape == (1,) and a[0] in (0.0, 1.0)
-        assert '"env":"cartpole"' in policy.config_json()
+        assert a.shape == (1,) and a[0] in (0.0, 1.0) and policy.learner == "ppo"
+        assert policy.config()["env"] == "cartpole" and policy.config()["learner"] == "ppo"
 
 
 def test_a_bad_setting_is_named(tmp_path):

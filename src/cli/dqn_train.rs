@@ -60,7 +60,7 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
     }
     a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
     let cfg = cfg.with_overrides(&a.run.sets)?;
-    for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
+    for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true, musclepat::agent::DOOR)? {
         println!(
             "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
             r.steps, r.episodes, r.actions, r.recent_return, r.sps

@@ -46,12 +46,13 @@ pub(super) struct EvalArgs {
     /// episode of each agent of --run beats one of this agent's, with its 95% interval.
     #[arg(long)]
     against: Option<PathBuf>,
-    /// DQN agents: the share of their decisions on patterns found in only one source of this
-    /// library (e.g. a merged harvest), in several, or in none.
+    /// The share of each agent's decisions on patterns found in only one source of this
+    /// library (e.g. a merged harvest), in several, or in none (any learner: its executed
+    /// actions binarized).
     #[arg(long)]
     sources: Option<PathBuf>,
-    /// DQN agents over one library (the seeds of a run folder): act as one agent, each
-    /// decision the pattern of highest mean Q over them.
+    /// Agents with a critic over one action set (the DQN seeds of a run folder): act as one
+    /// agent, each decision the pattern of highest mean Q over them.
     #[arg(long)]
     ensemble: bool,
 }
@@ -98,22 +99,17 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
     for d in &rows {
         let (kind, s, shares) = match &source_lib {
             _ if a.ensemble => {
-                let s = dqn::evaluate_ensemble(&dirs, a.episodes, &changes, a.best)?;
-                (if a.best { "dqn-ensemble-best" } else { "dqn-ensemble" }, s, None)
+                let s = musclepat::evaluate::evaluate_ensemble(&dirs, a.episodes, &changes, a.best)?;
+                (if a.best { "dqn-ensemble-best" } else { "dqn-ensemble" }.to_string(), s, None)
             }
             Some(lib) => {
-                if !dqn::is_dqn_run(d)? {
-                    bail!(
-                        "{}: --sources is for DQN agents (their decisions are library patterns)",
-                        d.display()
-                    );
-                }
-                let (s, used) = dqn::evaluate_usage(d, a.episodes, &changes, a.best)?;
+                let (kind, s, used) = musclepat::evaluate::evaluate_usage(d, &opts)?;
                 let used: Vec<(musclepat::harvest::Pattern, u64)> = used
                     .iter()
                     .map(|(x, n)| Ok((musclepat::harvest::binarize(x, lib.threshold())?, *n)))
-                    .collect::<Result<_>>()?;
-                (if a.best { "dqn-best" } else { "dqn" }, s, Some(lib.source_shares(&used)))
+                    .collect::<Result<_>>()
+                    .map_err(|e: anyhow::Error| e.context(format!("{}: --sources counts patterns of excitations", d.display())))?;
+                (kind, s, Some(lib.source_shares(&used)))
             }
             None => {
                 let (kind, s) = evaluate(d, &opts)?;

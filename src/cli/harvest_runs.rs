@@ -4,8 +4,9 @@ use super::*;
 
 #[derive(Args)]
 pub(super) struct HarvestArgs {
-    /// Run folders (or agent folders) of trained agents: DDPG (its actor's outputs), a DQN
-    /// over a library (the patterns it chooses) or DecQN (its greedy bits).
+    /// Run folders (or agent folders) of trained agents, any learner: DDPG (its actor's
+    /// outputs), PPO (its greedy action), a DQN over a library (the patterns it chooses) or
+    /// DecQN (its greedy bits).
     runs: Vec<PathBuf>,
     /// CSV files of recorded excitations (one row of numbers per step) instead of runs.
     #[arg(long = "from-actions", num_args = 1.., conflicts_with = "runs")]
@@ -68,7 +69,7 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             action_repeat: a.action_repeat,
             actions_out: a.actions_out.clone(),
         };
-        let h = harvest::harvest_runs_with(&a.runs, &cfg, &musclepat::dqn::harvest::harvest_subject)?;
+        let h = harvest::harvest_runs(&a.runs, &cfg, musclepat::agent::DOOR)?;
         (h.library.clone(), Some(h))
     };
     lib.save(&a.out)?;

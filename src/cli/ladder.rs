@@ -4,8 +4,10 @@ use super::*;
 
 #[derive(Args)]
 pub(super) struct LadderArgs {
-    /// DDPG or PPO agent folder (e.g. `runs/quick/seed_0/best`), or a run folder: a ladder per
-    /// agent. A PPO agent's rungs are sampled, greedy and nearest.
+    /// An agent folder of any learner (e.g. `runs/quick/seed_0/best`), or a run folder: a
+    /// ladder per agent. Its rungs are those its policy has: a DDPG agent's continuous,
+    /// binarized, nearest and critic; a PPO agent's sampled, greedy and nearest; a DQN's
+    /// greedy, nearest and critic.
     #[arg(long)]
     run: PathBuf,
     /// Pattern library (its threshold binarizes; its patterns are the discrete rungs' actions).
@@ -14,7 +16,8 @@ pub(super) struct LadderArgs {
     /// Only the library's K most frequent patterns.
     #[arg(long)]
     top: Option<usize>,
-    /// DQN or DecQN agent folders (or run folders) to add as the last rungs.
+    /// Agent folders (or run folders) to add as the last rungs, each named by its learner: DQN
+    /// or DecQN agents over the library, say.
     #[arg(long, num_args = 1..)]
     dqn: Vec<PathBuf>,
     /// Evaluation episodes per rung.

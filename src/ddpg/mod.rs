@@ -9,6 +9,7 @@ pub mod agent;
 pub mod noise;
 pub mod nstep;
 pub mod train;
+pub mod trained;
 
 pub use agent::Agent;
 pub use noise::{NoiseConfig, NoiseKind, ParamNoiseProbe};
@@ -229,6 +230,9 @@ impl Default for DdpgConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The learner, `"ddpg"`: how `open_agent` recognises the folder (a config saved
+    /// without it is recognised by its tables).
+    pub learner: String,
     /// Env name (`pendulum`, `cartpole`, `runner`).
     pub env: String,
     /// Runner settings (used when `env = "runner"`).
@@ -328,6 +332,7 @@ impl ExploreConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
+            learner: "ddpg".into(),
             env: "pendulum".into(),
             runner: RunnerConfig::default(),
             seed: 0,
@@ -423,6 +428,7 @@ impl TrainConfig {
     /// Every setting in its range, and the combinations that depend on each other: the
     /// runner's, DDPG's with its noise, exploration's, the restart judge's and the stall's.
     pub fn validate(&self) -> Result<()> {
+        crate::run::agent::check_learner(&self.learner, "ddpg")?;
         use crate::util::{ensure_in, ensure_min};
         crate::run::check_schedule(
             self.total_steps,

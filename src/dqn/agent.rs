@@ -406,6 +406,12 @@ impl DqnAgent {
         self.updates
     }
 
+    /// Whether `Q` adds a per-muscle advantage to the critic (`dqn.branch_advantage`): then
+    /// it covers the action set only.
+    pub fn has_advantage(&self) -> bool {
+        self.branch.is_some()
+    }
+
     /// Greedy action index for one observation.
     pub fn act(&self, obs: &[f32]) -> Result<usize> {
         if self.branch.is_none() {
@@ -414,11 +420,19 @@ impl DqnAgent {
         Ok(argmax(&self.q_all(obs, 1, false)?))
     }
 
-    /// Start from a DDPG run's critic (`critic.*` tensors of its `model.safetensors`); the
-    /// shapes must match, else the error names the tensor. The target is synced to it.
-    pub fn init_critic_from(&mut self, model: &Path) -> Result<()> {
-        let m = load_tensors(model)?;
-        self.q.load("critic", &m, &model.display().to_string())?;
+    /// Start from another agent's critic network (a DDPG agent's, of the same shape: the
+    /// caller checks). The target is synced to it.
+    pub fn init_critic_from(&mut self, critic: &Mlp) -> Result<()> {
+        if critic.in_dim() != self.q.in_dim() || critic.out_dim() != self.q.out_dim() {
+            bail!(
+                "a critic of {} inputs and {} outputs cannot start one of {} and {}",
+                critic.in_dim(),
+                critic.out_dim(),
+                self.q.in_dim(),
+                self.q.out_dim()
+            );
+        }
+        self.q.copy_from(critic)?;
         self.lib.refresh(&self.q)?;
         self.target.copy_from(&self.q)?;
         self.lib_target.refresh(&self.target)

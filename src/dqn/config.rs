@@ -193,6 +193,9 @@ impl Default for DqnConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DqnTrainConfig {
+    /// The learner, `"dqn"`: how `open_agent` recognises the folder (a config saved
+    /// without it is recognised by its tables).
+    pub learner: String,
     /// Env name.
     pub env: String,
     /// Runner settings.
@@ -246,6 +249,7 @@ pub struct DqnTrainConfig {
 impl Default for DqnTrainConfig {
     fn default() -> Self {
         Self {
+            learner: "dqn".into(),
             env: "cartpole".into(),
             runner: RunnerConfig::default(),
             seed: 0,
@@ -286,11 +290,6 @@ impl DqnTrainConfig {
 /// Whether a DQN run folder is a DecQN one (`dqn.decoupled`).
 pub fn is_decoupled(dir: &Path) -> Result<bool> {
     Ok(DqnTrainConfig::load_saved(&dir.join("config.toml"))?.dqn.decoupled)
-}
-
-/// Whether a run folder's `config.toml` is a DQN run (it has a `[dqn]` table).
-pub fn is_dqn_run(dir: &Path) -> Result<bool> {
-    crate::run::config_has_table(dir, "dqn")
 }
 
 impl DqnConfig {
@@ -356,6 +355,7 @@ impl DqnConfig {
 impl DqnTrainConfig {
     /// Every setting in its range, and the combinations that depend on each other.
     pub fn validate(&self) -> Result<()> {
+        crate::run::agent::check_learner(&self.learner, "dqn")?;
         use crate::util::ensure_min;
         crate::run::check_schedule(
             self.total_steps,

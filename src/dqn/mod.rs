@@ -18,20 +18,21 @@ mod config;
 pub mod decqn;
 pub mod demo;
 mod evaluate;
-pub mod harvest;
 mod shared;
 pub mod train;
+pub mod trained;
 
 pub use agent::DqnAgent;
-pub use config::{CSV_HEADER, DqnConfig, DqnTrainConfig, EXPLORE_HOLD_MAX, is_decoupled, is_dqn_run};
+pub use config::{CSV_HEADER, DqnConfig, DqnTrainConfig, EXPLORE_HOLD_MAX, is_decoupled};
 pub use demo::Demonstrator;
-pub use evaluate::{ActionUsage, evaluate, evaluate_best, evaluate_best_in, evaluate_ensemble, evaluate_in, evaluate_usage};
+pub use evaluate::{evaluate, evaluate_best, evaluate_best_in, evaluate_in};
 pub use train::{train, train_many, train_until};
 
 use crate::actions::{ActionSet, library_actions};
 use crate::env::wrappers::ActionRepeat;
 use crate::env::{ActionSpace, Env, make};
 use crate::harvest::PatternLibrary;
+use crate::run::agent::TrainedAgent;
 use crate::run::{ckpt_dir, recover_agent_folder};
 use crate::util::rng;
 use anyhow::{Context, Result, bail};
@@ -72,46 +73,57 @@ pub fn build_env(cfg: &DqnTrainConfig) -> Result<ActionRepeat> {
     Ok(ActionRepeat::new(make(&cfg.env, &cfg.runner)?, cfg.dqn.action_repeat))
 }
 
-/// Build the agent and env of a config (fresh weights, or the DDPG critic it names).
+/// Build the agent and env of a config (fresh weights; [`init_critic`] starts it from another
+/// agent's critic).
 pub fn agent_for(cfg: &DqnTrainConfig) -> Result<(DqnAgent, ActionRepeat, ActionSet)> {
     let env = build_env(cfg)?;
     let set = action_set(cfg, &env)?;
     let mut init = rng(cfg.seed, 0);
-    let mut agent = DqnAgent::new(env.observation_size(), &set.critic_inputs, &cfg.dqn, &mut init)?;
-    if let Some(dir) = &cfg.init_critic {
-        let ddpg = crate::ddpg::TrainConfig::load_saved(&dir.join("config.toml"))?;
-        if cfg.env == "runner" {
-            cfg.runner.check_same_physics(&ddpg.runner, &dir.join("config.toml"))?;
-        }
-        if ddpg.ddpg.critic_hidden != cfg.dqn.hidden
-            || ddpg.ddpg.layer_norm != cfg.dqn.layer_norm
-            || ddpg.ddpg.activation != cfg.dqn.activation
-        {
+    let agent = DqnAgent::new(env.observation_size(), &set.critic_inputs, &cfg.dqn, &mut init)?;
+    Ok((agent, env, set))
+}
+
+/// Start `agent` from the critic of `source` (`init_critic`, opened through the door: any
+/// agent with a `Q(s, a)` network, a DDPG agent say): its physics and network shape must be
+/// the DQN's, else the error names its file. With `dqn.branch_advantage` the per-muscle
+/// advantage starts from its actor (`actor.*` of its `model.safetensors`).
+pub fn init_critic(agent: &mut DqnAgent, source: &dyn TrainedAgent, cfg: &DqnTrainConfig) -> Result<()> {
+    let dir = source.folder();
+    let file = dir.join("config.toml");
+    if cfg.env == "runner" {
+        cfg.runner.check_same_physics(&source.env().runner, &file)?;
+    }
+    let net = source
+        .require_critic("init_critic")?
+        .network()
+        .with_context(|| format!("init_critic {}: its critic is no Q(s, a) network", dir.display()))?;
+    let c = net.config();
+    if c.hidden != cfg.dqn.hidden || c.layer_norm != cfg.dqn.layer_norm || c.activation != cfg.dqn.activation {
+        bail!(
+            "{}: its critic is {:?} ({:?}, layer_norm {}), the DQN's {:?} ({:?}, layer_norm {})",
+            dir.display(),
+            c.hidden,
+            c.activation,
+            c.layer_norm,
+            cfg.dqn.hidden,
+            cfg.dqn.activation,
+            cfg.dqn.layer_norm
+        );
+    }
+    agent.init_critic_from(net)?;
+    if cfg.dqn.branch_advantage {
+        let ddpg = crate::ddpg::TrainConfig::load_saved(&file)?;
+        if ddpg.ddpg.actor_hidden != cfg.dqn.hidden {
             bail!(
-                "{}: its critic is {:?} ({:?}, layer_norm {}), the DQN's {:?} ({:?}, layer_norm {})",
+                "{}: its actor is {:?}, the DQN's advantage network {:?}",
                 dir.display(),
-                ddpg.ddpg.critic_hidden,
-                ddpg.ddpg.activation,
-                ddpg.ddpg.layer_norm,
-                cfg.dqn.hidden,
-                cfg.dqn.activation,
-                cfg.dqn.layer_norm
+                ddpg.ddpg.actor_hidden,
+                cfg.dqn.hidden
             );
         }
-        agent.init_critic_from(&ckpt_dir(dir).join("model.safetensors"))?;
-        if cfg.dqn.branch_advantage {
-            if ddpg.ddpg.actor_hidden != cfg.dqn.hidden {
-                bail!(
-                    "{}: its actor is {:?}, the DQN's advantage network {:?}",
-                    dir.display(),
-                    ddpg.ddpg.actor_hidden,
-                    cfg.dqn.hidden
-                );
-            }
-            agent.init_branch_from_actor(&ckpt_dir(dir).join("model.safetensors"), cfg.dqn.branch_scale)?;
-        }
+        agent.init_branch_from_actor(&ckpt_dir(dir).join("model.safetensors"), cfg.dqn.branch_scale)?;
     }
-    Ok((agent, env, set))
+    Ok(())
 }
 
 /// Load a trained DQN agent from its folder.
@@ -123,10 +135,7 @@ pub fn load_agent(dir: &Path) -> Result<(DqnAgent, DqnTrainConfig, ActionSet)> {
             dir.display()
         );
     }
-    let (mut agent, _, set) = agent_for(&DqnTrainConfig {
-        init_critic: None,
-        ..cfg.clone()
-    })?;
+    let (mut agent, _, set) = agent_for(&cfg)?;
     recover_agent_folder(dir, false)?;
     agent.load(&ckpt_dir(dir).join("model.safetensors"), false)?;
     Ok((agent, cfg, set))

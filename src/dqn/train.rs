@@ -8,14 +8,17 @@ use crate::actions::ActionSet;
 use crate::env::{Env, Step};
 use crate::harvest::PatternLibrary;
 use crate::run::ReplayBuffer;
+use crate::run::agent::{Door, Open};
 use crate::run::ckpt_dir;
 use crate::run::offpolicy::Learner;
 use crate::util::{Rng, write_atomic};
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use std::path::Path;
 
 /// Train one DQN agent into `dir`; with `resume`, continue bit-for-bit from its checkpoint.
+/// `door` (`musclepat::agent::DOOR`) opens the agents a config names: its demonstrator
+/// (`demo`, any learner) and its first critic (`init_critic`).
 ///
 /// Over a pattern library (`library`, its patterns the only actions) on the runner, or over
 /// CartPole's two actions:
@@ -25,24 +28,35 @@ use std::path::Path;
 ///
 /// let dir = tempfile::tempdir()?;
 /// let cfg = DqnTrainConfig { env: "cartpole".into(), total_steps: 600, checkpoint_every: 300, ..Default::default() };
-/// let summary = dqn::train(&cfg, dir.path(), false, false)?;
+/// let summary = dqn::train(&cfg, dir.path(), false, false, musclepat::agent::DOOR)?;
 /// assert_eq!((summary.steps, summary.actions), (600, 2));
 /// assert!(dqn::evaluate(dir.path(), 3)?.mean_return > 0.0);
 /// # Ok::<(), anyhow::Error>(())
 /// ```
-pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool) -> Result<DqnSummary> {
-    train_until(cfg, dir, resume, progress, None)
+pub fn train(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, door: Door) -> Result<DqnSummary> {
+    train_until(cfg, dir, resume, progress, None, door)
 }
 
 /// [`train`], but stop at the first checkpoint at or after agent step `stop_after` (a time
 /// slice of a longer run, e.g. a batch job's wall-clock limit); `resume` continues it.
-pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: bool, stop_after: Option<u64>) -> Result<DqnSummary> {
+pub fn train_until(
+    cfg: &DqnTrainConfig,
+    dir: &Path,
+    resume: bool,
+    progress: bool,
+    stop_after: Option<u64>,
+    door: Door,
+) -> Result<DqnSummary> {
     let d = &cfg.dqn;
     cfg.validate()?;
     if d.decoupled {
         return decqn::train_until(cfg, dir, resume, progress, stop_after);
     }
-    let (agent, mut env, set) = agent_for(cfg)?;
+    let (mut agent, mut env, set) = agent_for(cfg)?;
+    if let Some(src) = &cfg.init_critic {
+        let source = door(src, &Open::default()).with_context(|| format!("init_critic {}", src.display()))?;
+        super::init_critic(&mut agent, source.as_ref(), cfg)?;
+    }
     let obs_dim = env.observation_size();
     // The library's patterns again, read once for the demonstrator's labels and the counts.
     let lib = match &cfg.library {
@@ -54,7 +68,10 @@ pub fn train_until(cfg: &DqnTrainConfig, dir: &Path, resume: bool, progress: boo
         _ => None,
     };
     let demo = match (&cfg.demo, &lib) {
-        (Some(dir), Some((lib, pats))) => Some(Demonstrator::new(dir, lib, pats, cfg)?),
+        (Some(dir), Some((lib, pats))) => {
+            let teacher = door(dir, &Open::default()).with_context(|| format!("demo {}", dir.display()))?;
+            Some(Demonstrator::new(teacher, lib, pats, cfg)?)
+        }
         (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
         (None, _) => None,
     };
@@ -313,10 +330,17 @@ impl Learner for Dqn<'_> {
 }
 
 /// Train several seeds, one per core, into `out/seed_{s}`.
-pub fn train_many(cfg: &DqnTrainConfig, seeds: &[u64], out: &Path, resume: bool, progress: bool) -> Result<Vec<(u64, DqnSummary)>> {
+pub fn train_many(
+    cfg: &DqnTrainConfig,
+    seeds: &[u64],
+    out: &Path,
+    resume: bool,
+    progress: bool,
+    door: Door,
+) -> Result<Vec<(u64, DqnSummary)>> {
     crate::util::per_core(seeds, |&seed| {
         let c = DqnTrainConfig { seed, ..cfg.clone() };
-        train(&c, &out.join(format!("seed_{seed}")), resume, progress).map(|r| (seed, r))
+        train(&c, &out.join(format!("seed_{seed}")), resume, progress, door).map(|r| (seed, r))
     })
 }
 

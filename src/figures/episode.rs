@@ -1,9 +1,7 @@
-//! One recorded episode of a trained agent (DDPG, DQN or DecQN): what the figures of an
-//! episode draw.
+//! One recorded episode of a trained agent (any learner, through the door): what the figures
+//! of an episode draw.
 
-use crate::actions::LibraryQ;
-use crate::ddpg::train::{build_env, load_agent};
-use crate::dqn;
+use crate::agent::open_agent;
 use crate::env::runner::Skeleton;
 use crate::env::{Env, RunEnv};
 use crate::harvest::PatternLibrary;
@@ -14,9 +12,14 @@ use std::path::Path;
 /// An episode's actor outputs, critic values and (runner) poses.
 #[derive(Debug, Clone)]
 pub struct Trace {
+    /// The agent folder traced.
+    pub agent: String,
+    /// Its learner's variant (`ddpg`, `dqn`, `decqn`, `ppo`).
+    pub variant: &'static str,
     /// Actor output per decision.
     pub outputs: Vec<Vec<f32>>,
-    /// `Q(s, a)` of the action taken, per decision (DDPG: `Q(s, actor(s))`).
+    /// `Q(s, a)` of the action taken, per decision (DDPG: `Q(s, actor(s))`); empty for an
+    /// agent without a critic (PPO).
     pub q_actor: Vec<f32>,
     /// `max_p Q(s, p)` over the library per decision (empty without a library).
     pub q_max: Vec<f32>,
@@ -36,83 +39,50 @@ pub struct Trace {
 
 /// One decision of a traced agent: the action, `Q` of it, and `(max, min)` of `Q` over the
 /// library (when one is given).
-type Decide<'a> = Box<dyn FnMut(&[f32]) -> Result<(Vec<f32>, f32, Option<(f32, f32)>)> + 'a>;
+type Decide<'a> = Box<dyn FnMut(&[f32]) -> Result<(Vec<f32>, Option<f32>, Option<(f32, f32)>)> + 'a>;
 
-/// Run the agent in `dir` deterministically for one episode (seed `EVAL_SEED_BASE + seed`): a
-/// DDPG agent (its actor, its critic's values), a DQN over a library (its greedy pattern, its
-/// Q over its own action set) or DecQN (its greedy bits, its mean per-muscle Q; the range over
-/// `library`'s patterns).
+/// Run the agent in `dir` (any learner; its final weights, or `dir/best`'s as an agent
+/// folder of its own) deterministically for one episode (seed `EVAL_SEED_BASE + seed`): its
+/// greedy actions and, where it has a critic, `Q` of each and its range: over the agent's own
+/// action set where it has one (a DQN), else over `library`'s patterns.
 pub fn trace(dir: &Path, seed: u64, library: Option<&PatternLibrary>, frames: bool) -> Result<Trace> {
     let context = || format!("tracing an episode of {}", dir.display());
-    if dqn::is_dqn_run(dir).with_context(context)? {
-        return trace_dqn(dir, seed, library, frames).with_context(context);
-    }
-    let (agent, cfg) = load_agent(dir).with_context(context)?;
-    let lq = match library {
-        Some(lib) => {
-            let set = crate::actions::library_actions(lib, agent.actor.out_dim(), None, crate::harvest::Expansion::None)?;
-            Some(LibraryQ::new(
-                &agent.critic,
-                agent.critic.in_dim() - agent.actor.out_dim(),
-                &set.critic_inputs,
-            )?)
-        }
-        None => None,
-    };
+    let agent = open_agent(dir, false).with_context(context)?;
+    let patterns: Option<Vec<Vec<f32>>> = library
+        .map(|lib| {
+            Ok::<_, anyhow::Error>(
+                lib.action_set(None, crate::harvest::Expansion::None)?
+                    .iter()
+                    .map(|p| p.excitations())
+                    .collect(),
+            )
+        })
+        .transpose()?;
+    let on = agent.env().clone();
     let decide: Decide = Box::new(|obs| {
-        let a = agent.act(obs)?;
-        let q = agent.q(obs, &a)?;
-        let range = match &lq {
-            Some(lq) => Some(lq.q_range(&agent.critic, obs)?),
+        let d = agent.decide(obs)?;
+        let Some(critic) = agent.critic() else {
+            return Ok((d.action, None, None));
+        };
+        let q = critic.q_of(obs, &d)?;
+        // An agent with an action set of its own (a DQN) is valued over it, others over the library.
+        let range = match &patterns {
+            _ if agent.action_set().is_some() => Some(crate::actions::range(&critic.q_values(obs, None)?)),
+            Some(p) => Some(crate::actions::range(&critic.q_values(obs, Some(p))?)),
             None => None,
         };
-        Ok((a, q, range))
+        Ok((d.action, Some(q), range))
     });
-    let k = cfg.ddpg.action_repeat.max(1);
-    if cfg.env == "runner" {
-        return episode(decide, Episode::Runner(cfg.runner.clone()), k, seed, frames);
-    }
-    episode(decide, Episode::Env(Box::new(build_env(&cfg)?)), k, seed, frames)
-}
-
-/// [`trace`] of a DQN or DecQN agent folder.
-fn trace_dqn(dir: &Path, seed: u64, library: Option<&PatternLibrary>, frames: bool) -> Result<Trace> {
-    let cfg = dqn::DqnTrainConfig::load_saved(&dir.join("config.toml"))?;
-    let env = dqn::build_env(&cfg)?;
-    let k = cfg.dqn.action_repeat.max(1);
-    let decide: Decide = if cfg.dqn.decoupled {
-        let (agent, _) = dqn::decqn::load_agent(dir, false)?;
-        let ends = dqn::decqn::bounds(&env, &cfg)?;
-        let patterns: Vec<Vec<f32>> = match library {
-            Some(lib) => lib
-                .action_set(None, crate::harvest::Expansion::None)?
-                .iter()
-                .map(|p| p.excitations())
-                .collect(),
-            None => Vec::new(),
-        };
-        Box::new(move |obs| {
-            let bits = agent.act(obs)?;
-            let q = agent.q_patterns(obs, std::slice::from_ref(&bits))?[0];
-            let range = if patterns.is_empty() {
-                None
-            } else {
-                Some(crate::actions::range(&agent.q_patterns(obs, &patterns)?))
-            };
-            Ok((ends.action(&bits), q, range))
-        })
+    let k = on.action_repeat.max(1);
+    let played = if on.env == "runner" {
+        episode(decide, Episode::Runner(on.runner.clone()), k, seed, frames)
     } else {
-        let (agent, _, set) = dqn::load_agent(dir)?;
-        Box::new(move |obs| {
-            let q = agent.q_all(obs, 1, false)?;
-            let i = crate::actions::argmax(&q);
-            Ok((set.env_actions[i].clone(), q[i], Some(crate::actions::range(&q))))
-        })
+        episode(decide, Episode::Env(Box::new(on.build()?)), k, seed, frames)
     };
-    if cfg.env == "runner" {
-        return episode(decide, Episode::Runner(cfg.runner.clone()), k, seed, frames);
-    }
-    episode(decide, Episode::Env(Box::new(env)), k, seed, frames)
+    let mut t = played.with_context(context)?;
+    t.agent = dir.display().to_string();
+    t.variant = agent.variant();
+    Ok(t)
 }
 
 /// Where a traced episode runs: the runner itself (not behind the Env trait, so the poses
@@ -124,6 +94,8 @@ enum Episode {
 
 fn episode(mut decide: Decide, on: Episode, k: usize, seed: u64, frames: bool) -> Result<Trace> {
     let mut t = Trace {
+        agent: String::new(),
+        variant: "",
         outputs: vec![],
         q_actor: vec![],
         q_max: vec![],
@@ -136,7 +108,7 @@ fn episode(mut decide: Decide, on: Episode, k: usize, seed: u64, frames: bool) -
     };
     let mut record = |obs: &[f32], t: &mut Trace| -> Result<Vec<f32>> {
         let (a, q, range) = decide(obs)?;
-        t.q_actor.push(q);
+        t.q_actor.extend(q);
         if let Some((hi, lo)) = range {
             t.q_max.push(hi);
             t.q_min.push(lo);

@@ -10,6 +10,13 @@ use std::path::Path;
 
 /// Draw the Q-value range of a traced episode (traced with a library) to `out`.
 pub fn plot(trace: &Trace, out: &Path) -> Result<()> {
+    if trace.q_actor.is_empty() {
+        bail!(
+            "qrange: {}: a {} agent has no critic Q(s, a) to draw (a DDPG or DQN agent has one)",
+            trace.agent,
+            trace.variant
+        );
+    }
     if trace.q_max.is_empty() {
         bail!("qrange: the episode was traced without a library (no Q range)");
     }

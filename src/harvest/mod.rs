@@ -13,9 +13,9 @@ pub use crate::run::Expansion;
 pub use library::{AtSteps, LibraryStats, MeanStd, PatternLibrary, PerEpisode, Ranked, Saturation, Source, StepUnit, View};
 pub use pattern::{Pattern, RUNNER_WIDTH, binarize, nearest};
 
-use crate::ddpg::train::{build_env, load_agent};
 use crate::env::Env;
-use crate::run::agent_dirs;
+use crate::run::agent::{Door, Open};
+use crate::run::{EvalEnv, agent_dirs};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -89,24 +89,23 @@ struct Job {
     episodes: std::ops::Range<usize>,
 }
 
-/// Run every agent under `runs` (run folders or agent folders) and count its patterns.
+/// Run every agent under `runs` (run folders or agent folders, any learner, opened by `door`:
+/// `musclepat::agent::DOOR`) and count its patterns: each greedy decision's outputs (a
+/// continuous actor's raw outputs, whose saturation the library records; otherwise the action
+/// executed). Final weights.
 ///
 /// ```
 /// use musclepat::harvest::{self, HarvestConfig};
 ///
 /// // A shipped agent, one episode from the 2017 start (difficulty 0).
 /// let agent = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("agents/quick/seed_4");
-/// let h = harvest::harvest_runs(&[agent], &HarvestConfig { episodes: 1, threads: Some(1), ..Default::default() })?;
+/// let cfg = HarvestConfig { episodes: 1, threads: Some(1), ..Default::default() };
+/// let h = harvest::harvest_runs(&[agent], &cfg, musclepat::agent::DOOR)?;
 /// assert_eq!(h.library.total_steps(), h.steps);
 /// assert!(h.library.len() > 10, "a gait uses many patterns");
 /// # Ok::<(), anyhow::Error>(())
 /// ```
-pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig) -> Result<Harvest> {
-    harvest_runs_with(runs, cfg, &ddpg_subject)
-}
-
-/// [`harvest_runs`] with agents opened by `open` (for learners of later stages).
-pub fn harvest_runs_with(runs: &[PathBuf], cfg: &HarvestConfig, open: &Opener) -> Result<Harvest> {
+pub fn harvest_runs(runs: &[PathBuf], cfg: &HarvestConfig, door: Door) -> Result<Harvest> {
     if cfg.episodes == 0 {
         bail!("harvest needs at least one episode per agent");
     }
@@ -146,7 +145,7 @@ pub fn harvest_runs_with(runs: &[PathBuf], cfg: &HarvestConfig, open: &Opener) -
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         let Some(job) = jobs.get(i) else { break };
-                        out.push((i, harvest_job(job, cfg, open)?));
+                        out.push((i, harvest_job(job, cfg, door)?));
                     }
                     Ok(out)
                 })
@@ -174,72 +173,6 @@ pub fn harvest_runs_with(runs: &[PathBuf], cfg: &HarvestConfig, open: &Opener) -
     Ok(total)
 }
 
-/// Per observation: the outputs counted and the action the env gets.
-pub type HarvestPolicy = Box<dyn FnMut(&[f32]) -> Result<(Vec<f32>, Vec<f32>)>>;
-
-/// One agent as the harvester runs it: its env (the harvest's conditions applied), its policy
-/// and the [`Source`] its patterns are recorded under.
-pub struct Subject {
-    /// The env the agent acts in, action repeat included.
-    pub env: Box<dyn Env>,
-    /// Per observation: the outputs counted (a continuous actor's raw outputs, whose
-    /// saturation the library records) and the action the env gets.
-    pub policy: HarvestPolicy,
-    /// The library source (its id is the patterns' key).
-    pub source: Source,
-    /// Env steps per decision (a control-step count weighs each decision by it).
-    pub action_repeat: u64,
-}
-
-/// Opens an agent folder as a [`Subject`] under a harvest's settings: [`ddpg_subject`] for
-/// DDPG folders; later stages pass theirs (`dqn::harvest_subject` takes DQN and DecQN ones).
-pub type Opener = dyn Fn(&Path, &HarvestConfig) -> Result<Subject> + Sync;
-
-/// A DDPG agent folder as a harvest [`Subject`]: its deterministic actor, binarized for the
-/// env where it trained with binary actions.
-pub fn ddpg_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
-    let (agent, mut tcfg) = load_agent(dir).with_context(|| format!("harvest {}", dir.display()))?;
-    tcfg.runner = cfg.conditions(&tcfg.runner)?;
-    tcfg.ddpg.action_repeat = cfg.repeat(tcfg.ddpg.action_repeat)?;
-    let env = build_env(&tcfg)?;
-    let source = agent_source(dir, tcfg.seed, &tcfg.env, &tcfg.runner, tcfg.ddpg.action_repeat);
-    Ok(Subject {
-        env: Box::new(env),
-        // The raw outputs are counted (their saturation too); a binary agent's env gets them
-        // binarized, the same pattern at the threshold 0.5.
-        policy: Box::new(move |obs| {
-            let raw = agent.act_continuous(obs)?;
-            let a = if agent.binary_actions() {
-                agent.binarize(&raw)
-            } else {
-                raw.clone()
-            };
-            Ok((raw, a))
-        }),
-        source,
-        action_repeat: tcfg.ddpg.action_repeat as u64,
-    })
-}
-
-/// A PPO agent folder as a harvest subject: its greedy policy (a Bernoulli head's bits, a
-/// Gaussian's clipped mean, a Beta's mean) is both counted and executed. Final weights.
-pub fn ppo_subject(dir: &Path, cfg: &HarvestConfig) -> Result<Subject> {
-    let (agent, mut pcfg) = crate::ppo::load_agent(dir, false).with_context(|| format!("harvest {}", dir.display()))?;
-    pcfg.runner = cfg.conditions(&pcfg.runner)?;
-    pcfg.action_repeat = cfg.repeat(pcfg.action_repeat)?;
-    let env = crate::ppo::train::build_env(&pcfg)?;
-    let source = agent_source(dir, pcfg.seed, &pcfg.env, &pcfg.runner, pcfg.action_repeat);
-    Ok(Subject {
-        env: Box::new(env),
-        policy: Box::new(move |obs| {
-            let a = agent.act(obs)?;
-            Ok((a.clone(), a))
-        }),
-        source,
-        action_repeat: pcfg.action_repeat as u64,
-    })
-}
-
 /// The [`Source`] of an agent folder trained with `seed` on `env` (the runner's difficulty
 /// recorded from `runner`) at `action_repeat`: its id `run:<folder>`, its final weights.
 pub fn agent_source(dir: &Path, seed: u64, env: &str, runner: &crate::env::RunnerConfig, action_repeat: usize) -> Source {
@@ -255,35 +188,31 @@ pub fn agent_source(dir: &Path, seed: u64, env: &str, runner: &crate::env::Runne
 }
 
 impl HarvestConfig {
-    /// An agent's runner settings under this harvest's conditions, difficulty and start noise.
-    pub fn conditions(&self, runner: &crate::env::RunnerConfig) -> Result<crate::env::RunnerConfig> {
-        let mut r = match self.conditions {
-            Some(c) => c.apply(runner),
-            None => runner.clone(),
-        };
-        if let Some(d) = self.difficulty {
-            r.difficulty = d;
-        }
+    /// What this harvest changes in each agent's env: its conditions, difficulty, start noise
+    /// and action repeat.
+    pub fn changes(&self) -> Result<EvalEnv> {
         if let Some(x) = self.reset_noise_scale {
             crate::util::ensure_at_least("harvest --reset-noise", x, 0.0)?;
-            r.reset_noise_scale = x;
         }
-        Ok(r)
-    }
-
-    /// The action repeat to harvest at: this harvest's, else the agent's `own`.
-    pub fn repeat(&self, own: usize) -> Result<usize> {
-        crate::util::repeat_or("harvest --action-repeat", self.action_repeat, own)
+        if let Some(k) = self.action_repeat {
+            crate::util::repeat_or("harvest --action-repeat", Some(k), 1)?;
+        }
+        Ok(EvalEnv {
+            conditions: self.conditions,
+            reset_noise_scale: self.reset_noise_scale,
+            difficulty: self.difficulty,
+            action_repeat: self.action_repeat,
+            sets: Vec::new(),
+        })
     }
 }
 
-fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest> {
-    let Subject {
-        mut env,
-        mut policy,
-        mut source,
-        action_repeat,
-    } = open(&job.dir, cfg)?;
+fn harvest_job(job: &Job, cfg: &HarvestConfig, door: Door) -> Result<Harvest> {
+    let agent = door(&job.dir, &Open::default()).with_context(|| format!("harvest {}", job.dir.display()))?;
+    let on = agent.env().changed(&cfg.changes()?)?;
+    let mut env = on.build()?;
+    let mut source = agent_source(&job.dir, on.seed, &on.env, &on.runner, on.action_repeat);
+    let action_repeat = on.action_repeat as u64;
     let names = env.action_names();
     let mut lib = PatternLibrary::new(names, cfg.threshold).with_context(|| format!("{}: actions of its env", job.dir.display()))?;
     if cfg.per == StepUnit::ControlStep {
@@ -299,7 +228,8 @@ fn harvest_job(job: &Job, cfg: &HarvestConfig, open: &Opener) -> Result<Harvest>
         taken.clear();
         loop {
             let t = Instant::now();
-            let (raw, a) = policy(&obs)?;
+            let d = agent.decide(&obs)?;
+            let (raw, a) = (d.outputs, d.action);
             if cfg.actions_out.is_some() {
                 taken.extend(std::iter::repeat_n(a.clone(), action_repeat as usize));
             }

@@ -83,6 +83,7 @@ impl<'a> Study<'a> {
                 episodes: cfg.harvest_episodes,
                 ..Default::default()
             },
+            crate::agent::DOOR,
         )?;
         h.library.save(lib_path)?;
         let mut v = serde_json::to_value(h.library.stats())?;
@@ -112,6 +113,7 @@ impl<'a> Study<'a> {
                 episodes: cfg.harvest_episodes,
                 ..Default::default()
             },
+            crate::agent::DOOR,
         )?;
         h.library.save(binary_lib_path)?;
         Ok(serde_json::json!({"train": r, "library": h.library.stats()}))
@@ -170,7 +172,7 @@ impl<'a> Study<'a> {
                 demo: Some(src.clone()),
                 ..cfg.dqn.clone()
             };
-            crate::dqn::train(&d, &dqn_dir.join(format!("seed_{seed}")), true, progress).map(|r| (*seed, r))
+            crate::dqn::train(&d, &dqn_dir.join(format!("seed_{seed}")), true, progress, crate::agent::DOOR).map(|r| (*seed, r))
         })?;
         Ok(serde_json::to_value(&r)?)
     }
@@ -204,7 +206,12 @@ impl<'a> Study<'a> {
             };
             // A DQN's evaluation also counts the patterns it executes, to say whose they are.
             let (stats, decisions_by_source) = if kind.starts_with("dqn") {
-                let (stats, used) = crate::dqn::evaluate_usage(a, cfg.eval_episodes, &crate::run::EvalEnv::default(), best)?;
+                let opts = crate::evaluate::EvalOptions {
+                    episodes: cfg.eval_episodes,
+                    best,
+                    ..Default::default()
+                };
+                let (_, stats, used) = crate::evaluate::evaluate_usage(a, &opts)?;
                 let used: Vec<(crate::harvest::Pattern, u64)> = used
                     .iter()
                     .map(|(x, n)| Ok((crate::harvest::binarize(x, dqn_lib.threshold())?, *n)))

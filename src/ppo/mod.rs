@@ -17,7 +17,9 @@ pub mod agent;
 pub mod evaluate;
 mod loss;
 pub mod policy;
+mod rollout;
 pub mod train;
+pub mod trained;
 
 pub use agent::PpoAgent;
 pub use evaluate::{evaluate_in, load_agent};
@@ -182,6 +184,9 @@ impl PpoConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PpoTrainConfig {
+    /// The learner, `"ppo"`: how `open_agent` recognises the folder (a config saved
+    /// without it is recognised by its tables).
+    pub learner: String,
     /// Env name (`cartpole`, `pendulum`, `runner`).
     pub env: String,
     /// Runner settings (used when `env = "runner"`).
@@ -223,6 +228,7 @@ pub struct PpoTrainConfig {
 impl Default for PpoTrainConfig {
     fn default() -> Self {
         Self {
+            learner: "ppo".into(),
             env: "cartpole".into(),
             runner: RunnerConfig::default(),
             seed: 0,
@@ -243,6 +249,7 @@ impl Default for PpoTrainConfig {
 impl PpoTrainConfig {
     /// Every setting in its range, and the combinations that depend on each other.
     pub fn validate(&self) -> Result<()> {
+        crate::run::agent::check_learner(&self.learner, "ppo")?;
         crate::run::check_schedule(
             self.total_steps,
             self.checkpoint_every,
@@ -277,9 +284,4 @@ impl PpoTrainConfig {
     pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
         crate::util::apply_overrides_checked(self, sets, Self::validate)
     }
-}
-
-/// Whether a run folder's `config.toml` is a PPO run (it has a `[ppo]` table).
-pub fn is_ppo_run(dir: &Path) -> Result<bool> {
-    crate::run::config_has_table(dir, "ppo")
 }

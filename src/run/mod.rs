@@ -2,6 +2,7 @@
 //! validation (`best/`), progress, action sets, and the off-policy loop every learner runs in. DDPG and DQN (and the stages after them) build on this;
 //! it imports no learner.
 
+pub mod agent;
 pub mod eval;
 pub mod expansion;
 pub mod folder;

@@ -3,52 +3,30 @@ OpenSim (``RunEnv``) beside the same agent in musclepat on the paired course."""
 
 import json
 import math
-import os
 
 import numpy as np
 
 from .. import _core
+from ..agent import load_agent
 from .adapter import Observer
 from .runenv import RunEnv
 
 CONDITIONS = {"round1": (2, 3), "round2": (2, 10)}
 
 
-def _kind(path):
-    cfg = os.path.join(path, "config.toml")
-    try:
-        text = open(cfg).read()
-    except OSError as e:
-        raise ValueError(f"{cfg}: cannot read the agent's config ({e.strerror})") from None
-    lines = {line.strip() for line in text.splitlines()}
-    if "[ppo]" in lines:
-        return "ppo"
-    if "[dqn]" in lines:
-        return "dqn"
-    return "ddpg"
-
-
 class Agent:
-    """A musclepat agent folder as the bridge runs it: its greedy action, the runner settings it
-    was trained on, and its action repeat (PPO and DDPG agents)."""
+    """A musclepat agent folder as the bridge runs it (any learner, through the door): its
+    greedy action as float64, the runner settings it was trained on, and its action repeat."""
 
     def __init__(self, path, best=False):
         self.path, self.best = path, best
-        self.kind = _kind(path)
-        if self.kind == "ppo":
-            self.policy = _core.PpoPolicy(path, best)
-            cfg = json.loads(self.policy.config_json())
-            self.action_repeat = int(cfg["action_repeat"])
-        elif self.kind == "ddpg":
-            self.policy = _core.DdpgPolicy(path, best)
-            cfg = json.loads(self.policy.config_json())
-            self.action_repeat = int(cfg["ddpg"]["action_repeat"])
-        else:
-            raise ValueError(f"{path}: a DQN agent; the OpenSim bridge runs PPO and DDPG agents")
-        self.runner = cfg["runner"]
+        self.trained = load_agent(path, best)
+        self.kind = self.trained.variant
+        self.action_repeat = self.trained.action_repeat
+        self.runner = self.trained.runner
 
     def act(self, obs):
-        return np.asarray(self.policy.act(np.asarray(obs, dtype=np.float32)), dtype=np.float64)
+        return np.asarray(self.trained.act(obs), dtype=np.float64)
 
 
 def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000):

@@ -1,0 +1,55 @@
+"""Any shipped agent in Python, through the Rust door: `load_agent`, SB3's `predict`, the env it
+was trained on."""
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+import musclepat
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def test_a_shipped_sprinter_runs_its_eval_episode_in_three_lines():
+    report = json.loads((ROOT / "agents/sprint/seed_0/eval.json").read_text())
+    assert (report["agent"], report["conditions"]) == ("ppo", "round2")  # final weights, 2017 final
+    agent = musclepat.load_agent(ROOT / "agents/sprint/seed_0")
+    env = agent.make_env(conditions="round2")
+    obs, info = env.reset(seed=musclepat.EVAL_SEED_BASE)  # `eval`'s first episode
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(agent.predict(obs)[0])
+        done = terminated or truncated
+    assert info["distance"] == pytest.approx(report["episode_scores"][0], abs=1e-9)
+    assert (agent.learner, agent.action_repeat, env.action_repeat) == ("ppo", 4, 4)
+
+
+@pytest.mark.parametrize(
+    "folder, learner, critic",
+    [("agents/quick/seed_4", "ddpg", True), ("agents/dqn-paper/seed_0", "dqn", True), ("agents/ppo-bernoulli/seed_0", "ppo", False)],
+)
+def test_every_learner_opens_and_acts(folder, learner, critic):
+    agent = musclepat.load_agent(ROOT / folder)
+    env = agent.make_env()
+    obs, _ = env.reset(seed=0)
+    a = agent(obs)
+    assert a.shape == (18,) and agent.learner == learner and agent._core.has_critic == critic
+    np.testing.assert_array_equal(agent.predict(obs, deterministic=True)[0], a)
+    assert obs.shape == (agent.observation_size,)
+
+
+def test_harvest_policy_takes_a_loaded_agent():
+    agent = musclepat.load_agent(ROOT / "agents/quick/seed_4")
+    lib = musclepat.harvest_policy(agent, env=agent.make_env(), episodes=1)
+    assert len(lib) > 10 and lib.total_steps > 100
+
+
+def test_a_missing_or_bad_folder_is_named(tmp_path):
+    with pytest.raises(ValueError, match="no config.toml"):
+        musclepat.load_agent(tmp_path)
+    (tmp_path / "config.toml").write_text('learner = "sac"\n')
+    with pytest.raises(ValueError, match='learner = "sac": must be one of ddpg, dqn, ppo'):
+        musclepat.load_agent(tmp_path)
+    with pytest.raises(ValueError, match="conditions"):
+        musclepat.load_agent(ROOT / "agents/quick/seed_4").make_env(conditions="round3")
