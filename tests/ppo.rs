@@ -234,6 +234,22 @@ fn init_from_starts_a_stage_from_a_trained_agent() {
     };
     let err = format!("{:#}", train(&wider, &root.path().join("wider"), false, false).unwrap_err());
     assert!(err.contains("init_from") && err.contains("src"), "{err}");
+    // A stage cut between its checkpoint's two renames, its source gone: the checkpoint is
+    // recovered before the source is asked for, and the run resumes to the uninterrupted bytes.
+    let cut = root.path().join("cut");
+    let longer = PpoTrainConfig {
+        total_steps: 2048,
+        checkpoint_every: 512,
+        ..next.clone()
+    };
+    train(&longer, &stage.with_file_name("whole"), false, false).unwrap();
+    train_until(&longer, &cut, false, false, Some(1024)).unwrap();
+    std::fs::rename(cut.join("checkpoint"), cut.join(".checkpoint.old")).unwrap();
+    std::fs::rename(&src, root.path().join("moved")).unwrap();
+    train(&longer, &cut, true, false).unwrap();
+    for f in ["checkpoint/model.safetensors", "checkpoint/state.json", "updates.csv", "train.csv"] {
+        assert_eq!(bytes(&cut, f), bytes(&stage.with_file_name("whole"), f), "{f}");
+    }
 }
 
 /// Every head runs on Pendulum (a box of one torque): finite losses, greedy actions inside

@@ -117,7 +117,7 @@ pub fn train_with(
     let (obs_dim, act_dim) = (env.observation_size(), low.len());
     // A resumed run has its own checkpoint: the source need not be there any more.
     if let Some(src) = cfg.init_from.as_ref()
-        && !offpolicy::resumable(dir, resume)?
+        && !crate::run::resumable(dir, resume)?
     {
         if cfg.env == "runner" {
             let file = src.join("config.toml");

@@ -208,8 +208,7 @@ impl<'a> Run<'a> {
         let mut agent = PpoAgent::new(obs_dim, &space, p, &mut rng(cfg.seed, 0))?;
         // A checkpoint cut by a crash is recovered first: a run that can resume has its own
         // weights and need not find its source.
-        crate::run::recover_agent_folder(dir, true)?;
-        let resuming = resume && ckpt_dir(dir).join("state.json").exists();
+        let resuming = crate::run::resumable(dir, resume)?;
         if let Some(src) = &cfg.init_from
             && !resuming
         {

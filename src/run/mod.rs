@@ -22,7 +22,7 @@ pub use eval::{
 pub use expansion::Expansion;
 pub use folder::{
     agent_dirs, best_weights, ckpt_dir, config_has_table, ensure_total_covers_checkpoint, kept_agent, load_saved_config,
-    recover_agent_folder, seed_path,
+    recover_agent_folder, resumable, seed_path,
 };
 pub use progress::{progress_bar, progress_visible};
 pub use replay::{Batch, ReplayBuffer};

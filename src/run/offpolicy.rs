@@ -212,12 +212,6 @@ pub fn checkpoint_step(dir: &Path) -> Result<u64> {
     Ok(c.step)
 }
 
-/// Whether `dir` holds a checkpoint to resume from (finishing an interrupted folder write first).
-pub fn resumable(dir: &Path, resume: bool) -> Result<bool> {
-    super::recover_agent_folder(dir, true)?;
-    Ok(resume && ckpt_dir(dir).join("state.json").exists())
-}
-
 /// Train `learner` on `env` into `dir`; with `resume`, continue bit-for-bit from its last
 /// checkpoint.
 pub fn train<L: Learner, C: Serialize + PartialEq>(
@@ -234,7 +228,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let mut attempt = Attempt::default();
     let header = format!("{CSV_COLUMNS}{}", L::COLUMNS);
     // `train.csv` as this invocation starts it: the rows up to the checkpoint, or the header.
-    let log = if resumable(dir, resume)? {
+    let log = if super::resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
         if saved != *c.config {
             if !differs_only_in_free_fields(&saved, c.config)? {
