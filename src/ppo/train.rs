@@ -243,15 +243,7 @@ impl<'a> Run<'a> {
             next_done: vec![false; n],
         };
         let log = start_logs(cfg, dir, resuming, &mut agent, &mut st)?;
-        let events = if cfg.tensorboard {
-            EventLog::create(dir, &log, st.step)?
-        } else {
-            let stale = dir.join(crate::run::tensorboard::EVENT_FILE);
-            if stale.exists() {
-                std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
-            }
-            EventLog::off()
-        };
+        let events = crate::run::resume::event_log(dir, cfg.tensorboard, &log, st.step)?;
         let append = |p: &Path| {
             std::fs::OpenOptions::new()
                 .append(true)
@@ -458,9 +450,9 @@ impl<'a> Run<'a> {
     }
 }
 
-/// A run folder's config and logs: on resume, the saved config checked against `cfg` (the
-/// fields a resume may change: logging, threads, the run's length), the checkpoint's weights
-/// and state restored and the logs cut back to it; else fresh files. The `train.csv` text kept.
+/// A run folder's config and logs: on resume, the saved config checked against `cfg`
+/// ([`crate::run::resume::FREE_FIELDS`] may differ), the checkpoint's weights and state
+/// restored and the logs cut back to it; else fresh files. The `train.csv` text kept.
 fn start_logs(cfg: &PpoTrainConfig, dir: &Path, resuming: bool, agent: &mut PpoAgent, st: &mut State) -> Result<String> {
     let (csv_path, upd_path, ck) = (dir.join("train.csv"), dir.join("updates.csv"), ckpt_dir(dir));
     if !resuming {
@@ -471,34 +463,13 @@ fn start_logs(cfg: &PpoTrainConfig, dir: &Path, resuming: bool, agent: &mut PpoA
         write_atomic(&csv_path, fresh.as_bytes())?;
         return Ok(fresh);
     }
-    let keep = |path: &Path, rows: u64| -> Result<String> {
-        let text = read_to_string(path)?;
-        Ok(text.lines().take(1 + rows as usize).collect::<Vec<_>>().join("\n") + "\n")
-    };
     let saved = PpoTrainConfig::load_saved(&dir.join("config.toml"))?;
-    let free = |c: &PpoTrainConfig| PpoTrainConfig {
-        tensorboard: true,
-        total_steps: 0,
-        ppo: super::PpoConfig {
-            threads: 0,
-            ..c.ppo.clone()
-        },
-        ..c.clone()
-    };
-    if free(&saved) != free(cfg) {
-        bail!(
-            "{}: config differs from the run being resumed (use the saved config, or a new --out)",
-            dir.join("config.toml").display()
-        );
-    }
-    write_atomic(&dir.join("config.toml"), toml::to_string_pretty(cfg)?.as_bytes())?;
+    crate::run::resume::check_config(dir, &saved, cfg)?;
     agent.load(&ck.join("model.safetensors"), true)?;
     let text = read_to_string(&ck.join("state.json"))?;
     *st = serde_json::from_str(&text).with_context(|| format!("{}: invalid training state", ck.join("state.json").display()))?;
     crate::run::ensure_total_covers_checkpoint(dir, cfg.total_steps, st.step)?;
-    // Rows written after the checkpoint will be written again.
-    let log = keep(&csv_path, st.csv_rows)?;
-    write_atomic(&csv_path, log.as_bytes())?;
-    write_atomic(&upd_path, keep(&upd_path, st.update_rows)?.as_bytes())?;
+    crate::run::resume::trim_log(&upd_path, st.update_rows)?;
+    let log = crate::run::resume::trim_log(&csv_path, st.csv_rows)?;
     Ok(log)
 }

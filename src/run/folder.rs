@@ -106,9 +106,3 @@ pub fn load_saved_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<
         .try_into()
         .with_context(|| format!("{}: invalid config", path.display()))
 }
-
-/// Whether `dir` holds a checkpoint to resume from (finishing an interrupted folder write first).
-pub fn resumable(dir: &Path, resume: bool) -> Result<bool> {
-    recover_agent_folder(dir, true)?;
-    Ok(resume && ckpt_dir(dir).join("state.json").exists())
-}

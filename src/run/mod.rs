@@ -10,6 +10,7 @@ pub mod offpolicy;
 pub mod progress;
 pub mod replay;
 pub mod restart;
+pub mod resume;
 pub mod stall;
 pub mod stats;
 pub mod sum_tree;
@@ -22,11 +23,12 @@ pub use eval::{
 pub use expansion::Expansion;
 pub use folder::{
     agent_dirs, best_weights, ckpt_dir, config_has_table, ensure_total_covers_checkpoint, kept_agent, load_saved_config,
-    recover_agent_folder, resumable, seed_path,
+    recover_agent_folder, seed_path,
 };
 pub use progress::{progress_bar, progress_visible};
 pub use replay::{Batch, ReplayBuffer};
 pub use restart::{Attempt, RestartConfig, Verdict};
+pub use resume::resumable;
 pub use stall::StallConfig;
 
 /// Seed of the env for a given training episode (so a resumed run meets the same episodes).

@@ -5,7 +5,7 @@
 
 use super::{
     Attempt, RestartConfig, StallConfig, VALIDATION_SEED_BASE, Verdict, ckpt_dir, episode_seed, evaluate_policy_from, progress_bar,
-    progress_visible, record_validation, tensorboard::EventLog, validation_row,
+    progress_visible, record_validation, validation_row,
 };
 use crate::env::{Env, Step};
 use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
@@ -144,30 +144,6 @@ macro_rules! loop_config {
     };
 }
 
-/// Config fields a resume may change: those that do not change what a run computes (what it
-/// logs, the threads an update uses), and `total_steps`, which extends (or ends sooner) a run
-/// from its checkpoint on; a top-level name or a `table.name` path.
-const FREE_FIELDS: [&str; 3] = ["tensorboard", "dqn.update_threads", "total_steps"];
-
-/// Whether two configs are the same but for [`FREE_FIELDS`].
-fn differs_only_in_free_fields<C: Serialize>(a: &C, b: &C) -> Result<bool> {
-    let strip = |c: &C| -> Result<toml::Value> {
-        let mut v = toml::Value::try_from(c)?;
-        for f in FREE_FIELDS {
-            let (table, name) = f.split_once('.').map_or((None, f), |(t, n)| (Some(t), n));
-            let t = match table {
-                Some(t) => v.get_mut(t).and_then(toml::Value::as_table_mut),
-                None => v.as_table_mut(),
-            };
-            if let Some(t) = t {
-                t.remove(name);
-            }
-        }
-        Ok(v)
-    };
-    Ok(strip(a)? == strip(b)?)
-}
-
 /// Everything besides weights and replay that a bit-for-bit resume needs.
 #[derive(Serialize, Deserialize)]
 struct State<S> {
@@ -230,16 +206,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     // `train.csv` as this invocation starts it: the rows up to the checkpoint, or the header.
     let log = if super::resumable(dir, resume)? {
         let saved = (c.load_saved)(&dir.join("config.toml"))?;
-        if saved != *c.config {
-            if !differs_only_in_free_fields(&saved, c.config)? {
-                bail!(
-                    "{}: config differs from the run being resumed (use the saved config, or a new --out)",
-                    dir.join("config.toml").display()
-                );
-            }
-            // The event file is rebuilt from the CSV logs below, so the folder says the new setting.
-            write_atomic(&dir.join("config.toml"), toml::to_string_pretty(c.config)?.as_bytes())?;
-        }
+        super::resume::check_config(dir, &saved, c.config)?;
         learner.load_checkpoint(&ck)?;
         let text = read_to_string(&ck.join("state.json"))?;
         let st: State<L::State> =
@@ -249,11 +216,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         attempt = st.attempt;
         learner.restore(st.learner);
         truncate_restarts(dir, attempt.index)?;
-        // Drop log rows written after the checkpoint: they will be written again.
-        let log = read_to_string(&csv_path)?;
-        let kept = log.lines().take(1 + csv_rows as usize).collect::<Vec<_>>().join("\n") + "\n";
-        write_atomic(&csv_path, kept.as_bytes())?;
-        kept
+        super::resume::trim_log(&csv_path, csv_rows)?
     } else {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         write_atomic(&dir.join("config.toml"), toml::to_string_pretty(c.config)?.as_bytes())?;
@@ -265,16 +228,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
         truncate_restarts(dir, 0)?;
         fresh
     };
-    let mut events = if c.tensorboard {
-        EventLog::create(dir, &log, step)?
-    } else {
-        // A run without one leaves no earlier run's file beside its own train.csv.
-        let stale = dir.join(super::tensorboard::EVENT_FILE);
-        if stale.exists() {
-            std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
-        }
-        EventLog::off()
-    };
+    let mut events = super::resume::event_log(dir, c.tensorboard, &log, step)?;
     let mut csv = std::fs::OpenOptions::new()
         .append(true)
         .open(&csv_path)
@@ -430,38 +384,9 @@ fn truncate_restarts(dir: &Path, rows: u64) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{State, differs_only_in_free_fields};
+    use super::State;
     use crate::run::restart::Attempt;
     use rand::Rng as _;
-
-    #[derive(serde::Serialize)]
-    struct Inner {
-        lr: f64,
-        update_threads: usize,
-    }
-
-    #[derive(serde::Serialize)]
-    struct Config {
-        tensorboard: bool,
-        seed: u64,
-        dqn: Inner,
-    }
-
-    fn config(tensorboard: bool, seed: u64, lr: f64, update_threads: usize) -> Config {
-        Config {
-            tensorboard,
-            seed,
-            dqn: Inner { lr, update_threads },
-        }
-    }
-
-    #[test]
-    fn a_resume_may_change_the_logging_and_the_threads_only() {
-        let saved = config(true, 0, 1e-3, 0);
-        assert!(differs_only_in_free_fields(&saved, &config(false, 0, 1e-3, 1)).unwrap());
-        assert!(!differs_only_in_free_fields(&saved, &config(true, 1, 1e-3, 0)).unwrap());
-        assert!(!differs_only_in_free_fields(&saved, &config(true, 0, 3e-4, 2)).unwrap());
-    }
 
     /// `state.json` gives back the very floats it was written with (the parameter-noise scale,
     /// the best validation score, a restart's running sum): a resume goes on from the same bits.
