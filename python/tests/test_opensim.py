@@ -106,13 +106,24 @@ def test_the_transfer_report_pairs_courses(tmp_path):
     from musclepat.opensim import evaluate
 
     res = evaluate(str(ROOT / "agents/sprint/seed_0"), best=True, episodes=1, conditions="round2")
-    for key in ("mean_distance", "falls", "episodes", "musclepat_mean_distance", "musclepat_falls", "distance_ci95"):
+    for key in ("mean_distance", "falls", "stalled", "episodes", "musclepat_mean_distance", "musclepat_falls", "distance_ci95"):
         assert key in res
     ep = res["per_episode"][0]
     assert len(ep["env_desc"]["obstacles"]) == 10
     assert ep["opensim"]["steps"] >= 1 and res["episodes"] == 1
     with pytest.raises(ValueError, match="conditions"):
         evaluate(str(ROOT / "agents/sprint/seed_0"), conditions="round3")
+
+
+def test_a_stalled_opensim_step_ends_its_episode_flagged():
+    from musclepat.opensim import RunEnv
+    from musclepat.opensim.transfer import Agent, opensim_episode
+
+    agent = Agent(str(ROOT / "agents/sprint/seed_0"), best=True)
+    o = opensim_episode(agent, RunEnv(max_obstacles=10), 2, 0, step_seconds=1e-9)
+    assert (o["steps"], o["stalled"]) == (1, True) and o["seconds"] > 0
+    o = opensim_episode(agent, RunEnv(max_obstacles=10), 2, 0, max_steps=3)
+    assert (o["steps"], o["stalled"]) == (3, False)
 
 
 def test_record_writes_a_rollout_env_compare_reads(tmp_path, cli):

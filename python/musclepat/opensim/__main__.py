@@ -1,6 +1,7 @@
 """``python -m musclepat.opensim``: does an agent transfer to the 2017 env?
 
   eval AGENT [--best] [--episodes N] [--conditions round1|round2] [--jobs J] [--json]
+       [--step-seconds S] [--episode-seconds S]
       closed-loop episodes in OpenSim, each beside the same course in musclepat
   check-adapter ACTIONS.csv [--steps 200] [--json]
       the observation adapter's feature frame against musclepat's own on shared states
@@ -25,6 +26,8 @@ def main(argv=None):
     e.add_argument("--first-seed", type=int, default=0, help="course seed of the first episode (the 2017 draw)")
     e.add_argument("--jobs", type=int, default=1, help="episodes run at once (one per core)")
     e.add_argument("--json", action="store_true", help="one JSON object")
+    e.add_argument("--step-seconds", type=float, default=60.0, help="a step longer than this ends its episode as stalled")
+    e.add_argument("--episode-seconds", type=float, default=1800.0, help="an episode longer than this ends as stalled")
     r = sub.add_parser("record", help="open-loop OpenSim rollouts of recorded excitations")
     r.add_argument("actions", nargs="+", help="CSV files, a row of 18 excitations per control step")
     r.add_argument("--out", required=True)
@@ -62,20 +65,33 @@ def main(argv=None):
         def progress(r):
             o, m = r["opensim"], r["musclepat"]
             print(
-                f"course {r['seed']}: OpenSim {o['distance']:.2f} m in {o['steps']} steps{' (fell)' if o['fell'] else ''}; "
+                f"course {r['seed']}: OpenSim {o['distance']:.2f} m in {o['steps']} steps{' (fell)' if o['fell'] else ''}"
+                f"{' (stalled)' if o['stalled'] else ''}; "
                 f"musclepat {m['distance']:.2f} m{' (fell)' if m['fell'] else ''}",
                 file=sys.stderr,
                 flush=True,
             )
 
-        res = evaluate(a.agent, a.best, a.episodes, a.conditions, a.first_seed, a.jobs, progress)
+        if a.step_seconds <= 0 or a.episode_seconds <= 0:
+            p.error("--step-seconds and --episode-seconds must be > 0")
+        res = evaluate(
+            a.agent,
+            a.best,
+            a.episodes,
+            a.conditions,
+            a.first_seed,
+            a.jobs,
+            progress,
+            step_seconds=a.step_seconds,
+            episode_seconds=a.episode_seconds,
+        )
         if a.json:
             print(json.dumps(res))
         else:
             lo, hi = res["distance_ci95"]
             mlo, mhi = res["musclepat_distance_ci95"]
             print(f"{a.agent}{' (best)' if a.best else ''}: {res['episodes']} episodes, difficulty {res['difficulty']}, {res['max_obstacles']} obstacles")
-            print(f"  OpenSim (2017 RunEnv): {res['mean_distance']:.2f} m ({lo:.2f}-{hi:.2f}), {res['falls']} falls")
+            print(f"  OpenSim (2017 RunEnv): {res['mean_distance']:.2f} m ({lo:.2f}-{hi:.2f}), {res['falls']} falls, {res['stalled']} stalled")
             print(f"  musclepat, same courses: {res['musclepat_mean_distance']:.2f} m ({mlo:.2f}-{mhi:.2f}), {res['musclepat_falls']} falls")
     else:
         import os

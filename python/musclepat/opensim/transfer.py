@@ -3,6 +3,7 @@ OpenSim (``RunEnv``) beside the same agent in musclepat on the paired course."""
 
 import json
 import math
+import time
 
 import numpy as np
 
@@ -29,26 +30,47 @@ class Agent:
         return np.asarray(self.trained.act(obs), dtype=np.float64)
 
 
-def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000):
+STEP_SECONDS = 60.0  # a 10 ms OpenSim step takes 0.03-0.3 s; minutes means the integrator stalls
+EPISODE_SECONDS = 1800.0
+
+
+def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000, step_seconds=STEP_SECONDS, episode_seconds=EPISODE_SECONDS):
     """One closed-loop episode in OpenSim: distance (pelvis x travelled), steps, fall, the
-    course, and the excitations of every control step."""
+    course, and the excitations of every control step. A step longer than ``step_seconds`` or
+    an episode longer than ``episode_seconds`` of wall clock ends the episode there with
+    ``stalled`` set (OpenSim's integrator can take minutes over one step; the distance is the
+    one reached)."""
     observer = Observer(agent.runner.get("observation"))
     env.reset(difficulty=difficulty, seed=seed, env_desc=env_desc)
     observer.reset()
     obs = observer.observe(env)
     x0 = env.current_state[1]
-    actions, steps, done, action = [], 0, False, None
+    actions, steps, done, action, stalled = [], 0, False, None, False
+    start = time.monotonic()
     while not done and steps < max_steps:
         if steps % agent.action_repeat == 0:
             action = agent.act(obs)
+        t = time.monotonic()
         _, _, done, info = env.step(action)
         actions.append([float(a) for a in action])
         steps += 1
         obs = observer.observe(env)
+        now = time.monotonic()
         if "error" in info:
             break
+        if not done and (now - t > step_seconds or now - start > episode_seconds):
+            stalled = True
+            break
     fell = env.current_state[2] < 0.65
-    return {"distance": env.current_state[1] - x0, "steps": steps, "fell": bool(fell), "env_desc": env.env_desc, "actions": actions}
+    return {
+        "distance": env.current_state[1] - x0,
+        "steps": steps,
+        "fell": bool(fell),
+        "stalled": stalled,
+        "seconds": time.monotonic() - start,
+        "env_desc": env.env_desc,
+        "actions": actions,
+    }
 
 
 def musclepat_episode(agent, env_desc, difficulty, max_obstacles, seed):
@@ -69,12 +91,13 @@ def musclepat_episode(agent, env_desc, difficulty, max_obstacles, seed):
 
 
 def _episode(job):
-    path, best, difficulty, max_obstacles, seed = job
+    path, best, difficulty, max_obstacles, seed, step_seconds, episode_seconds = job
     agent = Agent(path, best)
     env = RunEnv(max_obstacles=max_obstacles)
-    o = opensim_episode(agent, env, difficulty, seed)
+    o = opensim_episode(agent, env, difficulty, seed, step_seconds=step_seconds, episode_seconds=episode_seconds)
     m = musclepat_episode(agent, o["env_desc"], difficulty, max_obstacles, seed)
-    return {"seed": seed, "opensim": {k: o[k] for k in ("distance", "steps", "fell")}, "musclepat": m, "env_desc": o["env_desc"]}
+    kept = ("distance", "steps", "fell", "stalled", "seconds")
+    return {"seed": seed, "opensim": {k: o[k] for k in kept}, "musclepat": m, "env_desc": o["env_desc"]}
 
 
 def bootstrap_ci(xs, n=2000, seed=0):
@@ -87,10 +110,22 @@ def bootstrap_ci(xs, n=2000, seed=0):
     return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
 
 
-def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=1, progress=None):
+def evaluate(
+    path,
+    best=False,
+    episodes=10,
+    conditions=None,
+    first_seed=0,
+    jobs=1,
+    progress=None,
+    step_seconds=STEP_SECONDS,
+    episode_seconds=EPISODE_SECONDS,
+):
     """Closed-loop episodes of the agent at ``path`` in OpenSim (course seeds ``first_seed`` on,
     drawn by the 2017 code), each paired with the same course in musclepat; ``progress`` is
-    called with each episode's result as it ends."""
+    called with each episode's result as it ends. An OpenSim episode that stalls (a step over
+    ``step_seconds``, the episode over ``episode_seconds``) ends there and is counted in
+    ``stalled``."""
     agent = Agent(path, best)
     if conditions is None:
         difficulty, max_obstacles = int(agent.runner.get("difficulty", 0)), int(agent.runner.get("max_obstacles", 3))
@@ -98,7 +133,7 @@ def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=
         difficulty, max_obstacles = CONDITIONS[conditions]
     else:
         raise ValueError(f"conditions: {conditions!r}, expected one of {sorted(CONDITIONS)}")
-    jobs_list = [(path, best, difficulty, max_obstacles, first_seed + i) for i in range(episodes)]
+    jobs_list = [(path, best, difficulty, max_obstacles, first_seed + i, step_seconds, episode_seconds) for i in range(episodes)]
     results = []
     if jobs > 1:
         import multiprocessing as mp
@@ -128,6 +163,7 @@ def evaluate(path, best=False, episodes=10, conditions=None, first_seed=0, jobs=
         "mean_distance": float(np.mean(od)),
         "distance_ci95": bootstrap_ci(od),
         "falls": sum(r["opensim"]["fell"] for r in results),
+        "stalled": sum(r["opensim"]["stalled"] for r in results),
         "mean_steps": float(np.mean([r["opensim"]["steps"] for r in results])),
         "musclepat_mean_distance": float(np.mean(md)),
         "musclepat_distance_ci95": bootstrap_ci(md),
