@@ -1,5 +1,5 @@
 //! The one door for every trained agent: [`open_agent`] opens any agent folder (DDPG, DQN,
-//! DecQN, PPO; final or validation-kept weights) as a [`TrainedAgent`], recognising its
+//! DecQN, PPO, SAC; final or validation-kept weights) as a [`TrainedAgent`], recognising its
 //! learner by its `config.toml`'s `learner` key (a folder saved before the key is recognised
 //! by its tables, so every shipped agent opens unchanged). Every consumer (`eval`, `harvest`,
 //! `ladder`, `ace`, the figures, a DQN's demonstrator, Python) comes in here; a stage below
@@ -27,6 +27,7 @@ const LEARNERS: &[(&str, Door)] = &[
     ("ddpg", crate::ddpg::trained::open),
     ("dqn", crate::dqn::trained::open),
     ("ppo", crate::ppo::trained::open),
+    ("sac", crate::sac::trained::open),
 ];
 
 /// The door as a value, for the stages below it (the harvester, a DQN's demonstrator).

@@ -34,6 +34,7 @@ pub mod pipeline;
 pub mod ppo;
 pub mod presets;
 pub mod run;
+pub mod sac;
 pub mod util;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.

@@ -124,12 +124,26 @@ fn a_new_run_names_its_learner_and_a_foreign_one_is_refused() {
     std::fs::write(run.join("config.toml"), text.replacen("learner = \"ddpg\"", "learner = \"ppo\"", 1)).unwrap();
     let e = format!("{:#}", open_agent(&run, false).err().unwrap());
     assert!(e.contains("config.toml"), "{e}");
-    std::fs::write(run.join("config.toml"), text.replacen("learner = \"ddpg\"", "learner = \"sac\"", 1)).unwrap();
+    std::fs::write(run.join("config.toml"), text.replacen("learner = \"ddpg\"", "learner = \"a2c\"", 1)).unwrap();
     let e = format!("{:#}", open_agent(&run, false).err().unwrap());
-    assert!(e.contains("config.toml: learner = \"sac\": must be one of ddpg, dqn, ppo"), "{e}");
+    assert!(
+        e.contains("config.toml: learner = \"a2c\": must be one of ddpg, dqn, ppo, sac"),
+        "{e}"
+    );
     std::fs::write(run.join("config.toml"), text.replacen("learner = \"ddpg\"", "learner = 3", 1)).unwrap();
     let e = format!("{:#}", open_agent(&run, false).err().unwrap());
     assert!(e.contains("learner = 3 is not a string"), "{e}");
+    // A mutated env name (found by fuzz/open_agent): named with its file and field.
+    std::fs::write(
+        run.join("config.toml"),
+        text.replacen("env = \"pendulum\"", "env = \"perdulum\"", 1),
+    )
+    .unwrap();
+    let e = format!("{:#}", open_agent(&run, false).err().unwrap());
+    assert!(
+        e.contains("config.toml") && e.contains("env = \"perdulum\": must be one of pendulum, cartpole, runner"),
+        "{e}"
+    );
     let e = format!("{:#}", open_agent(tmp.path(), false).err().unwrap());
     assert!(e.contains("not an agent folder (no config.toml)"), "{e}");
 }

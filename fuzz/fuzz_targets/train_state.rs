@@ -16,7 +16,7 @@ fuzz_target!(|data: &[u8]| {
     } else {
         let run = common::copy_run(&t.dqn, tmp.path());
         std::fs::write(run.join("checkpoint/state.json"), state).unwrap();
-        musclepat::dqn::train(&t.dqn_cfg, &run, true, false).map(|_| ())
+        musclepat::dqn::train(&t.dqn_cfg, &run, true, false, musclepat::agent::DOOR).map(|_| ())
     };
     if let Err(e) = result {
         assert!(format!("{e:#}").contains("state.json"), "{e:#}");

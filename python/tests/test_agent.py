@@ -48,8 +48,8 @@ def test_harvest_policy_takes_a_loaded_agent():
 def test_a_missing_or_bad_folder_is_named(tmp_path):
     with pytest.raises(ValueError, match="no config.toml"):
         musclepat.load_agent(tmp_path)
-    (tmp_path / "config.toml").write_text('learner = "sac"\n')
-    with pytest.raises(ValueError, match='learner = "sac": must be one of ddpg, dqn, ppo'):
+    (tmp_path / "config.toml").write_text('learner = "a2c"\n')
+    with pytest.raises(ValueError, match='learner = "a2c": must be one of ddpg, dqn, ppo, sac'):
         musclepat.load_agent(tmp_path)
     with pytest.raises(ValueError, match="conditions"):
         musclepat.load_agent(ROOT / "agents/quick/seed_4").make_env(conditions="round3")

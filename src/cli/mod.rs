@@ -21,10 +21,12 @@ mod ladder;
 mod patterns;
 mod plot;
 mod ppo_train;
+mod sac_train;
 mod train;
 
 use self::{
-    ace::*, dqn_train::*, env_tools::*, eval::*, explore::*, harvest_runs::*, ladder::*, patterns::*, plot::*, ppo_train::*, train::*,
+    ace::*, dqn_train::*, env_tools::*, eval::*, explore::*, harvest_runs::*, ladder::*, patterns::*, plot::*, ppo_train::*, sac_train::*,
+    train::*,
 };
 
 #[derive(Parser)]
@@ -57,6 +59,9 @@ enum Cmd {
     /// Train PPO agents (Bernoulli muscles, Gaussian or Beta excitations, categorical
     /// actions), one per seed, one per core.
     Ppo(PpoArgs),
+    /// Train discrete SAC agents over a pattern library's patterns (or a discrete env's
+    /// actions), one per seed, one per core.
+    Sac(SacArgs),
     /// Evaluate actor/critic ensembles choosing among actor proposals and library patterns.
     Ace(AceArgs),
     /// Continue trained DDPG agents, exploring with the library pattern of highest Q.
@@ -188,6 +193,7 @@ pub fn run() -> Result<()> {
         Cmd::Patterns(c) => cmd_patterns(c),
         Cmd::Dqn(a) => cmd_dqn(a),
         Cmd::Ppo(a) => cmd_ppo(a),
+        Cmd::Sac(a) => cmd_sac(a),
         Cmd::Ace(a) => cmd_ace(a),
         Cmd::Explore(a) => cmd_explore(a),
         Cmd::Ladder(a) => cmd_ladder(a),

@@ -429,6 +429,7 @@ impl TrainConfig {
     /// runner's, DDPG's with its noise, exploration's, the restart judge's and the stall's.
     pub fn validate(&self) -> Result<()> {
         crate::run::agent::check_learner(&self.learner, "ddpg")?;
+        crate::env::check_name(&self.env)?;
         use crate::util::{ensure_in, ensure_min};
         crate::run::check_schedule(
             self.total_steps,

@@ -3,7 +3,7 @@
 
 use super::Agent;
 use super::train::load_agent;
-use crate::run::agent::{AgentEnv, Critic, Decision, Open, TrainedAgent, weights_folder};
+use crate::run::agent::{AgentEnv, Critic, Decision, Open, TrainedAgent, saved_config, weights_folder};
 use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use std::path::{Path, PathBuf};
@@ -18,6 +18,7 @@ pub struct TrainedDdpg {
 /// Open the DDPG agent in `dir` (its final weights, `best/`'s, or its target actor).
 pub fn open(dir: &Path, how: &Open) -> Result<Box<dyn TrainedAgent>> {
     let folder = weights_folder(dir, how.best)?;
+    saved_config(&folder, super::TrainConfig::validate)?;
     let (mut agent, cfg) = load_agent(&folder).with_context(|| format!("opening the DDPG agent {}", folder.display()))?;
     if how.target_actor {
         agent.act_with_target_actor()?;

@@ -356,6 +356,7 @@ impl DqnTrainConfig {
     /// Every setting in its range, and the combinations that depend on each other.
     pub fn validate(&self) -> Result<()> {
         crate::run::agent::check_learner(&self.learner, "dqn")?;
+        crate::env::check_name(&self.env)?;
         use crate::util::ensure_min;
         crate::run::check_schedule(
             self.total_steps,

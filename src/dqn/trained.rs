@@ -3,7 +3,7 @@
 
 use super::decqn::{self, Bounds, DecqnAgent};
 use super::{DqnAgent, DqnTrainConfig, build_env, load_agent};
-use crate::run::agent::{AgentEnv, Critic, Decision, Open, TrainedAgent};
+use crate::run::agent::{AgentEnv, Critic, Decision, Open, TrainedAgent, saved_config};
 use crate::run::best_weights;
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
@@ -38,7 +38,7 @@ fn agent_env(cfg: &DqnTrainConfig) -> AgentEnv {
 pub fn open(dir: &Path, how: &Open) -> Result<Box<dyn TrainedAgent>> {
     how.refuse_target_actor(dir, "DQN")?;
     let context = || format!("opening the DQN agent {}", dir.display());
-    let cfg = DqnTrainConfig::load_saved(&dir.join("config.toml")).with_context(context)?;
+    let cfg: DqnTrainConfig = saved_config(dir, DqnTrainConfig::validate).with_context(context)?;
     if cfg.dqn.decoupled {
         let (agent, cfg) = decqn::load_agent(dir, how.best).with_context(context)?;
         let ends = decqn::bounds(&build_env(&cfg)?, &cfg)?;

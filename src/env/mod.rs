@@ -160,6 +160,17 @@ pub fn check_action(action: &[f32], n: usize, env: &str) -> Result<()> {
 /// The registered environment names.
 pub const ENV_NAMES: [&str; 3] = ["pendulum", "cartpole", "runner"];
 
+/// An error unless `name` is an env [`make`] builds (a config's `env` field).
+pub fn check_name(name: &str) -> Result<()> {
+    let known = ["pendulum", "Pendulum-v1", "cartpole", "CartPole-v1", "runner", "RunEnv"];
+    crate::util::ensure_setting(
+        "env",
+        format!("{name:?}"),
+        &format!("one of {}", ENV_NAMES.join(", ")),
+        known.contains(&name),
+    )
+}
+
 /// Build an environment by name. `difficulty` applies to the runner only.
 pub fn make(name: &str, runner: &RunnerConfig) -> Result<Box<dyn Env>> {
     Ok(match name {

@@ -250,6 +250,7 @@ impl PpoTrainConfig {
     /// Every setting in its range, and the combinations that depend on each other.
     pub fn validate(&self) -> Result<()> {
         crate::run::agent::check_learner(&self.learner, "ppo")?;
+        crate::env::check_name(&self.env)?;
         crate::run::check_schedule(
             self.total_steps,
             self.checkpoint_every,

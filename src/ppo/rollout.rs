@@ -70,8 +70,8 @@ pub(super) struct Samples {
 }
 
 impl Run<'_> {
-    /// 1. `num_steps` steps of every env from `obs` (left at the observations the next
-    /// rollout starts from); a finished episode is logged.
+    /// Step 1: `num_steps` steps of every env from `obs` (left at the observations the
+    /// next rollout starts from); a finished episode is logged.
     pub(super) fn rollout(&mut self, obs: &mut Vec<f32>) -> Result<Rollout> {
         let p = &self.cfg.ppo;
         let (n, t_len, obs_dim, aw, gamma) = (p.num_envs, p.num_steps, self.obs_dim, self.aw, p.gamma);
@@ -180,8 +180,8 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// 2. Advantages (GAE), bootstrapped from the value of `next_obs` (where the next rollout
-    /// starts), returns, and with `mirror` the mirror images.
+    /// Step 2: advantages (GAE), bootstrapped from the value of `next_obs` (where the next
+    /// rollout starts), returns, and with `mirror` the mirror images.
     pub(super) fn advantages(&self, r: Rollout, next_obs: &[f32]) -> Result<Samples> {
         let p = &self.cfg.ppo;
         let (n, t_len, gamma, lam) = (p.num_envs, p.num_steps, p.gamma, p.gae_lambda);

@@ -285,7 +285,7 @@ impl<'a> Run<'a> {
         (self.st.step - self.step0) as f64 / self.t0.elapsed().as_secs_f64().max(1e-9)
     }
 
-    /// 3. `update_epochs` passes over shuffled minibatches (fewer past `target_kl`).
+    /// Step 3: `update_epochs` passes over shuffled minibatches (fewer past `target_kl`).
     fn update(&mut self, s: &Samples, clip: f64) -> Result<Losses> {
         let p = &self.cfg.ppo;
         let minibatch = p.num_envs * p.num_steps / p.num_minibatches;
@@ -372,7 +372,7 @@ impl<'a> Run<'a> {
         Ok(total)
     }
 
-    /// 4. The update's scalars: an `updates.csv` row, TensorBoard, the progress line.
+    /// Step 4: the update's scalars: an `updates.csv` row, TensorBoard, the progress line.
     fn log_update(&mut self, l: &Losses, explained_variance: f64, bar: &indicatif::ProgressBar, progress: bool) -> Result<()> {
         let sps = self.sps();
         let st = &mut self.st;
@@ -408,8 +408,8 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// 5. Validation of the greedy policy every `eval_every` env steps, keeping the best in
-    /// `best/`.
+    /// Step 5: validation of the greedy policy every `eval_every` env steps, keeping the best
+    /// in `best/`.
     fn validate(&mut self) -> Result<()> {
         let (cfg, dir) = (self.cfg, self.dir);
         if cfg.eval_every == 0 || self.st.step / cfg.eval_every <= self.st.last_eval {

@@ -3,7 +3,7 @@
 
 use super::PpoAgent;
 use super::evaluate::load_agent;
-use crate::run::agent::{AgentEnv, Decision, Open, Sampler, TrainedAgent};
+use crate::run::agent::{AgentEnv, Decision, Open, Sampler, TrainedAgent, saved_config, weights_folder};
 use crate::util::Rng;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -18,6 +18,7 @@ pub struct TrainedPpo {
 /// Open the PPO agent in `dir` (final weights, or `best/`'s).
 pub fn open(dir: &Path, how: &Open) -> Result<Box<dyn TrainedAgent>> {
     how.refuse_target_actor(dir, "PPO")?;
+    saved_config(&weights_folder(dir, how.best)?, super::PpoTrainConfig::validate)?;
     let (agent, cfg) = load_agent(dir, how.best).with_context(|| format!("opening the PPO agent {}", dir.display()))?;
     let env = AgentEnv {
         env: cfg.env.clone(),

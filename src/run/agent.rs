@@ -226,6 +226,15 @@ pub fn weights_folder(dir: &Path, best: bool) -> Result<PathBuf> {
     super::kept_agent(dir).with_context(|| format!("{}: no best weights (train with eval_every > 0)", dir.display()))
 }
 
+/// The config an agent folder saved (`config.toml`, with the physics of its version), every
+/// setting checked by `validate`; an error names the file.
+pub fn saved_config<T: serde::de::DeserializeOwned>(dir: &Path, validate: impl Fn(&T) -> Result<()>) -> Result<T> {
+    let path = dir.join("config.toml");
+    let cfg: T = super::load_saved_config(&path)?;
+    validate(&cfg).with_context(|| format!("{}", path.display()))?;
+    Ok(cfg)
+}
+
 /// Check a config's `learner` key against the learner reading it.
 pub fn check_learner(found: &str, expected: &str) -> Result<()> {
     if found != expected {
