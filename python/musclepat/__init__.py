@@ -44,10 +44,10 @@ for _id, _kwargs in [
     ("musclepat/RunnerFeatures-v0", {"observation": "features"}),
 ]:
     if _id not in _gym.registry:
-        # The env truncates at 1000 steps itself: no TimeLimit wrapper.
         _gym.register(
             id=_id,
             entry_point="musclepat.env:RunnerEnv",
             vector_entry_point="musclepat.vector:RunnerVectorEnv",
             kwargs=_kwargs,
+            max_episode_steps=MAX_STEPS,  # 10 s; the env truncates there itself (fewer with action_repeat)
         )

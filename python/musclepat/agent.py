@@ -53,7 +53,11 @@ class TrainedAgent:
             raise ValueError(f"{self.path}: trained on {self.env_name!r}; make_env builds the runner")
         trained = json.loads(self._core.env_json(conditions))
         runner = dict(trained["runner"])
-        kwargs: dict[str, Any] = {"difficulty": runner.pop("difficulty"), "action_repeat": trained["action_repeat"]}
+        kwargs: dict[str, Any] = {
+            "difficulty": runner.pop("difficulty"),
+            "max_obstacles": runner.pop("max_obstacles"),
+            "action_repeat": trained["action_repeat"],
+        }
         kwargs.update(overrides)
         extra = dict(kwargs.pop("config", None) or {})
         runner.update(extra)

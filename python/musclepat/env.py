@@ -12,6 +12,8 @@ from gymnasium import spaces
 from . import _core
 
 OBSERVATIONS = ("2017", "features")
+# The 2017 rounds as `musclepat eval --conditions` sets them: difficulty 2 and the obstacles.
+CONDITIONS = {"round1": 3, "round2": 10}
 
 
 def runner_config(
@@ -54,7 +56,8 @@ class RunnerEnv(gym.Env):
     physics blow-up (`info["blew_up"]`). `info` also holds `distance` (m from the start) and
     `shaping` (optional reward shaping, apart from the reward).
 
-    `action_repeat` holds each action for that many control steps (10 ms each), summing their
+    `conditions="round2"` (or "round1") runs a 2017 round's course: difficulty 2 and its 10 (3)
+    obstacles, over the `difficulty` and `max_obstacles` given. `action_repeat` holds each action for that many control steps (10 ms each), summing their
     rewards and stopping at an episode's end, as an agent trained with it decides (every 40 ms
     for 4).
 
@@ -74,7 +77,12 @@ class RunnerEnv(gym.Env):
         width: int = 360,
         height: int = 420,
         action_repeat: int = 1,
+        conditions: str | None = None,
     ):
+        if conditions is not None:
+            if conditions not in CONDITIONS:
+                raise ValueError(f"conditions: {conditions!r}, expected one of {sorted(CONDITIONS)}")
+            difficulty, max_obstacles = 2, CONDITIONS[conditions]
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r}, expected None or 'rgb_array'")
         self._settings = dict(observation=observation, history=history, max_obstacles=max_obstacles, config=config)

@@ -53,3 +53,24 @@ def test_a_missing_or_bad_folder_is_named(tmp_path):
         musclepat.load_agent(tmp_path)
     with pytest.raises(ValueError, match="conditions"):
         musclepat.load_agent(ROOT / "agents/quick/seed_4").make_env(conditions="round3")
+
+
+def test_gym_make_takes_the_2017_conditions_and_an_action_repeat():
+    import gymnasium as gym
+
+    env = gym.make("musclepat/Runner-v0", conditions="round2", action_repeat=4)
+    assert env.spec.max_episode_steps == musclepat.MAX_STEPS
+    core = env.unwrapped
+    assert (core.difficulty, core.config()["max_obstacles"], core.action_repeat) == (2, 10, 4)
+    obs, _ = env.reset(seed=0)
+    steps = 0
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(np.zeros(18, dtype=np.float32))
+        steps += 1
+        done = terminated or truncated
+    assert info["fell"] and steps < musclepat.MAX_STEPS // 4  # limp muscles fall within 2.5 s
+    with pytest.raises(ValueError, match="conditions"):
+        musclepat.RunnerEnv(conditions="round3")
+    with pytest.raises(ValueError, match="action_repeat"):
+        musclepat.RunnerEnv(action_repeat=0)

@@ -18,6 +18,7 @@ pub mod evaluate;
 mod loss;
 pub mod policy;
 mod rollout;
+mod state;
 pub mod train;
 pub mod trained;
 

@@ -4,70 +4,12 @@
 
 use super::CSV_HEADER;
 use super::agent::PpoAgent;
-use super::train::{EnvState, Run, mean};
+use super::state::{EnvState, Rollout, Run, Samples, mean};
 use crate::env::ActionSpace;
 use anyhow::Result;
 use candle_core::{Device, Tensor};
-use serde::{Deserialize, Serialize};
+
 use std::io::Write as _;
-
-/// Reward scaling by the running spread of each env's discounted return (CleanRL's
-/// `NormalizeReward`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub(super) struct RewardNorm {
-    pub(super) mean: f64,
-    pub(super) var: f64,
-    pub(super) count: f64,
-    pub(super) returns: Vec<f64>,
-}
-
-impl RewardNorm {
-    fn scale(&mut self, rewards: &[f64], dones: &[bool], gamma: f64, clip: f64) -> Vec<f64> {
-        for (r, &x) in self.returns.iter_mut().zip(rewards) {
-            *r = *r * gamma + x;
-        }
-        let n = rewards.len() as f64;
-        let m = self.returns.iter().sum::<f64>() / n;
-        let v = self.returns.iter().map(|r| (r - m).powi(2)).sum::<f64>() / n;
-        let delta = m - self.mean;
-        let total = self.count + n;
-        self.mean += delta * n / total;
-        self.var = (self.var * self.count + v * n + delta * delta * self.count * n / total) / total;
-        self.count = total;
-        let out = rewards.iter().map(|r| (r / (self.var + 1e-8).sqrt()).clamp(-clip, clip)).collect();
-        for (r, &d) in self.returns.iter_mut().zip(dones) {
-            if d {
-                *r = 0.0;
-            }
-        }
-        out
-    }
-}
-
-/// One rollout, time-major (sample `t * num_envs + i` is env `i` at step `t`).
-pub(super) struct Rollout {
-    /// Normalised observations, as the networks read them.
-    pub(super) obs: Vec<f32>,
-    /// The raw observations (for their mirror images).
-    pub(super) raw: Vec<f32>,
-    pub(super) act: Vec<f32>,
-    pub(super) logp: Vec<f32>,
-    pub(super) val: Vec<f32>,
-    pub(super) rew: Vec<f32>,
-    pub(super) done: Vec<f32>,
-}
-
-/// The update's samples: a rollout with its advantages and returns (and, with `mirror`, their
-/// mirror images after them).
-pub(super) struct Samples {
-    pub(super) obs: Vec<f32>,
-    pub(super) act: Vec<f32>,
-    pub(super) logp: Vec<f32>,
-    pub(super) val: Vec<f32>,
-    pub(super) adv: Vec<f32>,
-    pub(super) ret: Vec<f32>,
-    pub(super) explained_variance: f64,
-}
 
 impl Run<'_> {
     /// Step 1: `num_steps` steps of every env from `obs` (left at the observations the

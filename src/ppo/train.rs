@@ -20,17 +20,16 @@
 
 use super::agent::PpoAgent;
 use super::loss::{ChunkGrads, GRAD_CHUNKS, Minibatch};
-use super::rollout::{RewardNorm, Samples};
+use super::state::{EnvState, RewardNorm, Run, Samples, State, mean};
 use super::{CSV_HEADER, PolicyHead, PpoTrainConfig, UPDATES_HEADER};
 use crate::env::vector::{Autoreset, Lockstep};
 use crate::env::wrappers::ActionRepeat;
-use crate::env::{ActionSpace, Env, MirrorMap, make};
-use crate::run::tensorboard::EventLog;
+use crate::env::{Env, MirrorMap, make};
 use crate::run::{EvalStats, VALIDATION_SEED_BASE, ckpt_dir, episode_seed, evaluate_policy_from, record_validation, validation_row};
-use crate::util::{Rng, read_to_string, rng, write_atomic, write_folder_atomic};
+use crate::util::{read_to_string, rng, write_atomic, write_folder_atomic};
 use anyhow::{Context, Result, bail};
 use rand::seq::SliceRandom;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::io::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -48,33 +47,6 @@ pub struct PpoSummary {
     pub recent_return: f64,
     /// Env steps per second over this invocation.
     pub sps: f64,
-}
-
-/// One env's place: its episode's seed index, the actions it has taken in it (replayed on
-/// resume), and the episode's return and length so far.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub(super) struct EnvState {
-    pub(super) episode: u64,
-    pub(super) actions: Vec<Vec<f32>>,
-    pub(super) ret: f64,
-    pub(super) len: u64,
-}
-
-/// Everything besides weights that a bit-for-bit resume needs (`checkpoint/state.json`).
-#[derive(Serialize, Deserialize)]
-pub(super) struct State {
-    pub(super) step: u64,
-    pub(super) update: u64,
-    pub(super) episode: u64,
-    pub(super) rng: Rng,
-    pub(super) csv_rows: u64,
-    pub(super) update_rows: u64,
-    pub(super) last_eval: u64,
-    pub(super) best_score: Option<f64>,
-    pub(super) envs: Vec<EnvState>,
-    pub(super) reward_norm: Option<RewardNorm>,
-    /// The observations the next step reads were already folded into the normalisation.
-    pub(super) next_done: Vec<bool>,
 }
 
 /// The env of a config, with its action repeat.
@@ -108,10 +80,6 @@ pub fn train_many(cfg: &PpoTrainConfig, seeds: &[u64], out: &Path, resume: bool,
     crate::util::per_core(&configs, |c| {
         train(c, &out.join(format!("seed_{}", c.seed)), resume, progress).map(|r| (c.seed, r))
     })
-}
-
-pub(super) fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Train (or with `resume`, continue bit for bit) one PPO agent into `dir`.
@@ -156,28 +124,6 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
         recent_return: if run.recent.is_empty() { f64::NAN } else { mean(&run.recent) },
         sps: run.sps(),
     })
-}
-
-/// A run in progress: the agent, its envs in lockstep, the counters and the open logs.
-pub(super) struct Run<'a> {
-    pub(super) cfg: &'a PpoTrainConfig,
-    pub(super) dir: &'a Path,
-    pub(super) agent: PpoAgent,
-    pub(super) vec: Lockstep<ActionRepeat>,
-    pub(super) st: State,
-    pub(super) space: ActionSpace,
-    pub(super) mirror: Option<MirrorMap>,
-    pub(super) obs_dim: usize,
-    /// The policy's action width.
-    pub(super) aw: usize,
-    pub(super) threads: usize,
-    pub(super) csv: std::fs::File,
-    pub(super) upd: std::fs::File,
-    pub(super) events: EventLog,
-    /// Returns of the last 10 training episodes.
-    pub(super) recent: Vec<f64>,
-    pub(super) t0: Instant,
-    pub(super) step0: u64,
 }
 
 /// An update's scalars, one entry per minibatch.
