@@ -519,6 +519,7 @@ fn saved_configs_that_predate_a_physics_setting_load_with_the_physics_they_ran_o
         "body_velocities",
         "root_frame",
         "moving_points",
+        "obstacle_contact",
     ] {
         runner.remove(key);
     }

@@ -334,3 +334,80 @@ fn nan_excitation_is_an_error_and_feet_start_on_the_floor() {
     assert!((lowest - 0.05).abs() < 1e-6, "lowest sphere centre {lowest}");
     assert!(obs[2] > 0.91 && obs[2] < 0.96, "pelvis y {}", obs[2]);
 }
+
+/// The 2017 final's two quirks (osim-rl v1.5 on OpenSim) are settings: the "left psoas"
+/// strength weakens glut_max_l, and every obstacle is physically a 0.1 m sphere whatever radius
+/// the observation reports.
+#[test]
+fn the_2017_quirks_are_settings_off_by_default() {
+    use musclepat::env::runner::{LeftPsoas, ObstacleRadius};
+    let base = RunnerConfig {
+        difficulty: 2,
+        ..Default::default()
+    };
+    let quirks = RunnerConfig {
+        left_psoas: LeftPsoas::GlutMaxL,
+        obstacle_radius: ObstacleRadius::Osim2017,
+        ..base.clone()
+    };
+    let (mut a, mut b) = (RunEnv::new(base), RunEnv::new(quirks));
+    let (oa, ob) = (a.reset(Some(3)), b.reset(Some(3)));
+    let (sa, sb) = (*a.strengths(), *b.strengths());
+    // The same draw, on the other muscle; the observation reports the one weakened.
+    assert!(sa[12] != 1.0 && sa[11] == 1.0, "{sa:?}");
+    assert_eq!((sb[11], sb[12], sb[3]), (sa[12], 1.0, sa[3]));
+    let left = a.observation_names().iter().position(|n| n == "strength_iliopsoas_l").unwrap();
+    assert_eq!((oa[left], ob[left]), (sa[12] as f32, sb[11] as f32));
+    // The same obstacles reported; bodies of 0.1 m.
+    let drawn = a.obstacle_bodies();
+    assert!(drawn.iter().any(|o| (o[2] - 0.1).abs() > 1e-3), "{drawn:?}");
+    assert!(b.obstacle_bodies().iter().zip(&drawn).all(|(q, d)| q[..2] == d[..2] && q[2] == 0.1));
+    assert_eq!(oa, ob, "the same course observed: the quirks are in the physics only");
+}
+
+/// Regression (2026-12-25): under Hunt-Crossley contact the obstacles sat on the floor's body,
+/// which the feet's contact joints join to the feet with contacts disabled, so the feet passed
+/// through them. They are felt now; `obstacle_contact = "legacy"` (every run saved before)
+/// keeps the old build, bit for bit a course without obstacles.
+#[test]
+fn the_feet_meet_the_obstacles_under_compliant_contact() {
+    use musclepat::env::runner::{ContactModel, ObstacleContact};
+    let trace = |cfg: RunnerConfig, obstacles: Vec<[f64; 3]>| {
+        let mut env = RunEnv::new(cfg);
+        env.set_course(Some(musclepat::env::runner::Course {
+            obstacles,
+            muscles: [1.0; 18],
+        }))
+        .unwrap();
+        env.reset(Some(0));
+        let mut out = Vec::new();
+        for _ in 0..40 {
+            let s = env.step(&[0.0; 18]).unwrap();
+            out.push(s.observation);
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        out
+    };
+    let under = vec![[0.1, 0.0, 0.15]];
+    let felt = RunnerConfig::default();
+    assert_eq!(
+        (felt.contact, felt.obstacle_contact),
+        (ContactModel::HuntCrossley, ObstacleContact::Felt)
+    );
+    let legacy = RunnerConfig {
+        obstacle_contact: ObstacleContact::Legacy,
+        ..Default::default()
+    };
+    let none = trace(felt.clone(), vec![]);
+    assert_ne!(trace(felt, under.clone())[..2], none[..2], "the obstacle under the feet is felt");
+    // The legacy build: not felt at all (only the observation's obstacle entries differ).
+    let passed = trace(legacy.clone(), under.clone());
+    let skeleton = |o: &Vec<f32>| o[..36].to_vec();
+    assert!(passed.iter().zip(&trace(legacy, vec![])).all(|(a, b)| skeleton(a) == skeleton(b)));
+    // Saved configs without the field load as the legacy build.
+    let mut table: toml::Table = toml::from_str("contact = \"hunt_crossley\"").unwrap();
+    musclepat::env::runner::fill_legacy_physics(&mut table);
+    assert_eq!(table["obstacle_contact"].as_str(), Some("legacy"));
+}

@@ -35,7 +35,11 @@ class RunnerVectorEnv(gym.vector.VectorEnv):
         config: dict[str, Any] | None = None,
         threads: int | None = None,
         render_mode: str | None = None,
+        max_episode_steps: int | None = None,
     ):
+        # `gym.make_vec` passes the spec's limit; the runners truncate at MAX_STEPS themselves.
+        if max_episode_steps is not None and int(max_episode_steps) != _core.MAX_STEPS:
+            raise ValueError(f"max_episode_steps: {max_episode_steps}; the runners truncate at {_core.MAX_STEPS} steps")
         if render_mode is not None:
             raise ValueError("RunnerVectorEnv does not render; use RunnerEnv(render_mode='rgb_array')")
         cfg = runner_config(difficulty, observation, history, max_obstacles, config)

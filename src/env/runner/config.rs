@@ -65,6 +65,18 @@ pub struct RunnerConfig {
     /// (+0.1745 rad, hyperextension): `clamped` (at the range's end, as OpenSim 4.6; the
     /// default) or `extrapolated` (see [`MovingPoints`]).
     pub moving_points: MovingPoints,
+    /// Which muscle difficulty 2's "left psoas" strength weakens (and entry 36 of the 2017
+    /// observation reports): `iliopsoas_l` (the default) or `glut_max_l`, as osim-rl v1.5
+    /// does (see [`LeftPsoas`]).
+    pub left_psoas: LeftPsoas,
+    /// The obstacles' bodies' radius: `drawn` (the radius the observation reports; the
+    /// default) or `osim2017` (every obstacle a 0.1 m sphere whatever radius is reported, as
+    /// osim-rl v1.5 runs them; see [`ObstacleRadius`]).
+    pub obstacle_radius: ObstacleRadius,
+    /// Whether the feet meet the obstacles: `felt` (the default) or `legacy`, as every run
+    /// saved before 2026-12-25 was built, where under `contact = "hunt_crossley"` the feet pass
+    /// through them (see [`ObstacleContact`]).
+    pub obstacle_contact: ObstacleContact,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
@@ -95,6 +107,9 @@ impl Default for RunnerConfig {
             body_velocities: BodyVelocities::Current,
             root_frame: RootFrame::CentreOfMass,
             moving_points: MovingPoints::Clamped,
+            left_psoas: LeftPsoas::IliopsoasL,
+            obstacle_radius: ObstacleRadius::Drawn,
+            obstacle_contact: ObstacleContact::Felt,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
             reset_noise_scale: 0.0,
@@ -183,6 +198,68 @@ pub enum MovingPoints {
     /// knee angle itself (measured: docs/opensim.md). The default.
     #[default]
     Clamped,
+}
+
+/// Whether the feet meet the obstacles (`[runner] obstacle_contact`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleContact {
+    /// The obstacles on a fixed body of their own: the feet's spheres meet them under every
+    /// contact model. The default.
+    #[default]
+    Felt,
+    /// The obstacles on the floor's body, as every run saved before 2026-12-25 was built:
+    /// under `contact = "hunt_crossley"` the feet's contact joints join that body to the feet
+    /// with contacts between them disabled, so the feet pass through every obstacle (found
+    /// 2026-12-25: a sprinter runs 36.7 m through a course and 36.2 m with none); under rigid
+    /// contact they are felt.
+    Legacy,
+}
+
+/// The muscle that difficulty 2's left psoas strength factor weakens (`[runner] left_psoas`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LeftPsoas {
+    /// `iliopsoas_l` (muscle 12), as the 2017 rules describe. The default.
+    #[default]
+    IliopsoasL,
+    /// `glut_max_l` (muscle 11), as osim-rl v1.5's code does (it indexes the muscle set by
+    /// the right leg's psoas index minus one): the 2017 final's physics. The observation's
+    /// "left psoas" strength is then muscle 11's, as that code read it.
+    GlutMaxL,
+}
+
+impl LeftPsoas {
+    /// The index of the muscle weakened.
+    pub fn muscle(self) -> usize {
+        match self {
+            Self::IliopsoasL => 12,
+            Self::GlutMaxL => 11,
+        }
+    }
+}
+
+/// The bodies the obstacles are (`[runner] obstacle_bodies`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleRadius {
+    /// Spheres of the radius drawn, the one the observation reports. The default.
+    #[default]
+    Drawn,
+    /// Every obstacle a sphere of radius 0.1 m at the drawn centre, whatever radius the
+    /// observation reports: osim-rl v1.5 sets radius and stiffness after OpenSim's
+    /// `initSystem`, which does not propagate them (found porting it; the 2017 final ran so).
+    Osim2017,
+}
+
+impl ObstacleRadius {
+    /// The radius of the body of an obstacle drawn with radius `r`.
+    pub fn radius(self, r: f64) -> f64 {
+        match self {
+            Self::Drawn => r,
+            Self::Osim2017 => 0.1,
+        }
+    }
 }
 
 /// Where the joint limits (OpenSim's `CoordinateLimitForce`) are evaluated within a substep
@@ -404,6 +481,7 @@ impl RunnerConfig {
             ("body_velocities", name(serde_json::json!(self.body_velocities))),
             ("root_frame", name(serde_json::json!(self.root_frame))),
             ("moving_points", name(serde_json::json!(self.moving_points))),
+            ("obstacle_contact", name(serde_json::json!(self.obstacle_contact))),
         ]
     }
 
@@ -433,18 +511,20 @@ impl RunnerConfig {
             root_frame: RootFrame::Origin,
             fibre_substeps: 1,
             moving_points: MovingPoints::Extrapolated,
+            obstacle_contact: ObstacleContact::Legacy,
             ..Self::default()
         }
     }
 
     /// This config on the default physics of 2026-12-24 (`fibre_substeps = 4`, `continuous`
-    /// activation, `extrapolated` patella), every agent shipped until 2026-12-25 trained on it;
-    /// the rest (difficulty, observation, shaping, ...) kept.
+    /// activation, `extrapolated` patella, `legacy` obstacles), every agent shipped until
+    /// 2026-12-25 trained on it; the rest (difficulty, observation, shaping, ...) kept.
     pub fn on_physics_of_2026_12_24(self) -> Self {
         Self {
             fibre_substeps: 4,
             activation: ActivationDynamics::Continuous,
             moving_points: MovingPoints::Extrapolated,
+            obstacle_contact: ObstacleContact::Legacy,
             ..self
         }
     }
@@ -471,6 +551,7 @@ pub fn fill_legacy_physics(runner: &mut toml::Table) {
         ("body_velocities", "lagged"),
         ("root_frame", "origin"),
         ("moving_points", "extrapolated"),
+        ("obstacle_contact", "legacy"),
     ] {
         runner.entry(key).or_insert_with(|| toml::Value::String(legacy.into()));
     }

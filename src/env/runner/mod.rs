@@ -45,8 +45,8 @@ mod tracking;
 mod world;
 
 pub use config::{
-    ActivationDynamics, BodyVelocities, Conditions, ContactModel, LimitEvaluation, MovingPoints, MuscleCoupling, MuscleStart, RootFrame,
-    RunnerConfig, StartPose, fill_legacy_physics,
+    ActivationDynamics, BodyVelocities, Conditions, ContactModel, LeftPsoas, LimitEvaluation, MovingPoints, MuscleCoupling, MuscleStart,
+    ObstacleContact, ObstacleRadius, RootFrame, RunnerConfig, StartPose, fill_legacy_physics,
 };
 pub use coupling::limit_torque;
 pub use observation::{muscle_names, observation_names, runner_mirror};
@@ -331,6 +331,15 @@ impl RunEnv {
     /// The course set by [`Self::set_course`], if any.
     pub fn course(&self) -> Option<&Course> {
         self.course.as_ref()
+    }
+
+    /// The obstacles' bodies `[x, y, r]` as the physics has them (their radius under
+    /// `runner.obstacle_radius`; the observation reports the drawn one).
+    pub fn obstacle_bodies(&self) -> Vec<[f64; 3]> {
+        self.obstacles
+            .iter()
+            .map(|o| [o.x, o.y, self.cfg.obstacle_radius.radius(o.r)])
+            .collect()
     }
 
     /// Muscle strength factors (psoas randomisation at difficulty >= 2).

@@ -33,7 +33,7 @@ impl RunEnv {
             talus: [talus[0].0, talus[1].0],
             toes_vel: [toes[0].1, toes[1].1],
             talus_vel: [talus[0].1, talus[1].1],
-            psoas: [self.strength[3], self.strength[12]],
+            psoas: [self.strength[3], self.strength[self.cfg.left_psoas.muscle()]],
             next,
             prev,
         };
@@ -76,7 +76,7 @@ impl RunEnv {
         o.extend(Self::body_point(&b[FOOT[0]], m.toes_origin));
         o.extend(b[FOOT[1]].pos);
         o.extend(b[FOOT[0]].pos);
-        o.push(self.strength[12]); // iliopsoas_l (the 2017 code read glut_max_l here)
+        o.push(self.strength[self.cfg.left_psoas.muscle()]); // the left psoas (glut_max_l in the 2017 code)
         o.push(self.strength[3]); // iliopsoas_r
         let px = p.pos[0];
         match self.obstacles.iter().find(|ob| ob.x + ob.r >= px) {

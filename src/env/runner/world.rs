@@ -116,13 +116,19 @@ impl RunEnv {
                 .build();
             w.colliders.insert_with_parent(floor, ground, &mut w.bodies);
         }
-        for o in &self.obstacles {
-            let c = ColliderBuilder::ball(o.r as f32)
-                .translation(Vector::new(o.x as f32, o.y as f32))
+        // On a body of their own: the contact joints disable contacts between the feet and
+        // `ground` (`obstacle_contact = "legacy"` keeps them there, as runs before 2026-12-25).
+        let course = match self.cfg.obstacle_contact {
+            ObstacleContact::Felt => w.bodies.insert(RigidBodyBuilder::fixed().build()),
+            ObstacleContact::Legacy => ground,
+        };
+        for [x, y, r] in self.obstacle_bodies() {
+            let c = ColliderBuilder::ball(r as f32)
+                .translation(Vector::new(x as f32, y as f32))
                 .friction(0.0)
                 .collision_groups(world_group)
                 .build();
-            w.colliders.insert_with_parent(c, ground, &mut w.bodies);
+            w.colliders.insert_with_parent(c, course, &mut w.bodies);
         }
         if let Some((mb, _)) = w.multibody_joints.get(joints[0][0]) {
             for link in mb.links() {
@@ -357,7 +363,7 @@ impl RunEnv {
         self.obstacles
             .sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)).then(a.r.total_cmp(&b.r)));
         if self.cfg.difficulty >= 2 {
-            for idx in [3, 12] {
+            for idx in [3, self.cfg.left_psoas.muscle()] {
                 let n: f64 = StandardNormal.sample(&mut self.rng);
                 self.strength[idx] = (1.0 - 0.1 * n).max(0.5);
             }
