@@ -105,11 +105,19 @@ fn shipped_quick_agents_survive_perturbed_starts() {
     // Other conditions: a difficulty and runner settings, each checked and named.
     let round2 = musclepat::run::EvalEnv {
         difficulty: Some(2),
-        sets: vec!["runner.max_obstacles=10".into()],
+        sets: vec![
+            "runner.max_obstacles=10".into(),
+            "runner.left_psoas=glut_max_l".into(),
+            "runner.obstacle_radius=osim2017".into(),
+        ],
         ..Default::default()
     };
     let r = round2.apply(&musclepat::env::RunnerConfig::default()).unwrap();
     assert_eq!((r.difficulty, r.max_obstacles), (2, 10));
+    assert_eq!(
+        (r.left_psoas, r.obstacle_radius),
+        (musclepat::env::LeftPsoas::GlutMaxL, musclepat::env::ObstacleRadius::Osim2017)
+    );
     // The same by name, recorded as such.
     let named = musclepat::run::EvalEnv {
         conditions: Some(musclepat::env::Conditions::Round2),

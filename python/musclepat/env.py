@@ -12,8 +12,10 @@ from gymnasium import spaces
 from . import _core
 
 OBSERVATIONS = ("2017", "features")
-# The 2017 rounds as `musclepat eval --conditions` sets them: difficulty 2 and the obstacles.
+# The 2017 rounds as `musclepat eval --conditions` sets them: difficulty 2, the obstacles, and
+# the two quirks of osim-rl v1.5 that the rounds ran with.
 CONDITIONS = {"round1": 3, "round2": 10}
+QUIRKS_2017 = {"left_psoas": "glut_max_l", "obstacle_radius": "osim2017"}
 
 
 def runner_config(
@@ -57,7 +59,8 @@ class RunnerEnv(gym.Env):
     `shaping` (optional reward shaping, apart from the reward).
 
     `conditions="round2"` (or "round1") runs a 2017 round's course: difficulty 2 and its 10 (3)
-    obstacles, over the `difficulty` and `max_obstacles` given. `action_repeat` holds each action for that many control steps (10 ms each), summing their
+    obstacles, over the `difficulty` and `max_obstacles` given, with the 2017 code's quirks
+    (`left_psoas="glut_max_l"`, `obstacle_radius="osim2017"`; `config` may set them back). `action_repeat` holds each action for that many control steps (10 ms each), summing their
     rewards and stopping at an episode's end, as an agent trained with it decides (every 40 ms
     for 4).
 
@@ -83,6 +86,7 @@ class RunnerEnv(gym.Env):
             if conditions not in CONDITIONS:
                 raise ValueError(f"conditions: {conditions!r}, expected one of {sorted(CONDITIONS)}")
             difficulty, max_obstacles = 2, CONDITIONS[conditions]
+            config = {**QUIRKS_2017, **(config or {})}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r}, expected None or 'rgb_array'")
         self._settings = dict(observation=observation, history=history, max_obstacles=max_obstacles, config=config)

@@ -62,6 +62,8 @@ def test_gym_make_takes_the_2017_conditions_and_an_action_repeat():
     assert env.spec.max_episode_steps == musclepat.MAX_STEPS
     core = env.unwrapped
     assert (core.difficulty, core.config()["max_obstacles"], core.action_repeat) == (2, 10, 4)
+    # The 2017 code's quirks come with its conditions, as `--conditions round2` sets them.
+    assert (core.config()["left_psoas"], core.config()["obstacle_radius"]) == ("glut_max_l", "osim2017")
     obs, _ = env.reset(seed=0)
     steps = 0
     done = False

@@ -15,7 +15,7 @@ pub mod wrappers;
 
 pub use cartpole::CartPole;
 pub use pendulum::Pendulum;
-pub use runner::{Conditions, ContactModel, FibreSolver, MuscleCoupling, RunEnv, RunnerConfig};
+pub use runner::{Conditions, ContactModel, FibreSolver, LeftPsoas, MuscleCoupling, ObstacleRadius, RunEnv, RunnerConfig};
 
 /// What an action is.
 #[derive(Debug, Clone, PartialEq)]

@@ -108,7 +108,7 @@ pub fn train_until(cfg: &PpoTrainConfig, dir: &Path, resume: bool, progress: boo
         run.st.update += 1;
         run.log_update(&losses, samples.explained_variance, &bar, progress)?;
         run.validate()?;
-        if run.st.step - last_ckpt >= cfg.checkpoint_every || run.st.update >= num_updates {
+        if run.schedule().checkpoint_due(run.st.step, last_ckpt, run.st.update >= num_updates) {
             run.checkpoint()?;
             last_ckpt = run.st.step;
             if stop_after.is_some_and(|s| run.st.step >= s) {
@@ -354,14 +354,21 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
+    /// When this run validates and checkpoints, in env steps.
+    fn schedule(&self) -> crate::run::Schedule {
+        crate::run::Schedule {
+            eval_every: self.cfg.eval_every,
+            checkpoint_every: self.cfg.checkpoint_every,
+        }
+    }
+
     /// Step 5: validation of the greedy policy every `eval_every` env steps, keeping the best
     /// in `best/`.
     fn validate(&mut self) -> Result<()> {
         let (cfg, dir) = (self.cfg, self.dir);
-        if cfg.eval_every == 0 || self.st.step / cfg.eval_every <= self.st.last_eval {
+        if !self.schedule().validation_due(self.st.step, &mut self.st.last_eval) {
             return Ok(());
         }
-        self.st.last_eval = self.st.step / cfg.eval_every;
         let agent = &self.agent;
         let validate = |noise: Option<f64>, episodes: usize| -> Result<EvalStats> {
             let mut c = cfg.clone();

@@ -11,6 +11,7 @@ pub mod progress;
 pub mod replay;
 pub mod restart;
 pub mod resume;
+pub mod schedule;
 pub mod stall;
 pub mod stats;
 pub mod sum_tree;
@@ -29,6 +30,7 @@ pub use progress::{progress_bar, progress_visible};
 pub use replay::{Batch, ReplayBuffer};
 pub use restart::{Attempt, RestartConfig, Verdict};
 pub use resume::resumable;
+pub use schedule::Schedule;
 pub use stall::StallConfig;
 
 /// Seed of the env for a given training episode (so a resumed run meets the same episodes).

@@ -237,6 +237,10 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
     let t0 = Instant::now();
     let step0 = step;
     let mut last_ckpt = step;
+    let schedule = super::Schedule {
+        eval_every: c.eval_every,
+        checkpoint_every: c.checkpoint_every,
+    };
     let mut recent: Vec<f64> = Vec::new();
 
     while step < c.total_steps {
@@ -288,8 +292,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
             );
         }
         let mut verdict = Verdict::Wait;
-        if c.eval_every > 0 && step / c.eval_every > last_eval {
-            last_eval = step / c.eval_every;
+        if schedule.validation_due(step, &mut last_eval) {
             let mut validate = |make: &MakeEnv, episodes: usize| {
                 evaluate_policy_from(make()?.as_mut(), episodes.max(1), VALIDATION_SEED_BASE, |o| learner.policy(o))
             };
@@ -316,7 +319,7 @@ pub fn train<L: Learner, C: Serialize + PartialEq>(
                 eprintln!("[{}] step {step}: restart, attempt {}", dir.display(), attempt.index);
             }
         }
-        if step - last_ckpt >= c.checkpoint_every || step >= c.total_steps {
+        if schedule.checkpoint_due(step, last_ckpt, step >= c.total_steps) {
             csv.flush()?;
             let st = State {
                 step,

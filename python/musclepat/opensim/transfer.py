@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import _core
 from ..agent import load_agent
+from ..env import QUIRKS_2017
 from .adapter import Observer
 from .runenv import RunEnv
 
@@ -75,8 +76,8 @@ def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000,
 
 def musclepat_episode(agent, env_desc, difficulty, max_obstacles, seed):
     """The same agent in musclepat on the course ``env_desc`` (obstacles and strengths as the
-    2017 env drew them)."""
-    cfg = dict(agent.runner, difficulty=difficulty, max_obstacles=max_obstacles)
+    2017 env drew them), on its own physics with the 2017 env's quirks, which OpenSim has."""
+    cfg = dict(agent.runner, difficulty=difficulty, max_obstacles=max_obstacles, **QUIRKS_2017)
     runner = _core.Runner(json.dumps(cfg))
     runner.set_course(json.dumps({"obstacles": env_desc["obstacles"], "muscles": env_desc["muscles"]}))
     obs = runner.reset(seed)

@@ -340,7 +340,9 @@ pub enum RootFrame {
 /// The conditions a 2017 round was graded on, by name (`--conditions round2`): difficulty 2
 /// (obstacles and a psoas weakness per episode) with round 1's 3 obstacles or round 2's 10,
 /// laid out as osim-rl v1.5 does (the first three in x 1-5 m, each further one 2-4 m past the
-/// last).
+/// last), and the two quirks of that code that the rounds ran with: the "left psoas" weakness
+/// on `glut_max_l` ([`LeftPsoas::GlutMaxL`]) and every obstacle a 0.1 m body
+/// ([`ObstacleRadius::Osim2017`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Conditions {
@@ -359,13 +361,17 @@ impl Conditions {
                 Self::Round1 => 3,
                 Self::Round2 => 10,
             },
+            left_psoas: LeftPsoas::GlutMaxL,
+            obstacle_radius: ObstacleRadius::Osim2017,
             ..runner.clone()
         }
     }
 
-    /// Whether `runner` runs under these conditions.
+    /// Whether `runner` runs these conditions' course (difficulty and obstacles; the quirks
+    /// aside, so a run trained on the course before they were part of it is still named so).
     pub fn holds(self, runner: &RunnerConfig) -> bool {
-        self.apply(runner) == *runner
+        let r = self.apply(runner);
+        (r.difficulty, r.max_obstacles) == (runner.difficulty, runner.max_obstacles)
     }
 
     /// The name `--conditions` takes.
