@@ -102,6 +102,11 @@ pub fn read_to_string(path: &Path) -> Result<String> {
 
 /// Read a CSV of numbers (with or without a header row) into rows.
 pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
+    Ok(read_number_lines(path)?.into_iter().map(|(_, r)| r).collect())
+}
+
+/// [`read_number_rows`] with each row's line number in the file (from 1).
+pub fn read_number_lines(path: &Path) -> Result<Vec<(usize, Vec<f32>)>> {
     let text = read_to_string(path)?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -111,7 +116,7 @@ pub fn read_number_rows(path: &Path) -> Result<Vec<Vec<f32>>> {
         }
         let parsed: std::result::Result<Vec<f32>, _> = line.split(',').map(|s| s.trim().parse::<f32>()).collect();
         match parsed {
-            Ok(r) => rows.push(r),
+            Ok(r) => rows.push((i + 1, r)),
             Err(_) if i == 0 => continue, // header
             Err(e) => anyhow::bail!("{}: line {}: not a number row ({e}): {line:?}", path.display(), i + 1),
         }

@@ -240,9 +240,14 @@ fn harvest_from_action_csvs() {
     std::fs::write(&bad, format!("{}\n0.1,0.2\n", row(P1))).unwrap();
     let err = format!("{:#}", harvest::harvest_actions(&[bad], 0.5).unwrap_err());
     assert!(
-        err.contains("bad.csv") && err.contains("row 2") && err.contains("expected 18"),
+        err.contains("bad.csv") && err.contains("line 2 has 2 numbers") && err.contains("expected 18"),
         "{err}"
     );
+    // A 2-column file is refused at its first row, not saved as a 2-muscle library.
+    let narrow = dir.path().join("narrow.csv");
+    std::fs::write(&narrow, "a,b\n0.1,0.9\n").unwrap();
+    let err = format!("{:#}", harvest::harvest_actions(&[narrow], 0.5).unwrap_err());
+    assert!(err.contains("narrow.csv: line 2 has 2 numbers, expected 18"), "{err}");
     let nan = dir.path().join("nan.csv");
     std::fs::write(&nan, format!("{}\n", row(P1).replacen("0.99", "NaN", 1))).unwrap();
     let err = format!("{:#}", harvest::harvest_actions(&[nan], 0.5).unwrap_err());

@@ -69,20 +69,33 @@ fn env_info_and_rollout_work_for_every_env() {
     let out = bin().args(["env", "info", "--env", "runner"]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success());
+    let row = |i: usize, name: &str| format!("\n{i:>5}  {name}");
     assert!(
-        text.contains("obs[2] pelvis_ty") && text.contains("act[0] hamstrings_r") && text.contains("act[17] tib_ant_l"),
+        text.starts_with("runner: 41 observations, 18 continuous actions")
+            && text.contains(&row(2, "pelvis_ty"))
+            && text
+                .lines()
+                .any(|l| l.starts_with("    0  hamstrings_r") && l.ends_with("  0 to 1"))
+            && text.contains(&row(17, "tib_ant_l"))
+            && !text.contains("Box {"),
         "{text}"
     );
     let out = bin()
-        .args(["env", "info", "--env", "runner", "--features", "--history", "1"])
+        .args(["env", "info", "--env", "runner", "--features", "--history", "1", "--json"])
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success());
-    assert!(
-        text.contains("observation 98 entries") && text.contains("obs[1] pelvis_y") && text.contains("obs[97] prev_obstacle_r_t-4"),
-        "{text}"
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let obs = v["observations"].as_array().unwrap();
+    assert_eq!(
+        (obs.len(), obs[1].as_str(), obs[97].as_str()),
+        (98, Some("pelvis_y"), Some("prev_obstacle_r_t-4"))
     );
+    assert_eq!(v["actions"]["names"].as_array().unwrap().len(), 18);
+    assert_eq!(v["actions"]["space"]["high"][17], 1.0);
+    let out = bin().args(["env", "info", "--env", "cartpole", "--json"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["actions"]["space"]["discrete"], 2);
     let dir = tempfile::tempdir().unwrap();
     let acts = dir.path().join("a.csv");
     std::fs::write(&acts, "torque\n0.5\n-1\n2\n").unwrap();
@@ -449,4 +462,105 @@ fn a_folder_written_as_one_unit_survives_a_crash_between_its_renames() {
     write("5").unwrap();
     assert_eq!(std::fs::read_to_string(ck.join("state")).unwrap(), "5");
     assert!(!root.path().join(".checkpoint.new").exists());
+}
+
+/// One grammar: contradictions refused naming both flags, bad input named, `--run` / `--library`
+/// accepted where a folder or library was positional, and `train` taking any learner's preset.
+#[test]
+fn the_cli_refuses_contradictions_and_names_bad_input() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let fails_with = |args: &[&str], needles: &[&str]| {
+        let out = bin().args(args).current_dir(root).env("RUST_BACKTRACE", "0").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: {err} lacks {n:?}");
+        }
+    };
+    let out = dir.path().join("x");
+    let out = out.to_str().unwrap();
+    fails_with(
+        &[
+            "eval",
+            "--run",
+            "agents/quick/seed_0",
+            "--conditions",
+            "round2",
+            "--difficulty",
+            "0",
+        ],
+        &["--conditions", "--difficulty"],
+    );
+    fails_with(
+        &["ppo", "--preset", "ppo-runner", "--config", "presets/ppo-runner.toml", "--out", out],
+        &["--preset", "--config"],
+    );
+    fails_with(
+        &["eval", "--run", "agents/quick/seed_0", "--against", "/no/such/agent"],
+        &["--against /no/such/agent"],
+    );
+    fails_with(
+        &[
+            "eval",
+            "--run",
+            "agents/quick/seed_0",
+            "--episodes",
+            "1",
+            "--set",
+            "runner.max_obstacles=abc",
+        ],
+        &["runner.max_obstacles=abc"],
+    );
+    fails_with(
+        &["train", "--preset", "pipeline-quick", "--out", out],
+        &["musclepat pipeline --preset quick"],
+    );
+    fails_with(
+        &[
+            "train",
+            "--preset",
+            "dqn-cartpole",
+            "--init-from",
+            "agents/quick/seed_0",
+            "--out",
+            out,
+        ],
+        &["--init-from"],
+    );
+    let narrow = dir.path().join("narrow.csv");
+    std::fs::write(&narrow, "0.1,0.9\n").unwrap();
+    fails_with(
+        &["harvest", "--from-actions", narrow.to_str().unwrap(), "--out", out],
+        &["narrow.csv: line 1 has 2 numbers, expected 18"],
+    );
+    // A preset knows its learner: `train --preset ppo-cartpole` trains PPO.
+    let st = bin()
+        .args([
+            "train",
+            "--preset",
+            "ppo-cartpole",
+            "--steps",
+            "512",
+            "--no-tensorboard",
+            "--out",
+            out,
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let cfg = std::fs::read_to_string(dir.path().join("x/seed_0/config.toml")).unwrap();
+    assert!(cfg.starts_with("learner = \"ppo\""), "{cfg}");
+    // `--library` where the library was positional, and the positional form still.
+    for args in [
+        ["patterns", "stats", "--library", "patterns/sprint0-r2.json"],
+        ["patterns", "stats", "patterns/sprint0-r2.json", "--json"],
+    ] {
+        let out = bin().args(args).current_dir(root).output().unwrap();
+        assert!(
+            out.status.success() && String::from_utf8_lossy(&out.stdout).contains("unique"),
+            "{args:?}"
+        );
+    }
 }

@@ -6,8 +6,11 @@ use super::*;
 pub(super) struct AceArgs {
     /// Run or agent folders of trained DDPG agents, or PPO agents as actors (taken in order:
     /// the first K are the actors, the first M the critics).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "run_flags", conflicts_with = "run_flags")]
     runs: Vec<PathBuf>,
+    /// A run or agent folder (repeatable, in order), as the positional folders.
+    #[arg(long = "run", value_name = "DIR")]
+    run_flags: Vec<PathBuf>,
     /// Number of actors (the first K agents).
     #[arg(long, default_value_t = 1)]
     actors: usize,
@@ -42,7 +45,7 @@ pub(super) fn cmd_ace(a: AceArgs) -> Result<()> {
         episodes: a.episodes,
         conditions: a.conditions,
     };
-    let (s, counts) = musclepat::ace::evaluate_ace(&a.runs, &cfg)?;
+    let (s, counts) = musclepat::ace::evaluate_ace(if a.runs.is_empty() { &a.run_flags } else { &a.runs }, &cfg)?;
     let name = format!("A{}C{}{}", a.actors, a.critics, if a.library.is_some() { "+library" } else { "" });
     if a.json {
         let mut v = serde_json::to_value(&s)?;

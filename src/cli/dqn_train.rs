@@ -3,28 +3,33 @@
 use super::*;
 
 #[derive(Args)]
+#[command(
+    mut_arg("preset", |a| a.help("Named preset: dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms, dqn-scratch, dqn-scratch-paper, dqn-decqn; `--env cartpole` alone takes dqn-cartpole; MUSCLEPAT_PRESETS=DIR reads DIR/<name>.toml")),
+    mut_arg("steps", |a| a.help("Agent decisions per agent (one per action_repeat control steps; overrides the config)")),
+    after_help = "Examples:\n  musclepat dqn --env cartpole --out runs/dqn-cartpole\n  musclepat dqn --preset dqn-scratch --library patterns/paper-pipeline.json --top 214 --out runs/scratch\n  musclepat dqn --preset dqn-paper --demo agents/sprint/seed_0/best --library patterns/sprint-r2.json --out runs/demo --set dqn.lr=1e-4"
+)]
 pub(super) struct DqnArgs {
     /// Environment: runner (needs --library) or cartpole.
     #[arg(long)]
-    env: Option<String>,
+    pub(super) env: Option<String>,
     /// Pattern library: its patterns are the actions.
     #[arg(long)]
-    library: Option<PathBuf>,
+    pub(super) library: Option<PathBuf>,
     /// Only the K most frequent patterns.
     #[arg(long)]
-    top: Option<usize>,
+    pub(super) top: Option<usize>,
     /// Widen the library: none, mirrors, leg-product.
     #[arg(long, value_enum)]
-    expansion: Option<harvest::Expansion>,
+    pub(super) expansion: Option<harvest::Expansion>,
     /// Initialise the critic from a DDPG agent folder.
     #[arg(long)]
-    init_critic: Option<PathBuf>,
+    pub(super) init_critic: Option<PathBuf>,
     /// A DDPG agent folder whose pattern policy demonstrates (DQfD: it acts for
     /// `dqn.demo_steps` and labels batches for the large-margin loss).
     #[arg(long)]
-    demo: Option<PathBuf>,
+    pub(super) demo: Option<PathBuf>,
     #[command(flatten)]
-    run: RunArgs,
+    pub(super) run: RunArgs,
 }
 
 pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {

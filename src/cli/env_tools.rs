@@ -51,6 +51,10 @@ pub(super) enum EnvCmd {
         env: String,
         #[command(flatten)]
         obs: ObsArgs,
+        /// One JSON object: `env`, `observations` (names), `actions` (names, with `low` and
+        /// `high` for a box or `discrete` for a discrete space).
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -94,15 +98,47 @@ impl ObsArgs {
 
 pub(super) fn cmd_env(c: EnvCmd) -> Result<()> {
     match c {
-        EnvCmd::Info { env: name, obs } => {
+        EnvCmd::Info { env: name, obs, json } => {
             let e = env::make(&name, &obs.runner(0)?)?;
-            println!("env {} observation {} entries:", e.name(), e.observation_size());
-            for (i, n) in e.observation_names().iter().enumerate() {
-                println!("  obs[{i}] {n}");
+            let (obs_names, act_names) = (e.observation_names(), e.action_names());
+            let space = match e.action_space() {
+                env::ActionSpace::Box { low, high } => serde_json::json!({"low": low, "high": high}),
+                env::ActionSpace::Discrete(n) => serde_json::json!({ "discrete": n }),
+            };
+            if json {
+                let v = serde_json::json!({"env": e.name(), "observations": obs_names, "actions": {"names": act_names, "space": space}});
+                println!("{v}");
+                return Ok(());
             }
-            println!("actions ({:?}):", e.action_space());
-            for (i, n) in e.action_names().iter().enumerate() {
-                println!("  act[{i}] {n}");
+            let kind = match e.action_space() {
+                env::ActionSpace::Box { .. } => "continuous",
+                env::ActionSpace::Discrete(_) => "discrete",
+            };
+            println!(
+                "{}: {} observations, {} {kind} actions\n",
+                e.name(),
+                obs_names.len(),
+                act_names.len()
+            );
+            let w = obs_names.iter().chain(&act_names).map(String::len).max().unwrap_or(0).max(11);
+            println!("{:>5}  observation", "index");
+            for (i, n) in obs_names.iter().enumerate() {
+                println!("{i:>5}  {n}");
+            }
+            println!();
+            match e.action_space() {
+                env::ActionSpace::Box { low, high } => {
+                    println!("{:>5}  {:<w$}  range", "index", "action");
+                    for (i, n) in act_names.iter().enumerate() {
+                        println!("{i:>5}  {n:<w$}  {} to {}", low[i], high[i]);
+                    }
+                }
+                env::ActionSpace::Discrete(_) => {
+                    println!("{:>5}  action", "index");
+                    for (i, n) in act_names.iter().enumerate() {
+                        println!("{i:>5}  {n}");
+                    }
+                }
             }
         }
         EnvCmd::Compare { dir, json, sets } => {

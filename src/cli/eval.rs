@@ -6,8 +6,11 @@ use musclepat::evaluate::{EvalOptions, evaluate};
 #[derive(Args)]
 pub(super) struct EvalArgs {
     /// One agent's folder, or a run folder holding several.
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long = "run", value_name = "DIR", required_unless_present = "run_dir")]
+    run: Option<PathBuf>,
+    /// The folder given without `--run`.
+    #[arg(id = "run_dir", value_name = "DIR", conflicts_with = "run", hide = true)]
+    run_dir: Option<PathBuf>,
     /// Test episodes per agent.
     #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
@@ -28,7 +31,7 @@ pub(super) struct EvalArgs {
     reset_noise: Option<f64>,
     /// A 2017 round's conditions in place of the agent's own: `round2` (difficulty 2, 10
     /// obstacles: the final's), `round1` (3); recorded in the JSON.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "difficulty")]
     conditions: Option<musclepat::env::Conditions>,
     /// Runner difficulty in place of the agent's own (0: flat; 1: obstacles; 2: obstacles and
     /// per-episode psoas strengths).
@@ -58,7 +61,8 @@ pub(super) struct EvalArgs {
 }
 
 pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
-    let dirs = agent_dirs(&a.run)?;
+    let run = one_path(a.run.clone(), a.run_dir.clone(), "--run DIR")?;
+    let dirs = agent_dirs(&run)?;
     let mut all = Vec::new();
     let changes = musclepat::run::EvalEnv {
         conditions: a.conditions,
@@ -76,6 +80,9 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
     // The agent compared against: its final weights (its `best/` folder is an agent too).
     let baseline = match &a.against {
         Some(dir) => {
+            if !dir.join("config.toml").exists() {
+                bail!("--against {}: no agent folder there (no config.toml)", dir.display());
+            }
             let (_, s) = evaluate(
                 dir,
                 &EvalOptions {
@@ -95,7 +102,7 @@ pub(super) fn cmd_eval(a: EvalArgs) -> Result<()> {
     if a.ensemble && (a.sources.is_some() || a.target_actor) {
         bail!("--ensemble takes neither --sources nor --target-actor");
     }
-    let rows: Vec<PathBuf> = if a.ensemble { vec![a.run.clone()] } else { dirs.clone() };
+    let rows: Vec<PathBuf> = if a.ensemble { vec![run.clone()] } else { dirs.clone() };
     for d in &rows {
         let (kind, s, shares) = match &source_lib {
             _ if a.ensemble => {

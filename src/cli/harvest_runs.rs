@@ -6,17 +6,20 @@ use super::*;
 pub(super) struct HarvestArgs {
     /// Run folders (or agent folders) of trained agents, any learner: DDPG (its actor's
     /// outputs), PPO (its greedy action), a DQN over a library (the patterns it chooses) or
-    /// DecQN (its greedy bits).
+    /// DecQN (its greedy bits); or each as `--run DIR`.
     runs: Vec<PathBuf>,
-    /// CSV files of recorded excitations (one row of numbers per step) instead of runs.
-    #[arg(long = "from-actions", num_args = 1.., conflicts_with = "runs")]
+    /// A run or agent folder (repeatable), as the positional folders.
+    #[arg(long = "run", value_name = "DIR")]
+    run_flags: Vec<PathBuf>,
+    /// CSV files of recorded excitations (18 numbers per row, one row per step) instead of runs.
+    #[arg(long = "from-actions", num_args = 1.., conflicts_with_all = ["runs", "run_flags"])]
     from_actions: Vec<PathBuf>,
     /// Episodes per agent (fresh seeds, no exploration noise).
     #[arg(long, default_value_t = harvest::HarvestConfig::default().episodes)]
     episodes: usize,
     /// A 2017 round's conditions for the harvest episodes (`round2`: difficulty 2, 10
     /// obstacles).
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "difficulty")]
     conditions: Option<musclepat::env::Conditions>,
     /// Runner difficulty of the harvest episodes (default: each run's own).
     #[arg(long)]
@@ -55,7 +58,8 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
     let (lib, timing) = if !a.from_actions.is_empty() {
         (harvest::harvest_actions(&a.from_actions, a.threshold)?, None)
     } else {
-        if a.runs.is_empty() {
+        let runs: Vec<PathBuf> = a.runs.iter().chain(&a.run_flags).cloned().collect();
+        if runs.is_empty() {
             bail!("harvest: give run folders, or --from-actions FILE.csv...");
         }
         let cfg = harvest::HarvestConfig {
@@ -69,7 +73,7 @@ pub(super) fn cmd_harvest(a: HarvestArgs) -> Result<()> {
             action_repeat: a.action_repeat,
             actions_out: a.actions_out.clone(),
         };
-        let h = harvest::harvest_runs(&a.runs, &cfg, musclepat::agent::DOOR)?;
+        let h = harvest::harvest_runs(&runs, &cfg, musclepat::agent::DOOR)?;
         (h.library.clone(), Some(h))
     };
     lib.save(&a.out)?;

@@ -24,7 +24,7 @@ pub(super) struct LadderArgs {
     #[arg(long, default_value_t = musclepat::run::EVAL_EPISODES)]
     episodes: usize,
     /// A 2017 round's conditions for every rung (`round2`: difficulty 2, 10 obstacles).
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "difficulty")]
     conditions: Option<musclepat::env::Conditions>,
     /// Runner difficulty (default: each agent's own).
     #[arg(long)]

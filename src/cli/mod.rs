@@ -42,7 +42,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Train DDPG agents (one per seed, one per core).
+    /// Train agents of the learner a preset or config names (DDPG when none does), one per
+    /// seed, one per core; `dqn`, `ppo` and `sac` are its shorthands with their own flags.
     Train(TrainArgs),
     /// Evaluate trained agents: deterministic policy, fresh seeds.
     Eval(EvalArgs),
@@ -104,16 +105,13 @@ pub(super) struct RunArgs {
     out: PathBuf,
     /// TOML config file (`train`: a `TrainConfig`; `dqn`: a `DqnTrainConfig`; `ppo`: a
     /// `PpoTrainConfig`).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "preset")]
     config: Option<PathBuf>,
-    /// Named preset, compiled in from `presets/` (`train`: pendulum, quick, quick-binary, paper,
-    /// sprint; `dqn`: dqn-cartpole, dqn-quick, dqn-paper, dqn-quick-20ms, dqn-paper-20ms,
-    /// dqn-scratch, dqn-scratch-paper, dqn-decqn; `ppo`: ppo-cartpole, ppo-pendulum, ppo-runner,
-    /// ppo-race, ppo-sprint; `MUSCLEPAT_PRESETS=DIR` reads `DIR/<name>.toml`);
-    /// `dqn --env cartpole` defaults to dqn-cartpole, `ppo --env cartpole` to ppo-cartpole.
+    /// Named preset, compiled in from `presets/` (`MUSCLEPAT_PRESETS=DIR` reads
+    /// `DIR/<name>.toml`); each command's help lists its own.
     #[arg(long)]
     preset: Option<String>,
-    /// Overrides, e.g. `--set ddpg.actor_lr=3e-4` or `--set dqn.lr=1e-3` (repeatable).
+    /// Overrides of the config's fields, `KEY=VALUE` as its TOML names them (repeatable).
     #[arg(long = "set")]
     sets: Vec<String>,
     /// Continue from the last checkpoint of each agent; with no `--config` or `--preset`, on
@@ -125,7 +123,7 @@ pub(super) struct RunArgs {
     difficulty: Option<u32>,
     /// Train under a 2017 round's conditions (`round2`: difficulty 2, 10 obstacles), set in
     /// the config's `[runner]` before `--set`.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "difficulty")]
     conditions: Option<musclepat::env::Conditions>,
     /// No TensorBoard event file beside `train.csv` (as `--set tensorboard=false`).
     #[arg(long)]
@@ -148,12 +146,39 @@ impl RunArgs {
         *tensorboard &= !self.no_tensorboard;
     }
 
+    /// The learner the run's config trains (its saved one on a bare `--resume`, `--config`'s
+    /// or `--preset`'s), `None` when neither names one.
+    fn learner(&self) -> Result<Option<String>> {
+        use musclepat::run::agent::learner_of_config;
+        if let Some(saved) = self.saved_config() {
+            return learner_of_config(&musclepat::util::read_to_string(&saved)?, &saved.display().to_string()).map(Some);
+        }
+        if let Some(p) = &self.config {
+            return learner_of_config(&musclepat::util::read_to_string(p)?, &p.display().to_string()).map(Some);
+        }
+        match &self.preset {
+            Some(name) if let Some(study) = name.strip_prefix("pipeline-") => {
+                bail!("preset {name:?} is a whole study: run `musclepat pipeline --preset {study}`")
+            }
+            Some(name) => {
+                let (text, source) = musclepat::presets::text(name)?;
+                learner_of_config(&text, &source).map(Some)
+            }
+            None => Ok(None),
+        }
+    }
+
     /// The config a bare `--resume` continues: the first seed's saved `config.toml` under
     /// `--out`, when neither `--config` nor `--preset` names another (`--set` still applies).
     fn saved_config(&self) -> Option<PathBuf> {
         let path = self.out.join(format!("seed_{}", self.seeds.first()?)).join("config.toml");
         (self.resume && self.config.is_none() && self.preset.is_none() && path.exists()).then_some(path)
     }
+}
+
+/// The path given positionally or by its flag (clap requires one of them; `flag` names it).
+pub(super) fn one_path(positional: Option<PathBuf>, flag: Option<PathBuf>, name: &str) -> Result<PathBuf> {
+    positional.or(flag).with_context(|| format!("give {name}"))
 }
 
 pub(super) fn first_agent(run: &std::path::Path) -> Result<PathBuf> {

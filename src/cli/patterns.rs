@@ -13,8 +13,12 @@ pub(super) enum TableFormat {
 pub(super) enum PatternsCmd {
     /// The paper-style table: ID, pattern, occurrence %, cumulative %.
     Show {
+        /// Library file (or `--library FILE`).
+        #[arg(required_unless_present = "library_flag", conflicts_with = "library_flag")]
+        library: Option<PathBuf>,
         /// Library file.
-        library: PathBuf,
+        #[arg(long = "library", id = "library_flag", value_name = "FILE")]
+        library_flag: Option<PathBuf>,
         #[command(flatten)]
         view: ViewArgs,
         /// Only the K most frequent rows.
@@ -36,14 +40,19 @@ pub(super) enum PatternsCmd {
     /// Statistics: unique patterns, folded and per-leg uniques, singletons, top-8 share,
     /// rank-frequency exponent, saturation.
     Stats {
+        /// Library file (or `--library FILE`).
+        #[arg(required_unless_present = "library_flag", conflicts_with = "library_flag")]
+        library: Option<PathBuf>,
         /// Library file.
-        library: PathBuf,
+        #[arg(long = "library", id = "library_flag", value_name = "FILE")]
+        library_flag: Option<PathBuf>,
         /// Also the statistics of a sample of this many steps drawn from the library
         /// (rarefaction; the paper's sample is one 1000-step episode).
         #[arg(long)]
         at_steps: Option<u64>,
-        /// Unit of `--at-steps`.
-        #[arg(long, value_enum, default_value = "control-step")]
+        /// Unit of `--at-steps`: decisions (the default, as `harvest --per`'s) or control steps
+        /// (each decision as often as it was held: the paper's 1000-step episode).
+        #[arg(long, value_enum, default_value = "decision")]
         per: harvest::StepUnit,
         /// One JSON object.
         #[arg(long)]
@@ -74,10 +83,12 @@ pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
     match c {
         PatternsCmd::Show {
             library,
+            library_flag,
             view,
             top,
             format,
         } => {
+            let library = one_path(library, library_flag, "--library FILE")?;
             let lib = PatternLibrary::load(&library)?;
             if lib.is_empty() {
                 bail!("{}: the library is empty", library.display());
@@ -98,10 +109,12 @@ pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
         }
         PatternsCmd::Stats {
             library,
+            library_flag,
             at_steps,
             per,
             json,
         } => {
+            let library = one_path(library, library_flag, "--library FILE")?;
             let lib = PatternLibrary::load(&library)?;
             let st = lib.stats();
             let at = at_steps

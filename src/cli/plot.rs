@@ -5,11 +5,21 @@ use super::*;
 #[derive(Args)]
 pub(super) struct EpisodeArgs {
     /// Agent folder (or a run folder: its first agent).
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long = "run", value_name = "DIR", required_unless_present = "run_dir")]
+    run: Option<PathBuf>,
+    /// The agent folder given without `--run`.
+    #[arg(id = "run_dir", value_name = "DIR", conflicts_with = "run", hide = true)]
+    run_dir: Option<PathBuf>,
     /// Episode seed (offset from the evaluation seeds).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+}
+
+impl EpisodeArgs {
+    /// The agent folder: `--run`'s (or the positional one), a run folder's first agent.
+    fn agent(&self) -> Result<PathBuf> {
+        first_agent(&one_path(self.run.clone(), self.run_dir.clone(), "--run DIR")?)
+    }
 }
 
 #[derive(Subcommand)]
@@ -55,9 +65,12 @@ pub(super) enum PlotCmd {
     },
     /// Return and distance vs env steps (mean and band across seeds) of one or more runs.
     Curves {
-        /// Run folders.
-        #[arg(required = true)]
+        /// Run folders (or each as `--run DIR`).
+        #[arg(required_unless_present = "run_flags")]
         runs: Vec<PathBuf>,
+        /// A run folder (repeatable), as the positional folders.
+        #[arg(long = "run", value_name = "DIR")]
+        run_flags: Vec<PathBuf>,
         /// Output file.
         #[arg(long, default_value = "plots/curves.png")]
         out: PathBuf,
@@ -111,7 +124,7 @@ pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
         }
         PlotCmd::Qrange { episode, library, out } => {
             let lib = PatternLibrary::load(&library)?;
-            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, Some(&lib), false)
+            let t = figures::episode::trace(&episode.agent()?, episode.seed, Some(&lib), false)
                 .with_context(|| format!("library {}", library.display()))?;
             figures::qrange::plot(&t, &out)?;
             out
@@ -124,7 +137,7 @@ pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
             out,
         } => {
             let lib = library.as_ref().map(|l| PatternLibrary::load(l)).transpose()?;
-            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, None, false)?;
+            let t = figures::episode::trace(&episode.agent()?, episode.seed, None, false)?;
             let opts = figures::raster::RasterOptions {
                 binary: binary.then_some(0.5),
                 max_steps: steps,
@@ -136,7 +149,8 @@ pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
             figures::rarefaction::plot(&PatternLibrary::load(&library)?, &out)?;
             out
         }
-        PlotCmd::Curves { runs, out } => {
+        PlotCmd::Curves { runs, run_flags, out } => {
+            let runs: Vec<PathBuf> = runs.into_iter().chain(run_flags).collect();
             figures::curves::plot(&runs, &out)?;
             out
         }
@@ -146,7 +160,7 @@ pub(super) fn cmd_plot(c: PlotCmd) -> Result<()> {
             md
         }
         PlotCmd::Gait { episode, frames, out, gif } => {
-            let t = figures::episode::trace(&first_agent(&episode.run)?, episode.seed, None, true)?;
+            let t = figures::episode::trace(&episode.agent()?, episode.seed, None, true)?;
             figures::gait::strip(&t, frames, &out)?;
             if let Some(g) = gif {
                 figures::gait::gif(&t, 2, &g)?;

@@ -3,16 +3,21 @@
 use super::*;
 
 #[derive(Args)]
+#[command(
+    mut_arg("preset", |a| a.help("Named preset: ppo-cartpole, ppo-pendulum, ppo-runner, ppo-race, ppo-sprint; `--env cartpole` / `--env pendulum` alone take theirs; MUSCLEPAT_PRESETS=DIR reads DIR/<name>.toml")),
+    mut_arg("steps", |a| a.help("Env steps per agent (control steps of the env, each action held action_repeat of them; overrides the config)")),
+    after_help = "Examples:\n  musclepat ppo --env cartpole --seeds 0,1 --out runs/ppo-cartpole\n  musclepat ppo --preset ppo-runner --out runs/ppo-runner\n  musclepat ppo --preset ppo-race --init-from runs/ppo-runner/seed_{seed}/best --out runs/ppo-race --set ppo.learning_rate=3e-5"
+)]
 pub(super) struct PpoArgs {
     /// Environment: cartpole, pendulum or runner.
     #[arg(long)]
-    env: Option<String>,
+    pub(super) env: Option<String>,
     /// Start from this PPO agent folder's networks and observation normalisation
     /// (`init_from`; `{seed}` stands for each seed), e.g. `runs/ppo/seed_{seed}/best`.
     #[arg(long)]
-    init_from: Option<PathBuf>,
+    pub(super) init_from: Option<PathBuf>,
     #[command(flatten)]
-    run: RunArgs,
+    pub(super) run: RunArgs,
 }
 
 pub(super) fn cmd_ppo(a: PpoArgs) -> Result<()> {

@@ -3,18 +3,23 @@
 use super::*;
 
 #[derive(Args)]
+#[command(
+    mut_arg("preset", |a| a.help("No presets yet: give --config FILE or --set overrides")),
+    mut_arg("steps", |a| a.help("Agent decisions per agent (overrides the config)")),
+    after_help = "Examples:\n  musclepat sac --env cartpole --steps 20000 --out runs/sac-cartpole --set sac.learning_starts=1000\n  musclepat sac --env runner --library patterns/sprint-r2.json --top 214 --out runs/sac"
+)]
 pub(super) struct SacArgs {
     /// Environment: cartpole, or runner with `--library`.
     #[arg(long)]
-    env: Option<String>,
+    pub(super) env: Option<String>,
     /// Pattern library whose patterns are the actions (the runner needs one).
     #[arg(long)]
-    library: Option<PathBuf>,
+    pub(super) library: Option<PathBuf>,
     /// Only the library's K most frequent patterns.
     #[arg(long)]
-    top: Option<usize>,
+    pub(super) top: Option<usize>,
     #[command(flatten)]
-    run: RunArgs,
+    pub(super) run: RunArgs,
 }
 
 pub(super) fn cmd_sac(a: SacArgs) -> Result<()> {

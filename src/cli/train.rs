@@ -1,8 +1,13 @@
-//! `musclepat train`: DDPG agents, one per seed.
+//! `musclepat train`: agents of the learner its preset or config names (DDPG when neither
+//! does), one per seed; `dqn`, `ppo` and `sac` are its shorthands with their own flags.
 
 use super::*;
 
 #[derive(Args)]
+#[command(
+    mut_arg("preset", |a| a.help("Named preset: pendulum, quick, quick-binary, paper, sprint (DDPG); dqn-*, ppo-* train their learner (see `dqn --help`, `ppo --help`); MUSCLEPAT_PRESETS=DIR reads DIR/<name>.toml")),
+    after_help = "Examples:\n  musclepat train --preset quick --seeds 0,1 --out runs/quick\n  musclepat train --preset ppo-runner --out runs/ppo   (the same as `musclepat ppo --preset ppo-runner`)\n  musclepat train --preset quick --out runs/quick --set ddpg.actor_lr=3e-4 --steps 200000\n\n--steps counts agent decisions for DDPG and DQN (one per action_repeat control steps), env steps for PPO."
+)]
 pub(super) struct TrainArgs {
     /// Environment: pendulum, cartpole or runner.
     #[arg(long)]
@@ -16,6 +21,40 @@ pub(super) struct TrainArgs {
 }
 
 pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
+    // A preset or config knows its learner: `train --preset ppo-runner` is `ppo --preset ppo-runner`.
+    match a.run.learner()?.as_deref() {
+        None | Some("ddpg") => {}
+        Some("ppo") => {
+            return cmd_ppo(PpoArgs {
+                env: a.env,
+                init_from: a.init_from,
+                run: a.run,
+            });
+        }
+        Some(other) if a.init_from.is_some() => {
+            bail!("--init-from: a {other} run does not start from an agent's weights (see `musclepat {other} --help`)")
+        }
+        Some("dqn") => {
+            return cmd_dqn(DqnArgs {
+                env: a.env,
+                library: None,
+                top: None,
+                expansion: None,
+                init_critic: None,
+                demo: None,
+                run: a.run,
+            });
+        }
+        Some("sac") => {
+            return cmd_sac(SacArgs {
+                env: a.env,
+                library: None,
+                top: None,
+                run: a.run,
+            });
+        }
+        Some(other) => bail!("learner = {other:?}: `train` takes ddpg, dqn, ppo or sac"),
+    }
     let mut cfg = match (&a.run.config, &a.run.preset) {
         _ if let Some(saved) = a.run.saved_config() => TrainConfig::load_saved(&saved)?,
         (Some(p), _) => TrainConfig::load(p)?,

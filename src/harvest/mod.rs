@@ -296,33 +296,33 @@ pub fn portable(path: &Path) -> PathBuf {
     }
 }
 
-/// Count patterns from CSV files of recorded excitations: one row per step, `width` numbers
-/// (a non-numeric first line is a header); each file is one episode of its own source.
+/// Count patterns from CSV files of recorded excitations: one row per step, the runner's 18
+/// excitations (a non-numeric first line is a header); each file is one episode of its own
+/// source. A row of another width is an error naming the file, line and count.
 pub fn harvest_actions(files: &[PathBuf], threshold: f32) -> Result<PatternLibrary> {
-    let mut lib: Option<PatternLibrary> = None;
+    let mut lib = PatternLibrary::new(muscle_names_for(RUNNER_WIDTH), threshold)?;
+    if files.is_empty() {
+        bail!("harvest --from-actions: no files given");
+    }
     for f in files {
-        let rows = crate::util::read_number_rows(f)?;
-        let Some(first) = rows.first() else {
+        let rows = crate::util::read_number_lines(f)?;
+        if rows.is_empty() {
             bail!("{}: no excitation rows", f.display());
-        };
-        let width = first.len();
-        let lib = match &mut lib {
-            Some(l) => l,
-            None => lib.insert(
-                PatternLibrary::new(muscle_names_for(width), threshold)
-                    .with_context(|| format!("{}: rows of {width} numbers", f.display()))?,
-            ),
-        };
+        }
         let id = format!("actions:{}", portable(f).display());
         lib.add_source(Source::new(id.clone(), "actions", portable(f).display().to_string()))?;
-        for (i, r) in rows.iter().enumerate() {
-            if r.len() != lib.width() {
-                bail!("{}: row {} has {} numbers, expected {}", f.display(), i + 1, r.len(), lib.width());
+        for (line, r) in &rows {
+            if r.len() != RUNNER_WIDTH {
+                bail!(
+                    "{}: line {line} has {} numbers, expected {RUNNER_WIDTH} (one excitation per runner muscle)",
+                    f.display(),
+                    r.len()
+                );
             }
-            lib.record(&id, 0, r).with_context(|| format!("{}: row {}", f.display(), i + 1))?;
+            lib.record(&id, 0, r).with_context(|| format!("{}: line {line}", f.display()))?;
         }
     }
-    lib.context("harvest --from-actions: no files given")
+    Ok(lib)
 }
 
 /// Muscle names for a width: the runner's 18, or `muscle_0..` for other widths.

@@ -199,11 +199,16 @@ pub fn learner_of(dir: &Path) -> Result<String> {
     if !path.exists() {
         bail!("{}: not an agent folder (no config.toml)", dir.display());
     }
-    let text = crate::util::read_to_string(&path)?;
-    let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", path.display()))?;
+    learner_of_config(&crate::util::read_to_string(&path)?, &path.display().to_string())
+}
+
+/// The learner a config's TOML text trains, as [`learner_of`] reads a folder's (a preset's
+/// text too); `source` names it in an error.
+pub fn learner_of_config(text: &str, source: &str) -> Result<String> {
+    let table: toml::Table = toml::from_str(text).with_context(|| format!("{source}: not TOML"))?;
     if let Some(v) = table.get("learner") {
         let Some(name) = v.as_str() else {
-            bail!("{}: learner = {v} is not a string", path.display());
+            bail!("{source}: learner = {v} is not a string");
         };
         return Ok(name.to_string());
     }
@@ -211,6 +216,8 @@ pub fn learner_of(dir: &Path) -> Result<String> {
         "ppo"
     } else if table.contains_key("dqn") {
         "dqn"
+    } else if table.contains_key("sac") {
+        "sac"
     } else {
         "ddpg"
     }

@@ -106,15 +106,17 @@ impl EvalEnv {
         if let Some(d) = self.difficulty {
             r.difficulty = d;
         }
-        let mut inner = Vec::new();
-        for s in &self.sets {
-            let Some(rest) = s.strip_prefix("runner.") else {
-                bail!("evaluation override {s:?}: only runner.KEY=VALUE settings change an evaluation's env");
-            };
-            inner.push(rest.to_string());
+        if let Some(s) = self.sets.iter().find(|s| !s.starts_with("runner.")) {
+            bail!("evaluation override {s:?}: only runner.KEY=VALUE settings change an evaluation's env");
         }
-        if !inner.is_empty() {
-            r = crate::util::apply_overrides(&r, &inner).map_err(|e| anyhow::anyhow!("{e} (as runner.*)"))?;
+        if !self.sets.is_empty() {
+            // Applied under a `runner` table, so that an error names the key as given.
+            #[derive(serde::Serialize, serde::Deserialize)]
+            #[serde(deny_unknown_fields)]
+            struct Runner {
+                runner: RunnerConfig,
+            }
+            r = crate::util::apply_overrides(&Runner { runner: r }, &self.sets)?.runner;
         }
         r.check()?;
         Ok(r)
