@@ -35,7 +35,11 @@ class TrainedAgent:
         return self._core.act(np.ascontiguousarray(obs, dtype=np.float32).reshape(-1))
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        """SB3's `predict`: `(action, None)`; the agent acts greedily whatever `deterministic`."""
+        """SB3's `predict`: `(action, None)`, for one observation or a batch of them (a vector
+        env's, one row each); the agent acts greedily whatever `deterministic`."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim == 2:
+            return np.stack([self.act(o) for o in obs]), None
         return self.act(obs), None
 
     def __call__(self, obs) -> np.ndarray:
@@ -62,6 +66,22 @@ class TrainedAgent:
         extra = dict(kwargs.pop("config", None) or {})
         runner.update(extra)
         return RunnerEnv(config=runner, **kwargs)
+
+    def make_vec_env(self, n: int, conditions: str | None = None, asynchronous: bool = False, **overrides):
+        """`n` of the agent's envs (`make_env(conditions, **overrides)`, its action repeat
+        included) as a Gymnasium vector env: `SyncVectorEnv`, or `AsyncVectorEnv` (one process
+        each) with `asynchronous=True`. `RunnerVectorEnv` steps runners faster inside Rust but
+        holds each action one control step."""
+        import functools
+
+        import gymnasium as gym
+
+        if int(n) < 1:
+            raise ValueError(f"n: {n}, expected >= 1")
+        make = functools.partial(self.make_env, conditions, **overrides)
+        self.make_env(conditions, **overrides).close()  # bad settings raise here, not in a worker
+        cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
+        return cls([make] * int(n))
 
     def __repr__(self) -> str:
         return f"TrainedAgent({self.path!r}, learner={self.variant!r}, best={self.best})"

@@ -76,3 +76,18 @@ def test_gym_make_takes_the_2017_conditions_and_an_action_repeat():
         musclepat.RunnerEnv(conditions="round3")
     with pytest.raises(ValueError, match="action_repeat"):
         musclepat.RunnerEnv(action_repeat=0)
+
+
+def test_make_vec_env_builds_the_agents_env_n_times():
+    agent = musclepat.load_agent(ROOT / "agents/sprint/seed_0")
+    envs = agent.make_vec_env(2, conditions="round2")
+    obs, _ = envs.reset(seed=musclepat.EVAL_SEED_BASE)
+    assert obs.shape == (2, agent.observation_size)
+    actions, _ = agent.predict(obs)
+    assert actions.shape == (2, 18)
+    np.testing.assert_array_equal(actions[0], agent(obs[0]))
+    obs, rewards, terminated, truncated, info = envs.step(actions)
+    assert rewards.shape == (2,) and obs.shape == (2, agent.observation_size)
+    envs.close()
+    with pytest.raises(ValueError, match="n: 0"):
+        agent.make_vec_env(0)
