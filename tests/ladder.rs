@@ -79,7 +79,7 @@ fn ladder_rungs_run_what_they_name() {
 /// The pattern-agent recipe end to end on `quick` seed 0 (~15 minutes on one core): DDPG, binary
 /// fine-tuning, its one-episode harvest, a DQN over it; the pattern policy keeps >= 90% of the
 /// continuous actor's kept distance and the DQN's kept weights reach at least the DDPG agent's,
-/// without falling (docs/pattern-agents.md). `cargo test --release --test ladder -- --ignored`
+/// without falling (docs/lab/2026-12-pattern-agents.md). `cargo test --release --test ladder -- --ignored`
 #[test]
 #[ignore]
 fn pattern_agent_keeps_the_gait() {
