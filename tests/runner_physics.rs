@@ -411,3 +411,48 @@ fn the_feet_meet_the_obstacles_under_compliant_contact() {
     musclepat::env::runner::fill_legacy_physics(&mut table);
     assert_eq!(table["obstacle_contact"].as_str(), Some("legacy"));
 }
+
+/// `strength_spread` draws every muscle's factor per episode within its bounds (unlike the
+/// nominal start), from the episode's seed; a given course and `--conditions` run the nominal
+/// strengths; a spread out of range is refused naming the field.
+#[test]
+fn strength_spread_randomises_each_muscle_per_episode_within_its_bounds() {
+    use musclepat::env::runner::Course;
+    let cfg = RunnerConfig {
+        strength_spread: 0.3,
+        ..Default::default()
+    };
+    let mut env = RunEnv::new(cfg.clone());
+    let mut seen = Vec::new();
+    for seed in 0..4 {
+        env.reset(Some(seed));
+        let s = *env.strengths();
+        assert!(s.iter().all(|&f| (0.7..=1.3).contains(&f)), "{s:?}");
+        assert!(s.iter().any(|&f| (f - 1.0).abs() > 0.05), "seed {seed}: {s:?}");
+        seen.push(s);
+    }
+    assert_ne!(seen[0], seen[1]);
+    env.reset(Some(2));
+    assert_eq!(*env.strengths(), seen[2], "the same seed, the same strengths");
+    // Nominal without it.
+    let mut plain = runner(0);
+    plain.reset(Some(0));
+    assert_eq!(*plain.strengths(), [1.0; 18]);
+    // A course gives its own strengths.
+    env.set_course(Some(Course {
+        obstacles: vec![],
+        muscles: [1.0; 18],
+    }))
+    .unwrap();
+    env.reset(Some(0));
+    assert_eq!(*env.strengths(), [1.0; 18]);
+    // The 2017 rounds ran the nominal muscles.
+    assert_eq!(musclepat::env::Conditions::Round2.apply(&cfg).strength_spread, 0.0);
+    let err = RunnerConfig {
+        strength_spread: 1.5,
+        ..Default::default()
+    }
+    .check()
+    .unwrap_err();
+    assert!(format!("{err}").contains("runner.strength_spread = 1.5"), "{err}");
+}

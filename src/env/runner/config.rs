@@ -86,6 +86,18 @@ pub struct RunnerConfig {
     /// `reset_noise_scale`, whose Walker2d default is 0.005). Default 0: the 2017 start, the
     /// same every episode, so that difficulty 0 is deterministic.
     pub reset_noise_scale: f64,
+    /// Domain randomisation of the muscles: each episode multiplies every muscle's strength
+    /// (its isometric force, after difficulty 2's psoas weakness) by its own factor drawn
+    /// from `U(1 - x, 1 + x)`, unobserved, so that a policy learns a gait that does not hang
+    /// on one simulator's exact forces (the psoas factors the observation reports include
+    /// theirs). 0 (the default) draws nothing; a given course
+    /// (`set_course`) and `--conditions` run the nominal strengths (0-0.9).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub strength_spread: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for RunnerConfig {
@@ -113,6 +125,7 @@ impl Default for RunnerConfig {
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
             reset_noise_scale: 0.0,
+            strength_spread: 0.0,
         }
     }
 }
@@ -363,6 +376,7 @@ impl Conditions {
             },
             left_psoas: LeftPsoas::GlutMaxL,
             obstacle_radius: ObstacleRadius::Osim2017,
+            strength_spread: 0.0,
             ..runner.clone()
         }
     }
@@ -392,6 +406,8 @@ impl RunnerConfig {
             anyhow::bail!("runner.reset_noise_scale must be a finite number >= 0, got {x}");
         }
         ensure_setting("runner.difficulty", self.difficulty, "0, 1 or 2", self.difficulty <= 2)?;
+        let x = self.strength_spread;
+        ensure_setting("runner.strength_spread", x, "from 0 to 0.9", (0.0..=0.9).contains(&x))?;
         ensure_setting("runner.max_obstacles", self.max_obstacles, "at most 100", self.max_obstacles <= 100)?;
         ensure_setting("runner.substeps", self.substeps, "from 1 to 64", (1..=64).contains(&self.substeps))?;
         ensure_setting(

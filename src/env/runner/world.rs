@@ -327,6 +327,7 @@ impl RunEnv {
             return;
         }
         if self.cfg.difficulty == 0 {
+            self.spread_strengths();
             return;
         }
         let n_first = self.cfg.max_obstacles.min(3);
@@ -366,6 +367,17 @@ impl RunEnv {
             for idx in [3, self.cfg.left_psoas.muscle()] {
                 let n: f64 = StandardNormal.sample(&mut self.rng);
                 self.strength[idx] = (1.0 - 0.1 * n).max(0.5);
+            }
+        }
+        self.spread_strengths();
+    }
+
+    /// `strength_spread`'s per-episode factors (none drawn at 0, so the episode is as before).
+    fn spread_strengths(&mut self) {
+        let x = self.cfg.strength_spread;
+        if x > 0.0 {
+            for s in &mut self.strength {
+                *s *= self.rng.random_range(1.0 - x..=1.0 + x);
             }
         }
     }
