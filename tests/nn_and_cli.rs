@@ -309,7 +309,7 @@ fn dqn_plot_and_pipeline_commands() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("seed 0: 1500 steps"));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("seed 0: 1500 decisions (each held 1 env steps)"));
     let out = bin()
         .args(["eval", "--episodes", "2", "--json", "--run"])
         .arg(&run)
@@ -401,7 +401,7 @@ fn a_bare_resume_continues_on_the_saved_config() {
     let csv = std::fs::read(run.join("seed_0/train.csv")).unwrap();
     let again = bin().args(["ppo", "--resume", "--out"]).arg(&run).output().unwrap();
     assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
-    assert!(String::from_utf8_lossy(&again.stdout).contains("seed 0: 4096 env steps"));
+    assert!(String::from_utf8_lossy(&again.stdout).contains("seed 0: 4096 env steps (a decision every"));
     assert_eq!(std::fs::read(run.join("seed_0/train.csv")).unwrap(), csv);
     let other = bin()
         .args(["ppo", "--resume", "--preset", "ppo-pendulum", "--out"])

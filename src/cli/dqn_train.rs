@@ -67,8 +67,8 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true, musclepat::agent::DOOR)? {
         println!(
-            "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
-            r.steps, r.episodes, r.actions, r.recent_return, r.sps
+            "seed {seed}: {} decisions (each held {} env steps), {} episodes, {} actions, recent return {:.2}, {:.0} decisions/s",
+            r.steps, cfg.dqn.action_repeat, r.episodes, r.actions, r.recent_return, r.sps
         );
     }
     Ok(())

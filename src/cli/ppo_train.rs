@@ -44,8 +44,8 @@ pub(super) fn cmd_ppo(a: PpoArgs) -> Result<()> {
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in musclepat::ppo::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(
-            "seed {seed}: {} env steps, {} episodes, {} updates, recent return {:.2}, {:.0} steps/s",
-            r.steps, r.episodes, r.updates, r.recent_return, r.sps
+            "seed {seed}: {} env steps (a decision every {}), {} episodes, {} updates, recent return {:.2}, {:.0} env steps/s",
+            r.steps, cfg.action_repeat, r.episodes, r.updates, r.recent_return, r.sps
         );
     }
     Ok(())

@@ -46,8 +46,8 @@ pub(super) fn cmd_sac(a: SacArgs) -> Result<()> {
     let cfg = cfg.with_overrides(&a.run.sets)?;
     for (seed, r) in musclepat::sac::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true)? {
         println!(
-            "seed {seed}: {} steps, {} episodes, {} actions, recent return {:.2}, {:.0} steps/s",
-            r.steps, r.episodes, r.actions, r.recent_return, r.sps
+            "seed {seed}: {} decisions (each held {} env steps), {} episodes, {} actions, recent return {:.2}, {:.0} decisions/s",
+            r.steps, cfg.sac.action_repeat, r.episodes, r.actions, r.recent_return, r.sps
         );
     }
     Ok(())

@@ -78,8 +78,8 @@ pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
     };
     for (seed, r) in res {
         println!(
-            "seed {seed}: {} steps, {} episodes, recent return {:.2}, {:.0} steps/s",
-            r.steps, r.episodes, r.recent_return, r.sps
+            "seed {seed}: {} decisions (each held {} env steps), {} episodes, recent return {:.2}, {:.0} decisions/s",
+            r.steps, cfg.ddpg.action_repeat, r.episodes, r.recent_return, r.sps
         );
     }
     Ok(())
