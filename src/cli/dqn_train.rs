@@ -11,25 +11,25 @@ use super::*;
 pub(super) struct DqnArgs {
     /// Environment: runner (needs --library) or cartpole.
     #[arg(long)]
-    pub(super) env: Option<String>,
+    env: Option<String>,
     /// Pattern library: its patterns are the actions.
     #[arg(long)]
-    pub(super) library: Option<PathBuf>,
+    library: Option<PathBuf>,
     /// Only the K most frequent patterns.
     #[arg(long)]
-    pub(super) top: Option<usize>,
+    top: Option<usize>,
     /// Widen the library: none, mirrors, leg-product.
     #[arg(long, value_enum)]
-    pub(super) expansion: Option<harvest::Expansion>,
+    expansion: Option<harvest::Expansion>,
     /// Initialise the critic from a DDPG agent folder.
     #[arg(long)]
-    pub(super) init_critic: Option<PathBuf>,
+    init_critic: Option<PathBuf>,
     /// A DDPG agent folder whose pattern policy demonstrates (DQfD: it acts for
     /// `dqn.demo_steps` and labels batches for the large-margin loss).
     #[arg(long)]
-    pub(super) demo: Option<PathBuf>,
+    demo: Option<PathBuf>,
     #[command(flatten)]
-    pub(super) run: RunArgs,
+    run: RunArgs,
 }
 
 pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {

@@ -210,7 +210,12 @@ impl ViewArgs {
 
 /// Parse the command line and run the command.
 pub fn run() -> Result<()> {
-    match Cli::parse().cmd {
+    dispatch(Cli::parse().cmd)
+}
+
+/// Run a parsed command.
+fn dispatch(cmd: Cmd) -> Result<()> {
+    match cmd {
         Cmd::Train(a) => cmd_train(a),
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Env(c) => cmd_env(c),

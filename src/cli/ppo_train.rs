@@ -11,13 +11,13 @@ use super::*;
 pub(super) struct PpoArgs {
     /// Environment: cartpole, pendulum or runner.
     #[arg(long)]
-    pub(super) env: Option<String>,
+    env: Option<String>,
     /// Start from this PPO agent folder's networks and observation normalisation
     /// (`init_from`; `{seed}` stands for each seed), e.g. `runs/ppo/seed_{seed}/best`.
     #[arg(long)]
-    pub(super) init_from: Option<PathBuf>,
+    init_from: Option<PathBuf>,
     #[command(flatten)]
-    pub(super) run: RunArgs,
+    run: RunArgs,
 }
 
 pub(super) fn cmd_ppo(a: PpoArgs) -> Result<()> {

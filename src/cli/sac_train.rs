@@ -11,15 +11,15 @@ use super::*;
 pub(super) struct SacArgs {
     /// Environment: cartpole, or runner with `--library`.
     #[arg(long)]
-    pub(super) env: Option<String>,
+    env: Option<String>,
     /// Pattern library whose patterns are the actions (the runner needs one).
     #[arg(long)]
-    pub(super) library: Option<PathBuf>,
+    library: Option<PathBuf>,
     /// Only the library's K most frequent patterns.
     #[arg(long)]
-    pub(super) top: Option<usize>,
+    top: Option<usize>,
     #[command(flatten)]
-    pub(super) run: RunArgs,
+    run: RunArgs,
 }
 
 pub(super) fn cmd_sac(a: SacArgs) -> Result<()> {

@@ -21,39 +21,19 @@ pub(super) struct TrainArgs {
 }
 
 pub(super) fn cmd_train(a: TrainArgs) -> Result<()> {
-    // A preset or config knows its learner: `train --preset ppo-runner` is `ppo --preset ppo-runner`.
-    match a.run.learner()?.as_deref() {
-        None | Some("ddpg") => {}
-        Some("ppo") => {
-            return cmd_ppo(PpoArgs {
-                env: a.env,
-                init_from: a.init_from,
-                run: a.run,
-            });
+    // A preset or config knows its learner: `train --preset ppo-runner` is `ppo --preset
+    // ppo-runner`, parsed again as that learner's own command (named by its `learner` key).
+    if let Some(learner) = a.run.learner()?.filter(|l| l != "ddpg") {
+        let known = musclepat::agent::learners();
+        if !known.contains(&learner.as_str()) {
+            bail!("learner = {learner:?}: must be one of {}", known.join(", "));
         }
-        Some(other) if a.init_from.is_some() => {
-            bail!("--init-from: a {other} run does not start from an agent's weights (see `musclepat {other} --help`)")
+        let mut args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+        if args.get(1).is_none_or(|c| c != "train") {
+            bail!("train: a {learner} config needs `musclepat {learner}`");
         }
-        Some("dqn") => {
-            return cmd_dqn(DqnArgs {
-                env: a.env,
-                library: None,
-                top: None,
-                expansion: None,
-                init_critic: None,
-                demo: None,
-                run: a.run,
-            });
-        }
-        Some("sac") => {
-            return cmd_sac(SacArgs {
-                env: a.env,
-                library: None,
-                top: None,
-                run: a.run,
-            });
-        }
-        Some(other) => bail!("learner = {other:?}: `train` takes ddpg, dqn, ppo or sac"),
+        args[1] = learner.into();
+        return dispatch(Cli::parse_from(args).cmd);
     }
     let mut cfg = match (&a.run.config, &a.run.preset) {
         _ if let Some(saved) = a.run.saved_config() => TrainConfig::load_saved(&saved)?,

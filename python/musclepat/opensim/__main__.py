@@ -19,7 +19,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m musclepat.opensim", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("eval", help="an agent's distance and falls in OpenSim, beside musclepat's on the same courses")
-    e.add_argument("agent", help="an agent folder (PPO or DDPG)")
+    e.add_argument("agent", help="an agent folder of any learner (DDPG, DQN, DecQN, PPO, SAC)")
     e.add_argument("--best", action="store_true", help="the validation-kept weights (best/)")
     e.add_argument("--episodes", type=int, default=10)
     e.add_argument("--conditions", choices=["round1", "round2"], help="a 2017 round's conditions instead of the agent's own")
