@@ -1076,3 +1076,73 @@ fn an_update_on_two_threads_has_one_threads_bits() {
         assert!(saved[0] == saved[1], "case {case}: weights differ");
     }
 }
+
+/// JSRL's jump start: with the guide's horizon past every episode's end, each training episode
+/// is the demonstrator's own (a PPO sprinter snapped to the library's nearest pattern: one
+/// trajectory at difficulty 0); with none, the DQN's random first decisions fall at once; the
+/// horizon shrinks to 0 on its curriculum; without a demonstrator it is refused.
+#[test]
+fn jump_start_hands_each_episodes_first_decisions_to_the_guide() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let teacher = root.join("agents/sprint/seed_0/best");
+    let opened = musclepat::agent::open_agent(&teacher, false).unwrap();
+    let on = opened.env();
+    let cfg = musclepat::dqn::DqnTrainConfig {
+        env: "runner".into(),
+        runner: musclepat::env::RunnerConfig {
+            difficulty: 0,
+            ..on.runner.clone()
+        },
+        library: Some(root.join("patterns/sprint0-r2.json")),
+        demo: Some(teacher.clone()),
+        total_steps: 500,
+        checkpoint_every: 500,
+        tensorboard: false,
+        dqn: musclepat::dqn::DqnConfig {
+            action_repeat: on.action_repeat,
+            learning_starts: 100_000,
+            jump_start: 1000,
+            jump_start_until: 100_000,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let distances = |cfg: &musclepat::dqn::DqnTrainConfig, name: &str| -> Vec<f64> {
+        musclepat::dqn::train(cfg, &dir.path().join(name), false, false, musclepat::agent::DOOR).unwrap();
+        let csv = std::fs::read_to_string(dir.path().join(name).join("seed_0/train.csv"))
+            .or_else(|_| std::fs::read_to_string(dir.path().join(name).join("train.csv")))
+            .unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let col = header.iter().position(|h| *h == "distance").unwrap();
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+            .collect()
+    };
+    let guided = distances(&cfg, "guided");
+    assert!(guided.len() >= 2, "{guided:?}");
+    assert!(
+        guided.iter().all(|&d| d == guided[0] && d > 10.0),
+        "every episode the sprinter's: {guided:?}"
+    );
+    let alone = distances(
+        &musclepat::dqn::DqnTrainConfig {
+            dqn: musclepat::dqn::DqnConfig {
+                jump_start: 0,
+                ..cfg.dqn.clone()
+            },
+            ..cfg.clone()
+        },
+        "alone",
+    );
+    assert!(alone.iter().take(3).all(|&d| d < 3.0), "random patterns fall: {alone:?}");
+    // The curriculum: the full horizon at step 0, half way at half the run, none at its end.
+    use musclepat::dqn::jump_start_at;
+    assert_eq!(
+        (jump_start_at(&cfg, 0), jump_start_at(&cfg, 50_000), jump_start_at(&cfg, 100_000)),
+        (1000, 500, 0)
+    );
+    let err = musclepat::dqn::DqnTrainConfig { demo: None, ..cfg.clone() }.validate().unwrap_err();
+    assert!(format!("{err}").contains("dqn.jump_start"), "{err}");
+}

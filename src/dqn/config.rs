@@ -79,6 +79,16 @@ pub struct DqnConfig {
     /// With a demonstrator (`demo`), it acts for this many agent steps first
     /// (epsilon-greedy around its choice), filling the replay with its transitions.
     pub demo_steps: u64,
+    /// JSRL's jump start (Uchendu et al. 2023), with a demonstrator (`demo`): it acts greedily
+    /// for the first `jump_start` decisions of every episode, the DQN for the rest; the guide
+    /// horizon shrinks linearly to 0 at agent step `jump_start_until` (its curriculum), after
+    /// which the DQN acts alone. 0 (the default): off.
+    #[serde(skip_serializing_if = "is_zero_u64")]
+    pub jump_start: u64,
+    /// The agent step at which `jump_start`'s horizon reaches 0 (0 with `jump_start` above 0:
+    /// `total_steps`).
+    #[serde(skip_serializing_if = "is_zero_u64")]
+    pub jump_start_until: u64,
     /// DQfD's large-margin loss (Hester et al. 2018), in reward-scaled Q units: every other
     /// pattern must score at least this much below the demonstrator's choice. Range: >= 0.
     pub margin: f64,
@@ -171,6 +181,8 @@ impl Default for DqnConfig {
             action_repeat: 1,
             lr_final: None,
             demo_steps: 0,
+            jump_start: 0,
+            jump_start_until: 0,
             margin: 0.8,
             margin_weight: 1.0,
             demo_targets: false,
@@ -397,6 +409,31 @@ impl DqnTrainConfig {
             "0 with dqn.decoupled (DecQN's exploratory patterns last one decision)",
             self.dqn.explore_hold == 0.0 || !self.dqn.decoupled,
         )?;
+        crate::util::ensure_setting(
+            "dqn.jump_start",
+            self.dqn.jump_start,
+            "0 without a demonstrator (demo) and with dqn.decoupled (the demonstrator guides a DQN)",
+            self.dqn.jump_start == 0 || (self.demo.is_some() && !self.dqn.decoupled),
+        )?;
         self.dqn.validate()
     }
+}
+
+/// The jump start's guide horizon at agent step `step`: `jump_start` decisions shrinking
+/// linearly to 0 at `jump_start_until` (or `total_steps`).
+pub fn jump_start_at(cfg: &DqnTrainConfig, step: u64) -> u64 {
+    let d = &cfg.dqn;
+    let until = if d.jump_start_until > 0 {
+        d.jump_start_until
+    } else {
+        cfg.total_steps
+    };
+    if step >= until {
+        return 0;
+    }
+    (d.jump_start as f64 * (1.0 - step as f64 / until as f64)).ceil() as u64
+}
+
+fn is_zero_u64(x: &u64) -> bool {
+    *x == 0
 }

@@ -23,7 +23,7 @@ pub mod train;
 pub mod trained;
 
 pub use agent::DqnAgent;
-pub use config::{CSV_HEADER, DqnConfig, DqnTrainConfig, EXPLORE_HOLD_MAX, is_decoupled};
+pub use config::{CSV_HEADER, DqnConfig, DqnTrainConfig, EXPLORE_HOLD_MAX, is_decoupled, jump_start_at};
 pub use demo::Demonstrator;
 pub use evaluate::{evaluate, evaluate_best, evaluate_best_in, evaluate_in};
 pub use train::{train, train_many, train_until};

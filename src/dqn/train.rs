@@ -1,6 +1,7 @@
 //! DQN training: what DQN does inside the shared off-policy loop ([`crate::run::offpolicy::train`]), how
-//! it acts (epsilon-greedy over the action set, the demonstrator first), stores n-step returns
-//! and learns. A config with `dqn.decoupled` trains DecQN ([`super::decqn`]) instead.
+//! it acts (epsilon-greedy over the action set; a demonstrator first, or guiding each episode's start
+//! as JSRL's jump start), stores n-step returns and learns. A config with `dqn.decoupled` trains
+//! DecQN ([`super::decqn`]) instead.
 
 use super::shared::{LossState, NStepWindow, epsilon_at, run_loop, update_at};
 use super::{Demonstrator, DqnAgent, DqnSummary, DqnTrainConfig, EXPLORE_HOLD_MAX, agent_for, decqn};
@@ -91,6 +92,8 @@ pub fn train_until(
         demo,
         window: NStepWindow::new(),
         action: 0,
+        episode_step: 0,
+        guided: 0,
         eps: d.exploration_initial_eps,
         loss: f32::NAN,
         obs_dim,
@@ -199,6 +202,10 @@ struct Dqn<'a> {
     window: NStepWindow<usize>,
     /// The index of the action just taken.
     action: usize,
+    /// Decisions taken in this episode (the jump start's clock).
+    episode_step: u64,
+    /// The jump start's horizon for this episode, fixed at its start.
+    guided: u64,
     /// Epsilon at the last step.
     eps: f64,
     loss: f32,
@@ -209,8 +216,14 @@ impl Learner for Dqn<'_> {
     type State = LossState;
     const COLUMNS: &'static str = ",qf_loss,epsilon";
 
-    fn begin_episode(&mut self, _step: u64, _rng: &mut Rng) -> Result<()> {
+    fn begin_episode(&mut self, step: u64, _rng: &mut Rng) -> Result<()> {
         self.window.clear();
+        self.episode_step = 0;
+        self.guided = if self.demo.is_some() {
+            super::config::jump_start_at(self.cfg, step)
+        } else {
+            0
+        };
         // A held action ends with its episode (checkpoints fall between episodes).
         self.explore.held = None;
         Ok(())
@@ -221,7 +234,10 @@ impl Learner for Dqn<'_> {
         let d = &self.cfg.dqn;
         self.eps = epsilon_at(self.cfg, step);
         let n_act = self.set.env_actions.len();
+        self.episode_step += 1;
         self.action = match &self.demo {
+            // JSRL: the guide takes the episode's first decisions, greedily.
+            Some(dm) if self.episode_step <= self.guided => dm.choose(obs)?,
             // The demonstrator acts first, epsilon-greedy around its own choice.
             Some(dm) if step < d.demo_steps => {
                 if rng.random::<f64>() < self.eps {
