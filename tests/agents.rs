@@ -329,3 +329,33 @@ fn shipped_sprinters_reproduce_their_round2_eval_json() {
         Some(format!("agents/ppo-race/seed_{seed}/best").into())
     });
 }
+
+/// The sprinters trained with the obstacles felt (`agents/sprint-felt/seed_S`): the
+/// `ppo-sprint` preset's third stages under round 2's conditions (the 2017 quirks on, one
+/// thread) from `runs/v3-race/seed_S/best` (the `ppo-race` stage from `ppo-runner`; the chain is
+/// in agents/README.md), and their round-2 figures.
+#[test]
+fn shipped_felt_sprinters_reproduce_their_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let preset = musclepat::presets::ppo("ppo-sprint").unwrap();
+    for seed in FELT_SPRINTERS {
+        let name = format!("sprint-felt/seed_{seed}");
+        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+            let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+            let mut want = musclepat::ppo::PpoTrainConfig {
+                seed,
+                init_from: Some(format!("runs/v3-race/seed_{seed}/best").into()),
+                ..preset.clone()
+            };
+            want.ppo.threads = 1;
+            want.runner = musclepat::env::Conditions::Round2.apply(&want.runner);
+            assert_eq!(saved, want, "{file}");
+        }
+        reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
+    }
+}
+
+/// The seeds of `agents/sprint-felt`.
+const FELT_SPRINTERS: [u64; 2] = [0, 1];

@@ -30,9 +30,11 @@ pub(super) enum PatternsCmd {
     },
     /// Merge libraries (counts add; commutative and associative).
     Merge {
-        /// Libraries to merge.
-        #[arg(required = true, num_args = 2..)]
+        /// Libraries to merge (or each as `--library FILE`).
         libraries: Vec<PathBuf>,
+        /// A library to merge (repeatable), as the positional files.
+        #[arg(long = "library", value_name = "FILE")]
+        library_flags: Vec<PathBuf>,
         /// Output library.
         #[arg(long)]
         out: PathBuf,
@@ -96,7 +98,15 @@ pub(super) fn cmd_patterns(c: PatternsCmd) -> Result<()> {
             let rows: Vec<_> = lib.ranked(view.view()).into_iter().take(top.unwrap_or(usize::MAX)).collect();
             print!("{}", harvest::table::render(&rows, format.into(), lib.is_partial())?);
         }
-        PatternsCmd::Merge { libraries, out } => {
+        PatternsCmd::Merge {
+            libraries,
+            library_flags,
+            out,
+        } => {
+            let libraries: Vec<PathBuf> = libraries.into_iter().chain(library_flags).collect();
+            if libraries.len() < 2 {
+                bail!("patterns merge: give two or more libraries, got {}", libraries.len());
+            }
             let lib = harvest::merge_files(&libraries)?;
             lib.save(&out)?;
             println!(
