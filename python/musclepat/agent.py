@@ -84,7 +84,7 @@ class TrainedAgent:
         return cls([make] * int(n))
 
     def __repr__(self) -> str:
-        return f"TrainedAgent({self.path!r}, learner={self.variant!r}, best={self.best})"
+        return f"TrainedAgent({self.path!r}, learner={getattr(self, 'variant', '?')!r}, best={self.best})"
 
 
 def load_agent(path, best: bool = False) -> TrainedAgent:

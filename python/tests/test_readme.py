@@ -1,14 +1,17 @@
 import pathlib
 import re
 
-README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+README = ROOT / "README.md"
 
 
-def test_the_readme_example_runs(tmp_path, monkeypatch):
-    """The README's Python example, as printed."""
+def test_the_readme_example_runs(monkeypatch):
+    """The README's Python example, as printed, from the repository's root: a shipped sprinter
+    in the env it was trained on, for one decision."""
     block = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
-    monkeypatch.chdir(tmp_path)
+    monkeypatch.chdir(ROOT)
     scope = {}
     exec(compile(block, str(README), "exec"), scope)
-    assert scope["frame"].shape == (420, 360, 3)
-    assert (tmp_path / "libs" / "mine.json").exists() and scope["lib"].total_steps > 0
+    agent, obs = scope["agent"], scope["obs"]
+    assert obs.shape == (agent.observation_size,) and agent.learner == "ppo"
+    assert scope["info"]["distance"] != 0.0 and not scope["terminated"]
