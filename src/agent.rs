@@ -17,18 +17,14 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
-pub use crate::run::agent::{AgentEnv, Critic, Decision, Door, Open, Sampler, TrainedAgent, learner_of};
+pub use crate::run::agent::{AgentEnv, Critic, Decision, Door, Open, Sampler, TrainedAgent};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use std::path::Path;
 
-/// Every learner: its `learner` key and how a folder of it opens. A new learner registers here.
-const LEARNERS: &[(&str, Door)] = &[
-    ("ddpg", crate::ddpg::trained::open),
-    ("dqn", crate::dqn::trained::open),
-    ("ppo", crate::ppo::trained::open),
-    ("sac", crate::sac::trained::open),
-];
+pub mod learners;
+
+use learners::LEARNERS;
 
 /// The door as a value, for the stages below it (the harvester, a DQN's demonstrator).
 pub const DOOR: Door = open_agent_with;
@@ -55,4 +51,29 @@ pub fn open_agent_with(dir: &Path, how: &Open) -> Result<Box<dyn TrainedAgent>> 
 /// The learners the door knows, by their `learner` key.
 pub fn learners() -> Vec<&'static str> {
     LEARNERS.iter().map(|(n, _)| *n).collect()
+}
+
+/// The learner of an agent folder: its `config.toml`'s `learner` key, as
+/// [`learner_of_config`] reads it.
+pub fn learner_of(dir: &Path) -> Result<String> {
+    let path = dir.join("config.toml");
+    if !path.exists() {
+        bail!("{}: not an agent folder (no config.toml)", dir.display());
+    }
+    learner_of_config(&crate::util::read_to_string(&path)?, &path.display().to_string())
+}
+
+/// The learner a config's TOML text trains (a folder's or a preset's): its `learner` key; a
+/// config saved before the key existed by the learner's table it holds (`[ppo]`, `[dqn]`
+/// ...), else DDPG. `source` names it in an error.
+pub fn learner_of_config(text: &str, source: &str) -> Result<String> {
+    let table: toml::Table = toml::from_str(text).with_context(|| format!("{source}: not TOML"))?;
+    if let Some(v) = table.get("learner") {
+        let Some(name) = v.as_str() else {
+            bail!("{source}: learner = {v} is not a string");
+        };
+        return Ok(name.to_string());
+    }
+    let by_table = LEARNERS.iter().map(|(n, _)| *n).find(|n| *n != "ddpg" && table.contains_key(*n));
+    Ok(by_table.unwrap_or("ddpg").to_string())
 }

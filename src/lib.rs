@@ -21,8 +21,6 @@
 pub mod ace;
 pub mod actions;
 pub mod agent;
-pub mod ddpg;
-pub mod dqn;
 pub mod env;
 pub mod evaluate;
 pub mod explore;
@@ -31,11 +29,12 @@ pub mod harvest;
 pub mod ladder;
 pub mod nn;
 pub mod pipeline;
-pub mod ppo;
 pub mod presets;
 pub mod run;
-pub mod sac;
 pub mod util;
+
+// The learners are declared in the door (`agent/learners.rs`), where each registers.
+pub use agent::learners::*;
 
 /// Pin candle's matmul and elementwise pools to one thread per agent.
 ///

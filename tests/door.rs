@@ -149,6 +149,20 @@ fn a_new_run_names_its_learner_and_a_foreign_one_is_refused() {
 }
 
 #[test]
+fn a_config_without_a_learner_key_is_known_by_a_registered_learners_table() {
+    use musclepat::agent::{learner_of_config, learners};
+    for learner in learners() {
+        let text = format!("env = \"runner\"\n[{learner}]\nseed = 0\n");
+        assert_eq!(learner_of_config(&text, "c.toml").unwrap(), learner, "{text}");
+    }
+    // A DQN saved with a DDPG table beside its own (an explorer's) is a DQN; no table: DDPG.
+    assert_eq!(learner_of_config("[ddpg]\n[dqn]\n", "c.toml").unwrap(), "dqn");
+    assert_eq!(learner_of_config("env = \"runner\"\n", "c.toml").unwrap(), "ddpg");
+    let e = format!("{:#}", learner_of_config("env = ", "c.toml").err().unwrap());
+    assert!(e.starts_with("c.toml: not TOML"), "{e}");
+}
+
+#[test]
 fn a_corrupt_folder_of_every_learner_names_its_file() {
     for (name, agent) in [
         ("ddpg", "agents/quick/seed_4"),

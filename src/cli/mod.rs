@@ -149,7 +149,7 @@ impl RunArgs {
     /// The learner the run's config trains (its saved one on a bare `--resume`, `--config`'s
     /// or `--preset`'s), `None` when neither names one.
     fn learner(&self) -> Result<Option<String>> {
-        use musclepat::run::agent::learner_of_config;
+        use musclepat::agent::learner_of_config;
         if let Some(saved) = self.saved_config() {
             return learner_of_config(&musclepat::util::read_to_string(&saved)?, &saved.display().to_string()).map(Some);
         }

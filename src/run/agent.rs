@@ -192,38 +192,6 @@ impl dyn TrainedAgent + '_ {
 /// stages below it.
 pub type Door = fn(&Path, &Open) -> Result<Box<dyn TrainedAgent>>;
 
-/// The learner of an agent folder: its `config.toml`'s `learner` key; a folder saved before
-/// the key existed is recognised by its tables (`[ppo]`: PPO, `[dqn]`: DQN, else DDPG).
-pub fn learner_of(dir: &Path) -> Result<String> {
-    let path = dir.join("config.toml");
-    if !path.exists() {
-        bail!("{}: not an agent folder (no config.toml)", dir.display());
-    }
-    learner_of_config(&crate::util::read_to_string(&path)?, &path.display().to_string())
-}
-
-/// The learner a config's TOML text trains, as [`learner_of`] reads a folder's (a preset's
-/// text too); `source` names it in an error.
-pub fn learner_of_config(text: &str, source: &str) -> Result<String> {
-    let table: toml::Table = toml::from_str(text).with_context(|| format!("{source}: not TOML"))?;
-    if let Some(v) = table.get("learner") {
-        let Some(name) = v.as_str() else {
-            bail!("{source}: learner = {v} is not a string");
-        };
-        return Ok(name.to_string());
-    }
-    Ok(if table.contains_key("ppo") {
-        "ppo"
-    } else if table.contains_key("dqn") {
-        "dqn"
-    } else if table.contains_key("sac") {
-        "sac"
-    } else {
-        "ddpg"
-    }
-    .to_string())
-}
-
 /// The folder whose weights an opening reads: `dir`, or with `best` its `best/` agent folder
 /// (the error says how to get one).
 pub fn weights_folder(dir: &Path, best: bool) -> Result<PathBuf> {
