@@ -127,10 +127,16 @@ pub fn read_number_lines(path: &Path) -> Result<Vec<(usize, Vec<f32>)>> {
 /// Read a TOML config file as `T` and check it with `validate`, naming the file on error
 /// (`what` names the kind in a parse error: "invalid PPO config").
 pub fn load_config<T: serde::de::DeserializeOwned>(path: &Path, what: &str, validate: impl Fn(&T) -> Result<()>) -> Result<T> {
-    let text = read_to_string(path)?;
-    let cfg: T = toml::from_str(&text).with_context(|| format!("{}: invalid {what}", path.display()))?;
+    let cfg: T = read_config(path, what)?;
     validate(&cfg).with_context(|| format!("{}", path.display()))?;
     Ok(cfg)
+}
+
+/// [`load_config`] without the validation, for a caller that completes the config first (a
+/// command's flags) and validates it then.
+pub fn read_config<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
+    let text = read_to_string(path)?;
+    toml::from_str(&text).with_context(|| format!("{}: invalid {what}", path.display()))
 }
 
 /// [`apply_overrides`], then `validate` on the result (every learner's `with_overrides`).

@@ -563,4 +563,35 @@ fn the_cli_refuses_contradictions_and_names_bad_input() {
             "{args:?}"
         );
     }
+    // A config file may rely on the command's flags (its jump start on `--demo`): validated
+    // once the flags are in, and an error names the file.
+    let cfg_path = dir.path().join("jump.toml");
+    let teacher = std::fs::read_to_string(root.join("agents/sprint-felt/seed_0/config.toml")).unwrap();
+    let runner = &teacher[teacher.find("[runner]").unwrap()..teacher.find("[ppo]").unwrap()];
+    std::fs::write(
+        &cfg_path,
+        format!(
+            "env = \"runner\"\ntotal_steps = 20\ncheckpoint_every = 20\n{runner}\n[dqn]\naction_repeat = 4\nlearning_starts = 1000\njump_start = 5\n"
+        ),
+    )
+    .unwrap();
+    let cfg_arg = cfg_path.to_str().unwrap();
+    let jump = dir.path().join("jump");
+    let jump = jump.to_str().unwrap();
+    fails_with(
+        &["dqn", "--config", cfg_arg, "--library", "patterns/sprint0-r2.json", "--out", jump],
+        &[
+            "jump.toml with the command's flags",
+            "dqn.jump_start = 5: must be 0 unless a demonstrator",
+        ],
+    );
+    let st = bin()
+        .args(["dqn", "--config", cfg_arg, "--library", "patterns/sprint0-r2.json", "--out", jump])
+        .args(["--demo", "agents/sprint-felt/seed_0/best", "--no-tensorboard"])
+        .current_dir(root)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(dir.path().join("jump/seed_0/train.csv").exists());
 }

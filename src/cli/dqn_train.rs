@@ -40,7 +40,8 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
         .or_else(|| (a.env.as_deref() == Some("cartpole") && a.run.config.is_none()).then(|| "dqn-cartpole".to_string()));
     let mut cfg = match (&a.run.config, &preset) {
         _ if let Some(saved) = a.run.saved_config() => DqnTrainConfig::load_saved(&saved)?,
-        (Some(p), _) => DqnTrainConfig::load(p)?,
+        // Validated below, with the flags (`--demo`, `--library` ...) the file may rely on.
+        (Some(p), _) => musclepat::util::read_config(p, "DQN config")?,
         (None, Some(name)) => musclepat::presets::dqn(name)?,
         (None, None) => DqnTrainConfig::default(),
     };
@@ -64,7 +65,10 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
         cfg.demo = Some(d);
     }
     a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
-    let cfg = cfg.with_overrides(&a.run.sets)?;
+    let cfg = cfg.with_overrides(&a.run.sets).with_context(|| match &a.run.config {
+        Some(p) => format!("{} with the command's flags", p.display()),
+        None => "the command's flags".to_string(),
+    })?;
     for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true, musclepat::agent::DOOR)? {
         println!(
             "seed {seed}: {} decisions (each held {} env steps), {} episodes, {} actions, recent return {:.2}, {:.0} decisions/s",

@@ -412,7 +412,7 @@ impl DqnTrainConfig {
         crate::util::ensure_setting(
             "dqn.jump_start",
             self.dqn.jump_start,
-            "0 without a demonstrator (demo) and with dqn.decoupled (the demonstrator guides a DQN)",
+            "0 unless a demonstrator guides the episodes (`demo` or `--demo`, and not dqn.decoupled)",
             self.dqn.jump_start == 0 || (self.demo.is_some() && !self.dqn.decoupled),
         )?;
         self.dqn.validate()
