@@ -226,9 +226,24 @@ fn main() -> Result<()> {
             );
         }
         println!(
-            "    contact (OpenSim) r {:?} l {:?}",
+            "    contact (OpenSim, on the ground) r {:?} l {:?}",
             int["contact_force"][0], int["contact_force"][1]
         );
+        // Ours as the law gives it at our state, on the ground as OpenSim reports it.
+        let law = env.contact_law(env.config().foot_release);
+        let foot = |s: usize| {
+            let [h, t] = law[s];
+            format!(
+                "[{:+.1}, {:+.1}] (heel {:+.0} N slip {:+.3} m/s, toe {:+.0} N slip {:+.3} m/s)",
+                -(h.0[0] + t.0[0]),
+                -(h.0[1] + t.0[1]),
+                h.0[1],
+                h.1,
+                t.0[1],
+                t.1
+            )
+        };
+        println!("    contact (ours, on the ground)    r {} l {}", foot(0), foot(1));
     }
     Ok(())
 }

@@ -351,6 +351,8 @@ fn shipped_felt_sprinters_reproduce_their_round2_eval_json() {
             };
             want.ppo.threads = 1;
             want.runner = musclepat::env::Conditions::Round2.apply(&want.runner);
+            // Trained before Simbody's foot release was the default.
+            want.runner.foot_release = musclepat::env::runner::FootRelease::PerSphere;
             assert_eq!(saved, want, "{file}");
         }
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));

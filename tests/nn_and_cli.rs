@@ -567,7 +567,12 @@ fn the_cli_refuses_contradictions_and_names_bad_input() {
     // once the flags are in, and an error names the file.
     let cfg_path = dir.path().join("jump.toml");
     let teacher = std::fs::read_to_string(root.join("agents/sprint-felt/seed_0/config.toml")).unwrap();
-    let runner = &teacher[teacher.find("[runner]").unwrap()..teacher.find("[ppo]").unwrap()];
+    // Its physics as saved (a saved config predating `foot_release` ran each sphere on its own).
+    let runner = teacher[teacher.find("[runner]").unwrap()..teacher.find("[ppo]").unwrap()].replacen(
+        "[runner]\n",
+        "[runner]\nfoot_release = \"per_sphere\"\n",
+        1,
+    );
     std::fs::write(
         &cfg_path,
         format!(

@@ -456,3 +456,33 @@ fn strength_spread_randomises_each_muscle_per_episode_within_its_bounds() {
     .unwrap_err();
     assert!(format!("{err}").contains("runner.strength_spread = 1.5"), "{err}");
 }
+
+#[test]
+fn a_heel_rising_in_the_floor_releases_its_toe_as_simbody_does() {
+    // The state after six steps of the `sprint_seed_2-best` rollout's excitations on each
+    // sphere's own law (16 substeps): the left heel 2.2 cm in the floor and rising at 0.46 m/s,
+    // past 1 / (1.5 c) = 0.44, the toe 3.5 cm in and sinking. OpenSim 4.6 put in this state
+    // (docs/opensim.md, "The heel releases the toe") gives the left foot no force at all, and
+    // 578 N with the heel taken out of its HuntCrossleyForce.
+    use musclepat::env::runner::FootRelease;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/opensim-agents/sprint_seed_2-best.json");
+    let rollout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut env = RunEnv::new(RunnerConfig {
+        substeps: 16,
+        foot_release: FootRelease::PerSphere,
+        ..RunnerConfig::default()
+    });
+    env.reset(Some(0));
+    for row in rollout["actions"].as_array().unwrap().iter().take(6) {
+        let a: Vec<f32> = row.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
+        env.step(&a).unwrap();
+    }
+    let own = env.contact_law(FootRelease::PerSphere);
+    let [(heel, _), (toe, _)] = own[1];
+    assert_eq!(heel[1], 0.0, "the rising heel pushes nothing on its own");
+    assert!((450.0..650.0).contains(&toe[1]), "the toe alone: {} N", toe[1]);
+    let simbody = env.contact_law(FootRelease::Simbody);
+    assert_eq!(simbody[1], [([0.0, 0.0], own[1][0].1), ([0.0, 0.0], own[1][1].1)], "released");
+    // The right foot's heel is not rising past the threshold: the same either way.
+    assert_eq!(simbody[0], own[0]);
+}

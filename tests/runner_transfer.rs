@@ -65,6 +65,40 @@ fn the_default_physics_keeps_its_measured_divergence() {
     );
 }
 
+#[test]
+fn the_heel_releasing_the_toe_closes_the_open_loop_speed_gap() {
+    // Measured 2026-12-25 (docs/opensim.md, "The heel releases the toe"), at 4 substeps: each
+    // sphere on its own runs 8% further in the first second than OpenSim (median of the
+    // rollouts that stand to 1 s) and holds every mark on 13 of 29; Simbody's release, 0.6%
+    // and 16 of 29.
+    use musclepat::env::runner::FootRelease;
+    let at = |release| {
+        let c = compare(&RunnerConfig {
+            substeps: 4,
+            foot_release: release,
+            ..RunnerConfig::default()
+        });
+        let ratios: Vec<f64> = c
+            .rollouts
+            .iter()
+            .filter_map(|r| r.divergence.pelvis_x_1s)
+            .filter(|[theirs, _]| *theirs != 0.0)
+            .map(|[theirs, ours]| ours / theirs)
+            .collect();
+        let every = c.rollouts.iter().filter(|r| r.divergence.holds()).count();
+        let falls = c.rollouts.iter().filter(|r| r.divergence.fall_holds()).count();
+        (median(ratios), every, falls)
+    };
+    let (own_ratio, own_every, own_falls) = at(FootRelease::PerSphere);
+    let (ratio, every, falls) = at(FootRelease::Simbody);
+    assert!(own_ratio > 1.05, "per sphere: pelvis x at 1 s {own_ratio} of OpenSim's");
+    assert!((ratio - 1.0).abs() < 0.02, "simbody: pelvis x at 1 s {ratio} of OpenSim's");
+    assert!(
+        every >= 15 && every > own_every && falls > own_falls,
+        "every mark {every} (per sphere {own_every}), falls {falls} ({own_falls})"
+    );
+}
+
 /// The default's median joint RMS over 0.3 s, 0.0333 rad (29 rollouts), with a margin.
 const MEDIAN_RMS_BOUND: f64 = 0.036;
 /// Rollouts whose falls agree within 10 steps on the default (13 of 29), less one.

@@ -77,6 +77,10 @@ pub struct RunnerConfig {
     /// saved before 2026-12-25 was built, where under `contact = "hunt_crossley"` the feet pass
     /// through them (see [`ObstacleContact`]).
     pub obstacle_contact: ObstacleContact,
+    /// How a foot's two Hunt-Crossley spheres share its contact force: `simbody` (a heel in
+    /// the floor rising faster than 0.44 m/s takes the toe's force with it, as OpenSim 4.6;
+    /// the default) or `per_sphere` (see [`FootRelease`]).
+    pub foot_release: FootRelease,
     /// What the agent observes: the 2017 observation (default) or normalised features.
     pub observation: ObservationConfig,
     /// Optional reward shaping, reported in `info.shaping` apart from the 2017 reward.
@@ -122,6 +126,7 @@ impl Default for RunnerConfig {
             left_psoas: LeftPsoas::IliopsoasL,
             obstacle_radius: ObstacleRadius::Drawn,
             obstacle_contact: ObstacleContact::Felt,
+            foot_release: FootRelease::Simbody,
             observation: ObservationConfig::default(),
             shaping: Shaping::default(),
             reset_noise_scale: 0.0,
@@ -227,6 +232,24 @@ pub enum ObstacleContact {
     /// 2026-12-25: a sprinter runs 36.7 m through a course and 36.2 m with none); under rigid
     /// contact they are felt.
     Legacy,
+}
+
+/// How a foot's heel and toe spheres share its Hunt-Crossley force (`[runner] foot_release`;
+/// `contact = "hunt_crossley"` only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FootRelease {
+    /// Each sphere on its own: one whose force `fH (1 + 1.5 c v)` is not positive (in the
+    /// floor but rising faster than `1 / (1.5 c)`) pushes nothing, the other as usual. The
+    /// physics of every run saved before [`Self::Simbody`] existed.
+    PerSphere,
+    /// As Simbody's `HuntCrossleyForce` runs in OpenSim 4.6 (and in the 2017 env): its pass
+    /// over a foot's contacts, heel then toe, ends at the first whose force is not positive
+    /// (`return` where `continue` was meant, since 2013), so a heel in the floor rising faster
+    /// than 0.44 m/s releases the toe as well, however deep it is (measured:
+    /// docs/opensim.md, "The heel releases the toe"). The default.
+    #[default]
+    Simbody,
 }
 
 /// The muscle that difficulty 2's left psoas strength factor weakens (`[runner] left_psoas`).
@@ -504,6 +527,7 @@ impl RunnerConfig {
             ("root_frame", name(serde_json::json!(self.root_frame))),
             ("moving_points", name(serde_json::json!(self.moving_points))),
             ("obstacle_contact", name(serde_json::json!(self.obstacle_contact))),
+            ("foot_release", name(serde_json::json!(self.foot_release))),
         ]
     }
 
@@ -534,6 +558,7 @@ impl RunnerConfig {
             fibre_substeps: 1,
             moving_points: MovingPoints::Extrapolated,
             obstacle_contact: ObstacleContact::Legacy,
+            foot_release: FootRelease::PerSphere,
             ..Self::default()
         }
     }
@@ -547,6 +572,7 @@ impl RunnerConfig {
             activation: ActivationDynamics::Continuous,
             moving_points: MovingPoints::Extrapolated,
             obstacle_contact: ObstacleContact::Legacy,
+            foot_release: FootRelease::PerSphere,
             ..self
         }
     }
@@ -558,7 +584,8 @@ impl RunnerConfig {
 /// one saved before `contact`, `activation`, `limits`, `muscle_start`, `start_pose`,
 /// `body_velocities` and `root_frame` existed the rigid
 /// physics ([`RunnerConfig::rigid_physics`]), and one saved before `moving_points` existed
-/// extrapolated the patella (every agent shipped before 2026-12-25).
+/// extrapolated the patella (every agent shipped before 2026-12-25), and one saved before
+/// `foot_release` existed let each foot sphere push on its own.
 /// Saved configs carry every field, so only old ones lack any; hand-written configs and
 /// presets do not pass through this and get the defaults.
 pub fn fill_legacy_physics(runner: &mut toml::Table) {
@@ -574,6 +601,7 @@ pub fn fill_legacy_physics(runner: &mut toml::Table) {
         ("root_frame", "origin"),
         ("moving_points", "extrapolated"),
         ("obstacle_contact", "legacy"),
+        ("foot_release", "per_sphere"),
     ] {
         runner.entry(key).or_insert_with(|| toml::Value::String(legacy.into()));
     }

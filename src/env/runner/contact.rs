@@ -19,7 +19,9 @@
 //!   motor carries the rest, bounded to `[-F0, F0]`: the total stays in `[0, 2 F0]`, so the
 //!   floor never pulls;
 //! * tangent: a velocity motor with the friction's slope `mu F0 / vt` as damping, bounded to
-//!   `mu F0`: Hollars' law with the normal force taken at `F0`.
+//!   `mu F0`: Hollars' law with the normal force taken at `F0`;
+//! * with `foot_release = "simbody"` (the default) a foot's heel in the floor whose force is
+//!   not positive switches its toe off too, as Simbody's pass over the contacts ends there.
 //!
 //! A sphere out of contact has its motors switched off (no solver rows). The solver makes
 //! [`CONTACT_PGS_ITERATIONS`] Gauss-Seidel passes per substep: the four contacts of a foot pair
@@ -115,6 +117,35 @@ impl RunEnv {
         e
     }
 
+    /// The Hunt-Crossley law at the current state under `release`, per foot sphere
+    /// (`[foot][heel, toe]`): the force on the foot `[friction, normal]` (N) and the slip
+    /// speed at its point (m/s), as OpenSim's `HuntCrossleyForce` evaluates it at a state (a
+    /// diagnostic: the substeps solve the law implicitly, so the force applied over the last
+    /// substep differs).
+    pub fn contact_law(&self, release: FootRelease) -> [[([f64; 2], f64); 2]; 2] {
+        let m = self.model;
+        let k = hertz_factor(m);
+        let simbody = release == FootRelease::Simbody;
+        std::array::from_fn(|s| {
+            let b = self.body(FOOT[s]);
+            let mut released = false;
+            [m.heel, m.toe].map(|sph| {
+                let centre = Self::body_point(&b, [sph[0], sph[1]]);
+                let d = m.sphere_radius - centre[1];
+                // At the point the force acts (the overlap's midpoint), as Simbody takes it.
+                let vel = Self::point_vel(&b, [centre[0], -0.5 * d.max(0.0)]);
+                if d <= 0.0 || released {
+                    return ([0.0, 0.0], vel[0]);
+                }
+                let law = k * d * d.sqrt() * (1.0 - 1.5 * m.floor_dissipation * vel[1]);
+                released = simbody && law <= 0.0;
+                let normal = law.max(0.0);
+                let friction = -m.friction * normal * (vel[0].abs() / m.transition_velocity).min(1.0) * vel[0].signum();
+                ([friction, normal], vel[0])
+            })
+        })
+    }
+
     /// The four contact joints (ground to foot), motors off.
     pub(super) fn add_contact_joints(
         w: &mut PhysicsWorld,
@@ -135,13 +166,17 @@ impl RunEnv {
     /// on its foot and its joint's anchors and motors.
     pub(super) fn set_contacts(&mut self, dt: f64) {
         let m = self.model;
+        let simbody = self.cfg.foot_release == FootRelease::Simbody;
         for s in 0..2 {
             let foot = self.bodies[FOOT[s]];
             let b = self.body(FOOT[s]);
+            let mut released = false;
             for (k, sph) in [m.heel, m.toe].iter().enumerate() {
                 let centre = Self::body_point(&b, [sph[0], sph[1]]);
                 let vel = Self::point_vel(&b, centre);
-                let contact = sphere_contact(m, centre, vel, dt);
+                let contact = if released { None } else { sphere_contact(m, centre, vel, dt) };
+                // Simbody's pass ends at a sphere in the floor whose force is not positive.
+                released |= simbody && contact.is_none() && centre[1] < m.sphere_radius;
                 let Some(jt) = self.world.impulse_joints.get_mut(self.contact_joints[s][k], false) else {
                     continue;
                 };

@@ -45,8 +45,8 @@ mod tracking;
 mod world;
 
 pub use config::{
-    ActivationDynamics, BodyVelocities, Conditions, ContactModel, LeftPsoas, LimitEvaluation, MovingPoints, MuscleCoupling, MuscleStart,
-    ObstacleContact, ObstacleRadius, RootFrame, RunnerConfig, StartPose, fill_legacy_physics,
+    ActivationDynamics, BodyVelocities, Conditions, ContactModel, FootRelease, LeftPsoas, LimitEvaluation, MovingPoints, MuscleCoupling,
+    MuscleStart, ObstacleContact, ObstacleRadius, RootFrame, RunnerConfig, StartPose, fill_legacy_physics,
 };
 pub use coupling::limit_torque;
 pub use observation::{muscle_names, observation_names, runner_mirror};
