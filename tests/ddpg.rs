@@ -520,6 +520,7 @@ fn saved_configs_that_predate_a_physics_setting_load_with_the_physics_they_ran_o
         "root_frame",
         "moving_points",
         "obstacle_contact",
+        "foot_release",
     ] {
         runner.remove(key);
     }

@@ -65,9 +65,9 @@ pub(super) fn cmd_dqn(a: DqnArgs) -> Result<()> {
         cfg.demo = Some(d);
     }
     a.run.apply_to(&mut cfg.total_steps, &mut cfg.runner, &mut cfg.tensorboard);
-    let cfg = cfg.with_overrides(&a.run.sets).with_context(|| match &a.run.config {
-        Some(p) => format!("{} with the command's flags", p.display()),
-        None => "the command's flags".to_string(),
+    let cfg = cfg.with_overrides(&a.run.sets).map_err(|e| match &a.run.config {
+        Some(p) => anyhow::anyhow!("{} with the command's flags: {e:#}", p.display()),
+        None => e,
     })?;
     for (seed, r) in dqn::train_many(&cfg, &a.run.seeds, &a.run.out, a.run.resume, true, musclepat::agent::DOOR)? {
         println!(

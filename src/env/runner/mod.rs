@@ -39,6 +39,7 @@ pub mod model;
 pub mod muscle_path;
 pub mod muscles;
 mod observation;
+mod physics;
 pub mod reference;
 pub mod spline;
 mod tracking;
