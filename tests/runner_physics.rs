@@ -486,3 +486,43 @@ fn a_heel_rising_in_the_floor_releases_its_toe_as_simbody_does() {
     // The right foot's heel is not rising past the threshold: the same either way.
     assert_eq!(simbody[0], own[0]);
 }
+
+#[test]
+fn release_rebounds_are_counted_and_the_shaping_charges_each() {
+    // Agents' recorded excitations: where a heel hovers at the release threshold, its toe's
+    // force switches on and off within 10 ms; `shaping.release_rebound` charges each such
+    // switch and leaves the physics and the true reward alone.
+    use musclepat::env::runner::{FootRelease, Shaping};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/opensim-agents");
+    let cfg = |penalty: f64, release: FootRelease| RunnerConfig {
+        substeps: 8,
+        foot_release: release,
+        shaping: Shaping { release_rebound: penalty, ..Shaping::default() },
+        ..RunnerConfig::default()
+    };
+    let mut rebounds_seen = 0;
+    for name in ["sprint_seed_0-best.json", "sprint_seed_2-best.json", "ppo-bernoulli_seed_0-best.json"] {
+        let rollout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap();
+        let mut charged = RunEnv::new(cfg(0.5, FootRelease::Simbody));
+        let mut free = RunEnv::new(cfg(0.0, FootRelease::Simbody));
+        let mut per_sphere = RunEnv::new(cfg(0.0, FootRelease::PerSphere));
+        for env in [&mut charged, &mut free, &mut per_sphere] {
+            env.reset(Some(0));
+            env.set_stop_at_falls(false);
+        }
+        let mut charge = 0.0;
+        for row in rollout["actions"].as_array().unwrap() {
+            let a: Vec<f32> = row.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
+            let (c, f) = (charged.step(&a).unwrap(), free.step(&a).unwrap());
+            per_sphere.step(&a).unwrap();
+            assert_eq!((&c.observation, c.reward), (&f.observation, f.reward), "{name}: the charge changes no physics");
+            charge += f.info.shaping - c.info.shaping;
+        }
+        let n = charged.release_rebounds();
+        assert!((charge - 0.5 * n as f64).abs() < 1e-9, "{name}: charged {charge} for {n} rebounds");
+        assert!(n <= charged.release_switches(), "{name}");
+        assert_eq!(per_sphere.release_switches(), 0, "{name}: no release per sphere");
+        rebounds_seen += n;
+    }
+    assert!(rebounds_seen > 0, "the sprinters' excitations chatter somewhere");
+}

@@ -55,8 +55,9 @@ class RunnerEnv(gym.Env):
     frame, optionally stacked (`observation="features"`, `history`). Action: 18 excitations in
     [0, 1]. Reward: metres the pelvis moved forward this step (minus a tiny joint-limit
     penalty). `terminated` when the pelvis falls below 0.65 m; `truncated` at 1000 steps or on a
-    physics blow-up (`info["blew_up"]`). `info` also holds `distance` (m from the start) and
-    `shaping` (optional reward shaping, apart from the reward).
+    physics blow-up (`info["blew_up"]`). `info` also holds `distance` (m from the start),
+    `shaping` (optional reward shaping, apart from the reward) and `release_rebounds` (this
+    episode's heel-releases-toe chatter, on which OpenSim's integrator crawls).
 
     `conditions="round2"` (or "round1") runs a 2017 round's course: difficulty 2 and its 10 (3)
     obstacles, over the `difficulty` and `max_obstacles` given, with the 2017 code's quirks

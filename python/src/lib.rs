@@ -86,6 +86,7 @@ impl Runner {
         info.set_item("fell", o.fell)?;
         info.set_item("blew_up", o.blew_up)?;
         info.set_item("shaping", o.shaping)?;
+        info.set_item("release_rebounds", self.env.release_rebounds())?;
         Ok((PyArray1::from_vec(py, s.observation), o.reward, o.terminated, o.truncated, info))
     }
 
@@ -119,6 +120,19 @@ impl Runner {
     #[getter]
     fn blowups(&self) -> u64 {
         self.env.blowups()
+    }
+
+    /// Switches of a foot's heel-releases-toe state between substeps this episode (OpenSim
+    /// resolves each in small integrator steps: many mean it stalls).
+    #[getter]
+    fn release_switches(&self) -> u64 {
+        self.env.release_switches()
+    }
+
+    /// The switches that came within 10 ms of the same foot's previous one (chatter).
+    #[getter]
+    fn release_rebounds(&self) -> u64 {
+        self.env.release_rebounds()
     }
 
     /// The stick figure now, as an `(height, width, 3)` uint8 frame.

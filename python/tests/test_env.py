@@ -166,6 +166,31 @@ def test_velocity_match_shaping_is_reported_apart_and_checked():
         musclepat.RunnerEnv(config={"shaping": {"velocity_match": -1.0}})
 
 
+def test_release_rebounds_are_reported_and_charged_by_the_shaping():
+    import json
+    from pathlib import Path
+
+    rollout = json.loads((Path(__file__).parents[2] / "assets/opensim-agents/sprint_seed_2-best.json").read_text())
+    actions = np.asarray(rollout["actions"], dtype=np.float32)
+
+    def run(config):
+        env = musclepat.RunnerEnv(config=dict(substeps=8, **config))
+        env.reset(seed=0)
+        shaping, info = 0.0, {}
+        for a in actions:
+            _, _, terminated, truncated, info = env.step(a)
+            shaping += info["shaping"]
+            if terminated or truncated:
+                break
+        return info["release_rebounds"], shaping
+
+    rebounds, _ = run({"foot_release": "simbody"})
+    charged, shaping = run({"foot_release": "simbody", "shaping": {"release_rebound": 0.5}})
+    assert rebounds > 0 and charged == rebounds
+    assert abs(shaping + 0.5 * rebounds) < 1e-9
+    assert run({"foot_release": "per_sphere"})[0] == 0
+
+
 @pytest.mark.parametrize(
     "kwargs, field",
     [

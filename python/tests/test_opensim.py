@@ -106,9 +106,13 @@ def test_the_transfer_report_pairs_courses(tmp_path):
     from musclepat.opensim import evaluate
 
     res = evaluate(str(ROOT / "agents/sprint/seed_0"), best=True, episodes=1, conditions="round2")
-    for key in ("mean_distance", "falls", "stalled", "episodes", "musclepat_mean_distance", "musclepat_falls", "distance_ci95"):
+    for key in ("mean_distance", "falls", "stalled", "episodes", "musclepat_mean_distance", "musclepat_falls", "distance_ci95", "musclepat_release_rebounds"):
         assert key in res
     ep = res["per_episode"][0]
+    step, seconds = ep["opensim"]["slowest_step"]
+    assert 0 <= step < ep["opensim"]["steps"] and seconds > 0
+    # The sprinter trained per sphere: its own physics has no release to rebound.
+    assert ep["musclepat"]["release_rebounds"] == 0
     assert len(ep["env_desc"]["obstacles"]) == 10
     assert ep["opensim"]["steps"] >= 1 and res["episodes"] == 1
     with pytest.raises(ValueError, match="conditions"):

@@ -66,8 +66,8 @@ def main(argv=None):
             o, m = r["opensim"], r["musclepat"]
             print(
                 f"course {r['seed']}: OpenSim {o['distance']:.2f} m in {o['steps']} steps{' (fell)' if o['fell'] else ''}"
-                f"{' (stalled)' if o['stalled'] else ''}; "
-                f"musclepat {m['distance']:.2f} m{' (fell)' if m['fell'] else ''}",
+                f"{' (stalled)' if o['stalled'] else ''}, slowest step {o['slowest_step'][0]} ({o['slowest_step'][1]:.1f} s); "
+                f"musclepat {m['distance']:.2f} m{' (fell)' if m['fell'] else ''}, {m['release_rebounds']} release rebounds",
                 file=sys.stderr,
                 flush=True,
             )
@@ -92,7 +92,7 @@ def main(argv=None):
             mlo, mhi = res["musclepat_distance_ci95"]
             print(f"{a.agent}{' (best)' if a.best else ''}: {res['episodes']} episodes, difficulty {res['difficulty']}, {res['max_obstacles']} obstacles")
             print(f"  OpenSim (2017 RunEnv): {res['mean_distance']:.2f} m ({lo:.2f}-{hi:.2f}), {res['falls']} falls, {res['stalled']} stalled")
-            print(f"  musclepat, same courses: {res['musclepat_mean_distance']:.2f} m ({mlo:.2f}-{mhi:.2f}), {res['musclepat_falls']} falls")
+            print(f"  musclepat, same courses: {res['musclepat_mean_distance']:.2f} m ({mlo:.2f}-{mhi:.2f}), {res['musclepat_falls']} falls, {res['musclepat_release_rebounds']:.1f} release rebounds an episode")
     else:
         import os
 

@@ -47,6 +47,7 @@ def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000,
     obs = observer.observe(env)
     x0 = env.current_state[1]
     actions, steps, done, action, stalled = [], 0, False, None, False
+    slowest = [0, 0.0]
     start = time.monotonic()
     while not done and steps < max_steps:
         if steps % agent.action_repeat == 0:
@@ -57,6 +58,8 @@ def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000,
         steps += 1
         obs = observer.observe(env)
         now = time.monotonic()
+        if now - t > slowest[1]:
+            slowest = [steps - 1, now - t]
         if "error" in info:
             break
         if not done and (now - t > step_seconds or now - start > episode_seconds):
@@ -69,6 +72,7 @@ def opensim_episode(agent, env, difficulty, seed, env_desc=None, max_steps=1000,
         "fell": bool(fell),
         "stalled": stalled,
         "seconds": time.monotonic() - start,
+        "slowest_step": slowest,
         "env_desc": env.env_desc,
         "actions": actions,
     }
@@ -88,7 +92,12 @@ def musclepat_episode(agent, env_desc, difficulty, max_obstacles, seed):
         obs, _, terminated, truncated, info = runner.step(action)
         steps += 1
         done = terminated or truncated
-    return {"distance": info["distance"], "steps": steps, "fell": bool(info["fell"])}
+    return {
+        "distance": info["distance"],
+        "steps": steps,
+        "fell": bool(info["fell"]),
+        "release_rebounds": runner.release_rebounds,
+    }
 
 
 def _episode(job):
@@ -97,7 +106,7 @@ def _episode(job):
     env = RunEnv(max_obstacles=max_obstacles)
     o = opensim_episode(agent, env, difficulty, seed, step_seconds=step_seconds, episode_seconds=episode_seconds)
     m = musclepat_episode(agent, o["env_desc"], difficulty, max_obstacles, seed)
-    kept = ("distance", "steps", "fell", "stalled", "seconds")
+    kept = ("distance", "steps", "fell", "stalled", "seconds", "slowest_step")
     return {"seed": seed, "opensim": {k: o[k] for k in kept}, "musclepat": m, "env_desc": o["env_desc"]}
 
 
@@ -169,5 +178,6 @@ def evaluate(
         "musclepat_mean_distance": float(np.mean(md)),
         "musclepat_distance_ci95": bootstrap_ci(md),
         "musclepat_falls": sum(r["musclepat"]["fell"] for r in results),
+        "musclepat_release_rebounds": float(np.mean([r["musclepat"]["release_rebounds"] for r in results])),
         "per_episode": results,
     }

@@ -165,6 +165,7 @@ impl RunEnv {
     /// Set each foot sphere's contact for the next substep of `dt`: the explicit normal force
     /// on its foot and its joint's anchors and motors.
     pub(super) fn set_contacts(&mut self, dt: f64) {
+        self.contact_substeps += 1;
         let m = self.model;
         let simbody = self.cfg.foot_release == FootRelease::Simbody;
         for s in 0..2 {
@@ -177,6 +178,9 @@ impl RunEnv {
                 let contact = if released { None } else { sphere_contact(m, centre, vel, dt) };
                 // Simbody's pass ends at a sphere in the floor whose force is not positive.
                 released |= simbody && contact.is_none() && centre[1] < m.sphere_radius;
+                if k == 0 && released != self.released[s] {
+                    self.note_release_switch(s, released, dt);
+                }
                 let Some(jt) = self.world.impulse_joints.get_mut(self.contact_joints[s][k], false) else {
                     continue;
                 };
@@ -202,5 +206,18 @@ impl RunEnv {
                 rb.add_torque(((c.point[0] - b.com[0]) * c.normal) as f32, false);
             }
         }
+    }
+
+    /// Book a switch of foot `s`'s release, and whether it rebounds (within 10 ms of the last).
+    fn note_release_switch(&mut self, s: usize, released: bool, dt: f64) {
+        self.released[s] = released;
+        self.release_switches += 1;
+        let now = self.contact_substeps;
+        if let Some(last) = self.last_switch[s] {
+            if (now - last) as f64 * dt <= CONTROL_DT + 1e-9 {
+                self.release_rebounds += 1;
+            }
+        }
+        self.last_switch[s] = Some(now);
     }
 }

@@ -99,6 +99,11 @@ pub struct Shaping {
     pub straight_leg: f64,
     /// One-off penalty when the episode ends by a fall.
     pub fall: f64,
+    /// Penalty per release rebound ([`super::RunEnv::release_rebounds`]: a foot's
+    /// heel-releases-toe state switching back within 10 ms). OpenSim's integrator crawls
+    /// through such chatter (minutes per 10 ms step), so a gait that lives on it does not run
+    /// there. Default 0 (off).
+    pub release_rebound: f64,
 }
 
 impl Default for Shaping {
@@ -113,6 +118,7 @@ impl Default for Shaping {
             knee_bend: 0.0,
             straight_leg: 0.0,
             fall: 0.0,
+            release_rebound: 0.0,
         }
     }
 }
@@ -129,6 +135,7 @@ impl Shaping {
             ("knee_bend", self.knee_bend),
             ("straight_leg", self.straight_leg),
             ("fall", self.fall),
+            ("release_rebound", self.release_rebound),
         ];
         for (name, x) in terms {
             if !x.is_finite() {
@@ -152,11 +159,13 @@ impl Shaping {
             && self.knee_bend == 0.0
             && self.straight_leg == 0.0
             && self.fall == 0.0
+            && self.release_rebound == 0.0
     }
 
     /// The shaping of one control step of `dt` seconds: pelvis forward speed `vx`, knee angles
-    /// (negative = flexed, the model's convention) and whether the step ended in a fall.
-    pub fn bonus(&self, dt: f64, vx: f64, knees: [f64; 2], fell: bool) -> f64 {
+    /// (negative = flexed, the model's convention), whether the step ended in a fall, and the
+    /// step's release rebounds.
+    pub fn bonus(&self, dt: f64, vx: f64, knees: [f64; 2], fell: bool, rebounds: u64) -> f64 {
         if self.is_off() {
             return 0.0;
         }
@@ -170,7 +179,7 @@ impl Shaping {
         let rate = self.velocity * vx.min(self.velocity_cap) + self.alive - self.velocity_match * off_target * off_target
             + self.knee_bend * bend
             - self.straight_leg * straight;
-        rate * dt - if fell { self.fall } else { 0.0 }
+        rate * dt - if fell { self.fall } else { 0.0 } - self.release_rebound * rebounds as f64
     }
 }
 
@@ -395,30 +404,30 @@ mod tests {
         };
         // 5 m/s is capped at 2 and 2 m/s off the target (-0.25 * 4); knees -1 (capped 0.5)
         // and 0 (straight: -2).
-        let b = s.bonus(0.1, 5.0, [-1.0, 0.0], false);
+        let b = s.bonus(0.1, 5.0, [-1.0, 0.0], false, 0);
         assert!((b - 0.1 * (2.0 + 0.5 - 1.0 + 0.5 - 2.0)).abs() < 1e-12);
-        assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true) - (b - 3.0)).abs() < 1e-12);
-        assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true), 0.0);
+        assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true, 0) - (b - 3.0)).abs() < 1e-12);
+        assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true, 0), 0.0);
         // At the target the match costs nothing; standing costs velocity_match * target^2.
         let m = Shaping {
             alive: 1.0,
             velocity_match: 0.25,
             ..Shaping::default()
         };
-        assert!((m.bonus(0.1, 2.0, [0.0, 0.0], false) - 0.1).abs() < 1e-12);
-        assert!(m.bonus(0.1, 0.0, [0.0, 0.0], false).abs() < 1e-12);
+        assert!((m.bonus(0.1, 2.0, [0.0, 0.0], false, 0) - 0.1).abs() < 1e-12);
+        assert!(m.bonus(0.1, 0.0, [0.0, 0.0], false, 0).abs() < 1e-12);
         // Two-sided, 4 m/s costs as 0 does; as a floor it costs nothing, and faster uncapped
         // velocity earns more.
-        assert!((m.bonus(0.1, 4.0, [0.0, 0.0], false) - m.bonus(0.1, 0.0, [0.0, 0.0], false)).abs() < 1e-12);
+        assert!((m.bonus(0.1, 4.0, [0.0, 0.0], false, 0) - m.bonus(0.1, 0.0, [0.0, 0.0], false, 0)).abs() < 1e-12);
         let floor = Shaping {
             velocity: 1.0,
             velocity_cap: 100.0,
             velocity_match_above: false,
             ..m.clone()
         };
-        assert!((floor.bonus(0.1, 4.0, [0.0, 0.0], false) - 0.1 * (4.0 + 1.0)).abs() < 1e-12);
-        assert!((floor.bonus(0.1, 1.0, [0.0, 0.0], false) - 0.1 * (1.0 + 1.0 - 0.25)).abs() < 1e-12);
-        assert!(floor.bonus(0.1, 6.0, [0.0, 0.0], false) > floor.bonus(0.1, 4.0, [0.0, 0.0], false));
+        assert!((floor.bonus(0.1, 4.0, [0.0, 0.0], false, 0) - 0.1 * (4.0 + 1.0)).abs() < 1e-12);
+        assert!((floor.bonus(0.1, 1.0, [0.0, 0.0], false, 0) - 0.1 * (1.0 + 1.0 - 0.25)).abs() < 1e-12);
+        assert!(floor.bonus(0.1, 6.0, [0.0, 0.0], false, 0) > floor.bonus(0.1, 4.0, [0.0, 0.0], false, 0));
         let bad = Shaping {
             velocity_match: -1.0,
             ..m.clone()

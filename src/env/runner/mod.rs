@@ -203,6 +203,16 @@ pub struct RunEnv {
     start_x: f64,
     last_x: f64,
     blowups: u64,
+    /// Whether each foot's heel released its toe in the last substep, and how often a foot's
+    /// release switched on or off between substeps this episode ([`Self::release_switches`]).
+    released: [bool; 2],
+    release_switches: u64,
+    /// Switches that came within 10 ms of the same foot's last one, and each foot's last
+    /// switch (in substeps since the reset) ([`Self::release_rebounds`]).
+    release_rebounds: u64,
+    last_switch: [Option<u64>; 2],
+    rebounds_before_step: u64,
+    contact_substeps: u64,
     dead: bool,
     timing: Option<Timing>,
     history: features::History,
@@ -290,6 +300,12 @@ impl RunEnv {
             start_x: 0.0,
             last_x: 0.0,
             blowups: 0,
+            released: [false; 2],
+            release_switches: 0,
+            release_rebounds: 0,
+            last_switch: [None; 2],
+            rebounds_before_step: 0,
+            contact_substeps: 0,
             dead: false,
             timing: None,
             history: features::History::default(),
@@ -358,6 +374,20 @@ impl RunEnv {
     /// Episodes ended by a numerical blow-up since this env was made.
     pub fn blowups(&self) -> u64 {
         self.blowups
+    }
+
+    /// How often, this episode, a foot's release (`foot_release = "simbody"`: its heel in the
+    /// floor without force, so its toe off too) switched on or off from one substep to the
+    /// next. OpenSim's error-controlled integrator resolves each switch in small steps, so a
+    /// gait that switches every substep takes it minutes per 10 ms step.
+    pub fn release_switches(&self) -> u64 {
+        self.release_switches
+    }
+
+    /// The switches of [`Self::release_switches`] that came within 10 ms of the same foot's
+    /// previous one: the release chattering rather than crossing once.
+    pub fn release_rebounds(&self) -> u64 {
+        self.release_rebounds
     }
     /// Start (or stop, with `false`) timing the sections of `step`; off by default because the
     /// clock reads cost ~0.1 µs per substep.
@@ -456,6 +486,12 @@ impl Env for RunEnv {
         self.excitation = [0.0; N_MUSCLES];
         self.work = 0.0;
         self.steps = 0;
+        self.released = [false; 2];
+        self.release_switches = 0;
+        self.release_rebounds = 0;
+        self.last_switch = [None; 2];
+        self.rebounds_before_step = 0;
+        self.contact_substeps = 0;
         self.dead = false;
         self.history.clear();
         let (b, j) = self.read();
@@ -542,7 +578,9 @@ impl RunEnv {
         self.dead = (fell && self.stop_at_falls) || truncated;
         info.fell = fell;
         let vx = Self::point_vel(&b[PELVIS], b[PELVIS].pos)[0];
-        info.shaping = self.cfg.shaping.bonus(CONTROL_DT, vx, [j.q[0][1], j.q[1][1]], fell);
+        let rebounds = self.release_rebounds - self.rebounds_before_step;
+        self.rebounds_before_step = self.release_rebounds;
+        info.shaping = self.cfg.shaping.bonus(CONTROL_DT, vx, [j.q[0][1], j.q[1][1]], fell, rebounds);
         info.distance = Some(x - self.start_x);
         Ok(Step {
             observation: obs,
