@@ -401,12 +401,14 @@ mod tests {
             knee_bend: 1.0,
             straight_leg: 2.0,
             fall: 3.0,
+            release_rebound: 0.5,
         };
         // 5 m/s is capped at 2 and 2 m/s off the target (-0.25 * 4); knees -1 (capped 0.5)
         // and 0 (straight: -2).
         let b = s.bonus(0.1, 5.0, [-1.0, 0.0], false, 0);
         assert!((b - 0.1 * (2.0 + 0.5 - 1.0 + 0.5 - 2.0)).abs() < 1e-12);
         assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true, 0) - (b - 3.0)).abs() < 1e-12);
+        assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], false, 2) - (b - 1.0)).abs() < 1e-12);
         assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true, 0), 0.0);
         // At the target the match costs nothing; standing costs velocity_match * target^2.
         let m = Shaping {
