@@ -361,3 +361,25 @@ fn shipped_felt_sprinters_reproduce_their_round2_eval_json() {
 
 /// The seeds of `agents/sprint-felt`.
 const FELT_SPRINTERS: [u64; 2] = [0, 1];
+
+/// The runner trained off the release chatter (`agents/opensim-runner/seed_1`, docs/opensim.md,
+/// "Trained off the chatter"): the `ppo-runner` preset under round 2's conditions at 2 substeps
+/// with each release rebound charged, one thread, and its round-2 figures.
+#[test]
+fn shipped_opensim_runner_reproduces_its_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let preset = musclepat::presets::ppo("ppo-runner").unwrap();
+    let name = "opensim-runner/seed_1";
+    for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+        let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+        let mut want = musclepat::ppo::PpoTrainConfig { seed: 1, ..preset.clone() };
+        want.ppo.threads = 1;
+        want.runner = musclepat::env::Conditions::Round2.apply(&want.runner);
+        want.runner.substeps = 2;
+        want.runner.shaping.release_rebound = 0.2;
+        assert_eq!(saved, want, "{file}");
+    }
+    reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));
+}

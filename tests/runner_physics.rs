@@ -497,11 +497,18 @@ fn release_rebounds_are_counted_and_the_shaping_charges_each() {
     let cfg = |penalty: f64, release: FootRelease| RunnerConfig {
         substeps: 8,
         foot_release: release,
-        shaping: Shaping { release_rebound: penalty, ..Shaping::default() },
+        shaping: Shaping {
+            release_rebound: penalty,
+            ..Shaping::default()
+        },
         ..RunnerConfig::default()
     };
     let mut rebounds_seen = 0;
-    for name in ["sprint_seed_0-best.json", "sprint_seed_2-best.json", "ppo-bernoulli_seed_0-best.json"] {
+    for name in [
+        "sprint_seed_0-best.json",
+        "sprint_seed_2-best.json",
+        "ppo-bernoulli_seed_0-best.json",
+    ] {
         let rollout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap();
         let mut charged = RunEnv::new(cfg(0.5, FootRelease::Simbody));
         let mut free = RunEnv::new(cfg(0.0, FootRelease::Simbody));
@@ -515,7 +522,11 @@ fn release_rebounds_are_counted_and_the_shaping_charges_each() {
             let a: Vec<f32> = row.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
             let (c, f) = (charged.step(&a).unwrap(), free.step(&a).unwrap());
             per_sphere.step(&a).unwrap();
-            assert_eq!((&c.observation, c.reward), (&f.observation, f.reward), "{name}: the charge changes no physics");
+            assert_eq!(
+                (&c.observation, c.reward),
+                (&f.observation, f.reward),
+                "{name}: the charge changes no physics"
+            );
             charge += f.info.shaping - c.info.shaping;
         }
         let n = charged.release_rebounds();

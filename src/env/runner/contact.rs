@@ -213,10 +213,8 @@ impl RunEnv {
         self.released[s] = released;
         self.release_switches += 1;
         let now = self.contact_substeps;
-        if let Some(last) = self.last_switch[s] {
-            if (now - last) as f64 * dt <= CONTROL_DT + 1e-9 {
-                self.release_rebounds += 1;
-            }
+        if self.last_switch[s].is_some_and(|last| (now - last) as f64 * dt <= CONTROL_DT + 1e-9) {
+            self.release_rebounds += 1;
         }
         self.last_switch[s] = Some(now);
     }

@@ -142,6 +142,12 @@ impl Shaping {
                 anyhow::bail!("runner.shaping.{name} must be a finite number, got {x}");
             }
         }
+        if self.release_rebound < 0.0 {
+            anyhow::bail!(
+                "runner.shaping.release_rebound must be >= 0 (a penalty per rebound), got {}",
+                self.release_rebound
+            );
+        }
         if self.velocity_match < 0.0 {
             anyhow::bail!(
                 "runner.shaping.velocity_match must be >= 0 (a penalty weight), got {}",
@@ -409,6 +415,11 @@ mod tests {
         assert!((b - 0.1 * (2.0 + 0.5 - 1.0 + 0.5 - 2.0)).abs() < 1e-12);
         assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], true, 0) - (b - 3.0)).abs() < 1e-12);
         assert!((s.bonus(0.1, 5.0, [-1.0, 0.0], false, 2) - (b - 1.0)).abs() < 1e-12);
+        let reward_chatter = Shaping {
+            release_rebound: -1.0,
+            ..Shaping::default()
+        };
+        assert!(format!("{:#}", reward_chatter.check().unwrap_err()).contains("release_rebound must be >= 0"));
         assert_eq!(Shaping::default().bonus(0.1, 5.0, [0.0, 0.0], true, 0), 0.0);
         // At the target the match costs nothing; standing costs velocity_match * target^2.
         let m = Shaping {
