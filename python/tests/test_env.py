@@ -79,7 +79,7 @@ def test_episode_end_info_and_step_after_end_is_an_error():
         steps += 1
         done = terminated or truncated
     assert terminated and info["fell"] and not info["blew_up"]
-    assert set(info) == {"distance", "fell", "blew_up", "shaping"}
+    assert set(info) == {"distance", "fell", "blew_up", "shaping", "release_rebounds"}
     assert 0 < steps < musclepat.MAX_STEPS
     with pytest.raises(ValueError, match="after the episode ended"):
         env.step(np.zeros(18, np.float32))
