@@ -296,7 +296,7 @@ fn shipped_ppo_runs_reproduce_their_round2_eval_json(folder: &str, preset: &str,
                 ..preset.clone()
             };
             want.ppo.threads = 1;
-            want.runner = want.runner.on_physics_of_2026_12_24();
+            want.runner = before_the_opensim_recipe(want.runner).on_physics_of_2026_12_24();
             assert_eq!(saved, want, "{file}");
         }
         reproduces_eval_json(root, &name, &readme, Some(musclepat::env::Conditions::Round2));
@@ -350,7 +350,7 @@ fn shipped_felt_sprinters_reproduce_their_round2_eval_json() {
                 ..preset.clone()
             };
             want.ppo.threads = 1;
-            want.runner = musclepat::env::Conditions::Round2.apply(&want.runner);
+            want.runner = musclepat::env::Conditions::Round2.apply(&before_the_opensim_recipe(want.runner));
             // Trained before Simbody's foot release was the default.
             want.runner.foot_release = musclepat::env::runner::FootRelease::PerSphere;
             assert_eq!(saved, want, "{file}");
@@ -359,12 +359,27 @@ fn shipped_felt_sprinters_reproduce_their_round2_eval_json() {
     }
 }
 
+/// A PPO preset's runner table as it was before the presets took the recipe that runs in
+/// OpenSim (2026-12-25): one substep, no release charge, neither 2017 quirk; every PPO agent
+/// shipped before `agents/opensim-runner` trained from it.
+fn before_the_opensim_recipe(runner: musclepat::env::RunnerConfig) -> musclepat::env::RunnerConfig {
+    let default = musclepat::env::RunnerConfig::default();
+    let mut r = musclepat::env::RunnerConfig {
+        substeps: 1,
+        left_psoas: default.left_psoas,
+        obstacle_radius: default.obstacle_radius,
+        ..runner
+    };
+    r.shaping.release_rebound = 0.0;
+    r
+}
+
 /// The seeds of `agents/sprint-felt`.
 const FELT_SPRINTERS: [u64; 2] = [0, 1];
 
 /// The runner trained off the release chatter (`agents/opensim-runner/seed_1`, docs/opensim.md,
-/// "Trained off the chatter"): the `ppo-runner` preset under round 2's conditions at 2 substeps
-/// with each release rebound charged, one thread, and its round-2 figures.
+/// "Trained off the chatter"): the `ppo-runner` preset (round 2's conditions, 2 substeps, each
+/// release rebound charged) on one thread, and its round-2 figures.
 #[test]
 fn shipped_opensim_runner_reproduces_its_round2_eval_json() {
     musclepat::init_threads();
@@ -376,9 +391,8 @@ fn shipped_opensim_runner_reproduces_its_round2_eval_json() {
         let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
         let mut want = musclepat::ppo::PpoTrainConfig { seed: 1, ..preset.clone() };
         want.ppo.threads = 1;
-        want.runner = musclepat::env::Conditions::Round2.apply(&want.runner);
-        want.runner.substeps = 2;
-        want.runner.shaping.release_rebound = 0.2;
+        // The preset's own recipe since; `--conditions round2` changed nothing more.
+        assert_eq!(musclepat::env::Conditions::Round2.apply(&want.runner), want.runner);
         assert_eq!(saved, want, "{file}");
     }
     reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));

@@ -1146,3 +1146,91 @@ fn jump_start_hands_each_episodes_first_decisions_to_the_guide() {
     let err = musclepat::dqn::DqnTrainConfig { demo: None, ..cfg.clone() }.validate().unwrap_err();
     assert!(format!("{err}").contains("dqn.jump_start"), "{err}");
 }
+
+/// `dqn.advantage_fit`: the per-muscle advantage fitted to a PPO runner's choices before the
+/// first decision makes the DQN's greedy pattern the runner's on most of its states (a fresh
+/// DQN's almost never); training saves the fitted weights; it needs a demonstrator and the
+/// advantage.
+#[test]
+fn advantage_fit_starts_the_greedy_pattern_at_the_teachers() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let teacher = root.join("agents/opensim-runner/seed_1/best");
+    let opened = musclepat::agent::open_agent(&teacher, false).unwrap();
+    let on = opened.env();
+    let cfg = musclepat::dqn::DqnTrainConfig {
+        env: "runner".into(),
+        runner: on.runner.clone(),
+        library: Some(root.join("patterns/opensim-race1-r2.json")),
+        demo: Some(teacher.clone()),
+        total_steps: 1,
+        checkpoint_every: 1,
+        tensorboard: false,
+        dqn: musclepat::dqn::DqnConfig {
+            action_repeat: on.action_repeat,
+            learning_starts: 100_000,
+            branch_advantage: true,
+            batch_size: 64,
+            advantage_fit: 1500,
+            advantage_fit_episodes: 2,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    cfg.validate().unwrap();
+    let lib = musclepat::harvest::PatternLibrary::load(cfg.library.as_ref().unwrap()).unwrap();
+    let (mut agent, _, set) = musclepat::dqn::agent_for(&cfg).unwrap();
+    let patterns = lib.action_set(None, Default::default()).unwrap();
+    let demo = musclepat::dqn::Demonstrator::new(opened, &lib, &patterns, &cfg).unwrap();
+    let fresh = {
+        let (mut unfitted, _, _) = musclepat::dqn::agent_for(&cfg).unwrap();
+        let none = musclepat::dqn::DqnTrainConfig {
+            dqn: musclepat::dqn::DqnConfig {
+                advantage_fit: 0,
+                ..cfg.dqn.clone()
+            },
+            ..cfg.clone()
+        };
+        musclepat::dqn::demo::fit_advantage(&mut unfitted, &demo, &set, &none).unwrap()
+    };
+    let fit = musclepat::dqn::demo::fit_advantage(&mut agent, &demo, &set, &cfg).unwrap();
+    assert!(fit.states > 300, "{fit:?}");
+    assert!(fresh.agreement < 0.1 && fit.agreement > 0.6, "fresh {fresh:?}, fitted {fit:?}");
+    assert!(fresh.loss.is_nan() && fit.loss < 0.5, "fresh {fresh:?} (no step), fitted {fit:?}");
+    // Training fits the same weights before its first decision.
+    let dir = tempfile::tempdir().unwrap();
+    musclepat::dqn::train(&cfg, dir.path(), false, false, musclepat::agent::DOOR).unwrap();
+    let (trained, _, _) = musclepat::dqn::load_agent(dir.path()).unwrap();
+    let (obs, n) = demo_states(&cfg, &demo, &set);
+    assert_eq!(trained.greedy_exact(&obs, n).unwrap(), agent.greedy_exact(&obs, n).unwrap());
+    for (set_field, unset) in [("demo", true), ("dqn.branch_advantage", false)] {
+        let mut bad = cfg.clone();
+        if unset {
+            bad.demo = None;
+        } else {
+            bad.dqn.branch_advantage = false;
+        }
+        let err = format!("{}", bad.validate().unwrap_err());
+        assert!(err.contains("dqn.advantage_fit"), "without {set_field}: {err}");
+    }
+}
+
+/// The observations of one demonstrator episode in `cfg`'s env, and their count.
+fn demo_states(
+    cfg: &musclepat::dqn::DqnTrainConfig,
+    demo: &musclepat::dqn::Demonstrator,
+    set: &musclepat::actions::ActionSet,
+) -> (Vec<f32>, usize) {
+    use musclepat::env::Env;
+    let mut env = musclepat::dqn::build_env(cfg).unwrap();
+    let mut obs = env.reset(Some(7));
+    let (mut all, mut n) = (Vec::new(), 0);
+    loop {
+        all.extend_from_slice(&obs);
+        n += 1;
+        let step = env.step(&set.env_actions[demo.choose(&obs).unwrap()]).unwrap();
+        if step.terminated || step.truncated {
+            return (all, n);
+        }
+        obs = step.observation;
+    }
+}

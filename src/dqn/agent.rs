@@ -16,6 +16,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 mod branch;
+mod fit;
 mod update;
 
 use branch::Branch;

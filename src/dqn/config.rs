@@ -150,6 +150,31 @@ pub struct DqnConfig {
     /// off. Range: 0 or > 1 (Dabney's mu = 2).
     #[serde(skip_serializing_if = "crate::util::is_zero_f64")]
     pub explore_hold: f64,
+    /// With a demonstrator (`demo`) and `branch_advantage`: before the first decision, fit the
+    /// per-muscle advantage `u` to the demonstrator for this many Adam steps (minibatches of
+    /// `batch_size`, mean squared error between `u(s)` and `branch_scale . (2 p_E - 1)`, `p_E`
+    /// its pattern at `s`), on its own greedy episodes, so the greedy pattern starts as its
+    /// choice (kickstarting's distillation, done once). 0 (default): off.
+    #[serde(skip_serializing_if = "crate::util::is_zero")]
+    pub advantage_fit: u64,
+    /// The demonstrator's episodes `advantage_fit` fits on (seeds of their own, disjoint from
+    /// training, validation and evaluation). Default 20. Range: >= 1.
+    #[serde(skip_serializing_if = "is_default_fit_episodes")]
+    pub advantage_fit_episodes: usize,
+    /// The fit's Adam learning rate. Default 1e-3. Range: > 0.
+    #[serde(skip_serializing_if = "is_default_fit_lr")]
+    pub advantage_fit_lr: f64,
+}
+
+const FIT_EPISODES: usize = 20;
+const FIT_LR: f64 = 1e-3;
+
+fn is_default_fit_episodes(n: &usize) -> bool {
+    *n == FIT_EPISODES
+}
+
+fn is_default_fit_lr(lr: &f64) -> bool {
+    *lr == FIT_LR
 }
 
 /// The longest hold of an exploratory action under `dqn.explore_hold`, in decisions.
@@ -197,6 +222,9 @@ impl Default for DqnConfig {
             grow_after: 0,
             explore_by_count: false,
             explore_hold: 0.0,
+            advantage_fit: 0,
+            advantage_fit_episodes: FIT_EPISODES,
+            advantage_fit_lr: FIT_LR,
         }
     }
 }
@@ -360,6 +388,8 @@ impl DqnConfig {
             "0 (off) or a finite exponent above 1",
             self.explore_hold == 0.0 || (self.explore_hold > 1.0 && self.explore_hold.is_finite()),
         )?;
+        ensure_min("dqn.advantage_fit_episodes", self.advantage_fit_episodes as u64, 1)?;
+        ensure_positive("dqn.advantage_fit_lr", self.advantage_fit_lr)?;
         Ok(())
     }
 }
@@ -414,6 +444,12 @@ impl DqnTrainConfig {
             self.dqn.jump_start,
             "0 unless a demonstrator guides the episodes (`demo` or `--demo`, and not dqn.decoupled)",
             self.dqn.jump_start == 0 || (self.demo.is_some() && !self.dqn.decoupled),
+        )?;
+        crate::util::ensure_setting(
+            "dqn.advantage_fit",
+            self.dqn.advantage_fit,
+            "0 unless a demonstrator (`demo` or `--demo`) and dqn.branch_advantage (it fits the advantage to the demonstrator)",
+            self.dqn.advantage_fit == 0 || (self.demo.is_some() && self.dqn.branch_advantage && !self.dqn.decoupled),
         )?;
         self.dqn.validate()
     }

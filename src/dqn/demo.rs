@@ -2,8 +2,12 @@
 //! each state, the library pattern nearest (Hamming) to the agent's binarized greedy outputs (a
 //! DDPG actor's raw outputs, a PPO sprinter's bits).
 
+use super::{DqnAgent, DqnTrainConfig};
+use crate::actions::ActionSet;
+use crate::env::Env;
 use crate::harvest::{Pattern, PatternLibrary, binarize, nearest};
 use crate::run::agent::TrainedAgent;
+use crate::util::rng;
 use anyhow::{Context, Result, bail};
 
 /// The demonstrator: a trained agent and the DQN's action set.
@@ -56,4 +60,55 @@ impl Demonstrator {
         let ad = out.len() / n.max(1);
         (0..n).map(|i| self.pick(&out[i * ad..(i + 1) * ad])).collect()
     }
+}
+
+/// Seeds of the demonstrator's episodes that `dqn.advantage_fit` fits on: below validation's
+/// (2^39) and evaluation's (2^40), above any training episode's of a small seed.
+pub const FIT_SEED_BASE: u64 = 1 << 38;
+
+/// What [`fit_advantage`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdvantageFit {
+    /// Demonstrator decisions fitted on.
+    pub states: usize,
+    /// The last minibatch's mean squared error.
+    pub loss: f32,
+    /// Share of those states where the fitted DQN's greedy pattern is the demonstrator's.
+    pub agreement: f64,
+}
+
+/// `dqn.advantage_fit`: the demonstrator's greedy episodes in the DQN's env
+/// (`advantage_fit_episodes`, from [`FIT_SEED_BASE`]), then `u` fitted to
+/// `branch_scale . (2 p_E - 1)` at every state, `p_E` its pattern there.
+pub fn fit_advantage(agent: &mut DqnAgent, demo: &Demonstrator, set: &ActionSet, cfg: &DqnTrainConfig) -> Result<AdvantageFit> {
+    let d = &cfg.dqn;
+    let mut env = super::build_env(cfg)?;
+    let (mut obs_all, mut labels) = (Vec::new(), Vec::new());
+    for e in 0..d.advantage_fit_episodes as u64 {
+        let mut obs = env.reset(Some(FIT_SEED_BASE + e));
+        loop {
+            let a = demo.choose(&obs)?;
+            obs_all.extend_from_slice(&obs);
+            labels.push(a);
+            let step = env.step(&set.env_actions[a])?;
+            if step.terminated || step.truncated {
+                break;
+            }
+            obs = step.observation;
+        }
+    }
+    let scale = d.branch_scale as f32;
+    let targets: Vec<f32> = labels
+        .iter()
+        .flat_map(|&a| set.critic_inputs[a].iter().map(move |&x| scale * (2.0 * x - 1.0)))
+        .collect();
+    let mut draw = rng(cfg.seed, 11);
+    let loss = agent.fit_advantage(&obs_all, &targets, d.advantage_fit, d.advantage_fit_lr, &mut draw)?;
+    let greedy = agent.greedy_exact(&obs_all, labels.len())?;
+    let same = greedy.iter().zip(&labels).filter(|(g, l)| g == l).count();
+    Ok(AdvantageFit {
+        states: labels.len(),
+        loss,
+        agreement: same as f64 / labels.len().max(1) as f64,
+    })
 }

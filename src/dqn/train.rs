@@ -76,6 +76,20 @@ pub fn train_until(
         (Some(dir), None) => bail!("demo {}: a demonstrator needs a pattern library (library)", dir.display()),
         (None, _) => None,
     };
+    // A resumed run's weights come from its checkpoint.
+    if d.advantage_fit > 0 && !crate::run::resumable(dir, resume)? {
+        let teacher = demo.as_ref().context("dqn.advantage_fit needs a demonstrator (demo)")?;
+        let fit = super::demo::fit_advantage(&mut agent, teacher, &set, cfg)?;
+        if progress {
+            eprintln!(
+                "[{}] advantage fitted to the demonstrator on {} states: loss {:.4}, greedy = its pattern on {:.1}%",
+                dir.display(),
+                fit.states,
+                fit.loss,
+                100.0 * fit.agreement
+            );
+        }
+    }
     let counts = lib
         .as_ref()
         .filter(|_| d.explore_by_count)
