@@ -377,23 +377,32 @@ fn before_the_opensim_recipe(runner: musclepat::env::RunnerConfig) -> musclepat:
 /// The seeds of `agents/sprint-felt`.
 const FELT_SPRINTERS: [u64; 2] = [0, 1];
 
-/// The runner trained off the release chatter (`agents/opensim-runner/seed_1`, docs/opensim.md,
-/// "Trained off the chatter"): the `ppo-runner` preset (round 2's conditions, 2 substeps, each
-/// release rebound charged) on one thread, and its round-2 figures.
+/// The runners trained off the release chatter (docs/opensim.md, "Trained off the chatter"):
+/// `agents/opensim-runner/seed_1`, the `ppo-runner` preset (round 2's conditions, 2 substeps,
+/// each release rebound charged) on one thread, and `agents/opensim-race/seed_1`, the
+/// `ppo-race` preset's second stage from it; their round-2 figures.
 #[test]
-fn shipped_opensim_runner_reproduces_its_round2_eval_json() {
+fn shipped_opensim_runners_reproduce_their_round2_eval_json() {
     musclepat::init_threads();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
-    let preset = musclepat::presets::ppo("ppo-runner").unwrap();
-    let name = "opensim-runner/seed_1";
-    for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
-        let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
-        let mut want = musclepat::ppo::PpoTrainConfig { seed: 1, ..preset.clone() };
-        want.ppo.threads = 1;
-        // The preset's own recipe since; `--conditions round2` changed nothing more.
-        assert_eq!(musclepat::env::Conditions::Round2.apply(&want.runner), want.runner);
-        assert_eq!(saved, want, "{file}");
+    for (name, preset, init_from) in [
+        ("opensim-runner/seed_1", "ppo-runner", None),
+        ("opensim-race/seed_1", "ppo-race", Some("runs/v5-runner/seed_1/best")),
+    ] {
+        let preset = musclepat::presets::ppo(preset).unwrap();
+        for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
+            let saved = musclepat::ppo::PpoTrainConfig::load_saved(&root.join("agents").join(&file)).unwrap();
+            let mut want = musclepat::ppo::PpoTrainConfig {
+                seed: 1,
+                init_from: init_from.map(Into::into),
+                ..preset.clone()
+            };
+            want.ppo.threads = 1;
+            // The preset's own recipe since; `--conditions round2` changed nothing more.
+            assert_eq!(musclepat::env::Conditions::Round2.apply(&want.runner), want.runner);
+            assert_eq!(saved, want, "{file}");
+        }
+        reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));
     }
-    reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));
 }
