@@ -164,6 +164,24 @@ fn shipped_pattern_agents_reproduce_their_eval_json() {
     }
 }
 
+/// The pattern agent taught by `agents/opensim-race/seed_1` (`agents/dqn-race/seed_0`: its
+/// advantage fitted to the teacher, then DQfD's margin; docs/lab/2026-12-pattern-agents.md,
+/// section 9): the config names the teacher, the library and the fit, and its round-2 figures.
+#[test]
+fn shipped_race_pattern_agent_reproduces_its_round2_eval_json() {
+    musclepat::init_threads();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("agents/README.md")).unwrap();
+    let name = "dqn-race/seed_0";
+    let cfg = musclepat::dqn::DqnTrainConfig::load_saved(&root.join("agents").join(name).join("config.toml")).unwrap();
+    assert_eq!(cfg.demo.as_deref(), Some(Path::new("agents/opensim-race/seed_1/best")));
+    assert_eq!(cfg.library.as_deref(), Some(Path::new("agents/dqn-race/seed_0/library.json")));
+    assert!(cfg.init_critic.is_none() && cfg.dqn.advantage_fit == 20_000 && cfg.dqn.branch_advantage);
+    let teacher = musclepat::agent::open_agent(&root.join("agents/opensim-race/seed_1/best"), false).unwrap();
+    cfg.runner.check_same_physics(&teacher.env().runner, Path::new("agents/opensim-race/seed_1/best/config.toml")).unwrap();
+    reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));
+}
+
 /// `eval --action-repeat` and `harvest --action-repeat`: an agent evaluated or harvested at
 /// another decision interval does what a copy whose `config.toml` says that interval does,
 /// and the interval is recorded (the eval JSON's `action_repeat`, the library's provenance).
@@ -379,8 +397,9 @@ const FELT_SPRINTERS: [u64; 2] = [0, 1];
 
 /// The runners trained off the release chatter (docs/opensim.md, "Trained off the chatter"):
 /// `agents/opensim-runner/seed_1`, the `ppo-runner` preset (round 2's conditions, 2 substeps,
-/// each release rebound charged) on one thread, and `agents/opensim-race/seed_1`, the
-/// `ppo-race` preset's second stage from it; their round-2 figures.
+/// each release rebound charged) on one thread, then `agents/opensim-race/seed_1` and
+/// `agents/opensim-sprint/seed_1`, the `ppo-race` and `ppo-sprint` presets' later stages; their
+/// round-2 figures.
 #[test]
 fn shipped_opensim_runners_reproduce_their_round2_eval_json() {
     musclepat::init_threads();
@@ -389,6 +408,7 @@ fn shipped_opensim_runners_reproduce_their_round2_eval_json() {
     for (name, preset, init_from) in [
         ("opensim-runner/seed_1", "ppo-runner", None),
         ("opensim-race/seed_1", "ppo-race", Some("runs/v5-runner/seed_1/best")),
+        ("opensim-sprint/seed_1", "ppo-sprint", Some("runs/v5-race/seed_1/best")),
     ] {
         let preset = musclepat::presets::ppo(preset).unwrap();
         for file in [format!("{name}/config.toml"), format!("{name}/best/config.toml")] {
