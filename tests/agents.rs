@@ -178,7 +178,9 @@ fn shipped_race_pattern_agent_reproduces_its_round2_eval_json() {
     assert_eq!(cfg.library.as_deref(), Some(Path::new("agents/dqn-race/seed_0/library.json")));
     assert!(cfg.init_critic.is_none() && cfg.dqn.advantage_fit == 20_000 && cfg.dqn.branch_advantage);
     let teacher = musclepat::agent::open_agent(&root.join("agents/opensim-race/seed_1/best"), false).unwrap();
-    cfg.runner.check_same_physics(&teacher.env().runner, Path::new("agents/opensim-race/seed_1/best/config.toml")).unwrap();
+    cfg.runner
+        .check_same_physics(&teacher.env().runner, Path::new("agents/opensim-race/seed_1/best/config.toml"))
+        .unwrap();
     reproduces_eval_json(root, name, &readme, Some(musclepat::env::Conditions::Round2));
 }
 
