@@ -1202,6 +1202,10 @@ fn advantage_fit_starts_the_greedy_pattern_at_the_teachers() {
     let (trained, _, _) = musclepat::dqn::load_agent(dir.path()).unwrap();
     let (obs, n) = demo_states(&cfg, &demo, &set);
     assert_eq!(trained.greedy_exact(&obs, n).unwrap(), agent.greedy_exact(&obs, n).unwrap());
+    // Off, a config is written as before the fit existed (same bytes).
+    let off = toml::to_string(&musclepat::dqn::DqnTrainConfig::default()).unwrap();
+    assert!(!off.contains("advantage_fit"), "{off}");
+    assert!(toml::to_string(&cfg).unwrap().contains("advantage_fit = 1500"));
     for (set_field, unset) in [("demo", true), ("dqn.branch_advantage", false)] {
         let mut bad = cfg.clone();
         if unset {
